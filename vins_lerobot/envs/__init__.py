@@ -1,0 +1,25 @@
+from vins_lerobot.envs.fetch import (
+    ACTION_DIM,
+    ACTION_NAMES,
+    ACHIEVED_GOAL_NAMES,
+    FPS,
+    GOAL_NAMES,
+    TASKS,
+    FetchTask,
+    get_task,
+    is_success,
+    make_env,
+)
+
+__all__ = [
+    "ACTION_DIM",
+    "ACTION_NAMES",
+    "ACHIEVED_GOAL_NAMES",
+    "FPS",
+    "GOAL_NAMES",
+    "TASKS",
+    "FetchTask",
+    "get_task",
+    "is_success",
+    "make_env",
+]

@@ -1,0 +1,86 @@
+"""Fetch task construction and the one source of truth for observation layout and feature names."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+# Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
+FPS = 25
+ACTION_DIM = 4
+ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+GOAL_NAMES = ["goal_x", "goal_y", "goal_z"]
+ACHIEVED_GOAL_NAMES = ["achieved_x", "achieved_y", "achieved_z"]
+# ||achieved - desired|| below this is success (gymnasium-robotics' distance_threshold).
+SUCCESS_DISTANCE = 0.05
+
+_XYZ = ("x", "y", "z")
+REACH_STATE_NAMES = (
+    [f"grip_pos_{c}" for c in _XYZ]
+    + ["gripper_state_r", "gripper_state_l"]
+    + [f"grip_velp_{c}" for c in _XYZ]
+    + ["gripper_vel_r", "gripper_vel_l"]
+)
+OBJECT_STATE_NAMES = (
+    [f"grip_pos_{c}" for c in _XYZ]
+    + [f"object_pos_{c}" for c in _XYZ]
+    + [f"object_rel_pos_{c}" for c in _XYZ]
+    + ["gripper_state_r", "gripper_state_l"]
+    + [f"object_rot_{c}" for c in _XYZ]
+    + [f"object_velp_{c}" for c in _XYZ]
+    + [f"object_velr_{c}" for c in _XYZ]
+    + [f"grip_velp_{c}" for c in _XYZ]
+    + ["gripper_vel_r", "gripper_vel_l"]
+)
+
+# Slices of the `observation` vector for the object tasks (gymnasium-robotics' order).
+GRIP_POS = slice(0, 3)
+OBJECT_POS = slice(3, 6)
+OBJECT_REL_POS = slice(6, 9)
+GRIPPER_STATE = slice(9, 11)
+
+
+@dataclass(frozen=True)
+class FetchTask:
+    name: str  # short name used on the command line
+    env_id: str
+    state_names: tuple[str, ...]
+    has_object: bool
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+
+TASKS: dict[str, FetchTask] = {
+    "reach": FetchTask("reach", "FetchReach-v4", tuple(REACH_STATE_NAMES), has_object=False),
+    "push": FetchTask("push", "FetchPush-v4", tuple(OBJECT_STATE_NAMES), has_object=True),
+    "pick": FetchTask("pick", "FetchPickAndPlace-v4", tuple(OBJECT_STATE_NAMES), has_object=True),
+}
+TASK_BY_ENV_ID = {t.env_id: t for t in TASKS.values()}
+
+
+def get_task(name_or_env_id: str) -> FetchTask:
+    """Look a task up by its short name (`push`) or its gymnasium id (`FetchPush-v4`)."""
+    if name_or_env_id in TASKS:
+        return TASKS[name_or_env_id]
+    if name_or_env_id in TASK_BY_ENV_ID:
+        return TASK_BY_ENV_ID[name_or_env_id]
+    known = ", ".join(list(TASKS) + list(TASK_BY_ENV_ID))
+    raise ValueError(f"unknown Fetch task {name_or_env_id!r}; choose one of: {known}")
+
+
+def make_env(task: FetchTask | str, render_mode: str | None = None, **kwargs) -> gym.Env:
+    """A gymnasium-robotics Fetch env (v4, new mujoco bindings) with its 50-step time limit."""
+    import gymnasium_robotics  # noqa: F401  (import registers the Fetch ids)
+
+    gym.register_envs(gymnasium_robotics)
+    task = get_task(task) if isinstance(task, str) else task
+    return gym.make(task.env_id, render_mode=render_mode, **kwargs)
+
+
+def is_success(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> bool:
+    """The env's own success test, usable on stored data."""
+    return bool(np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal)) < SUCCESS_DISTANCE)
