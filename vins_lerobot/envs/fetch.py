@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -48,6 +50,7 @@ class FetchTask:
     env_id: str
     state_names: tuple[str, ...]
     has_object: bool
+    instruction: str  # the LeRobot `task` string of every frame
 
     @property
     def state_dim(self) -> int:
@@ -55,9 +58,9 @@ class FetchTask:
 
 
 TASKS: dict[str, FetchTask] = {
-    "reach": FetchTask("reach", "FetchReach-v4", tuple(REACH_STATE_NAMES), has_object=False),
-    "push": FetchTask("push", "FetchPush-v4", tuple(OBJECT_STATE_NAMES), has_object=True),
-    "pick": FetchTask("pick", "FetchPickAndPlace-v4", tuple(OBJECT_STATE_NAMES), has_object=True),
+    "reach": FetchTask("reach", "FetchReach-v4", tuple(REACH_STATE_NAMES), False, "Move the gripper to the goal"),
+    "push": FetchTask("push", "FetchPush-v4", tuple(OBJECT_STATE_NAMES), True, "Push the block to the goal"),
+    "pick": FetchTask("pick", "FetchPickAndPlace-v4", tuple(OBJECT_STATE_NAMES), True, "Pick up the block and place it at the goal"),
 }
 TASK_BY_ENV_ID = {t.env_id: t for t in TASKS.values()}
 
@@ -72,11 +75,16 @@ def get_task(name_or_env_id: str) -> FetchTask:
     raise ValueError(f"unknown Fetch task {name_or_env_id!r}; choose one of: {known}")
 
 
+def _gymnasium_robotics():
+    """Import gymnasium_robotics without the release notice it prints to stderr about Adroit envs."""
+    with contextlib.redirect_stderr(io.StringIO()):
+        import gymnasium_robotics
+    return gymnasium_robotics
+
+
 def make_env(task: FetchTask | str, render_mode: str | None = None, **kwargs) -> gym.Env:
     """A gymnasium-robotics Fetch env (v4, new mujoco bindings) with its 50-step time limit."""
-    import gymnasium_robotics  # noqa: F401  (import registers the Fetch ids)
-
-    gym.register_envs(gymnasium_robotics)
+    gym.register_envs(_gymnasium_robotics())
     task = get_task(task) if isinstance(task, str) else task
     return gym.make(task.env_id, render_mode=render_mode, **kwargs)
 

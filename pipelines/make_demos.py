@@ -1,0 +1,68 @@
+"""Scripted Fetch experts into a LeRobot dataset: `python pipelines/make_demos.py --env push --n 200`."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from vins_lerobot.data.demos import DemoConfig, DemoError, ExpertFailedError, make_demos
+from vins_lerobot.envs.fetch import TASKS
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    value = float(text)
+    if not value >= 0:  # also rejects nan
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def parse_args(argv=None) -> tuple[argparse.ArgumentParser, DemoConfig]:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--env", choices=sorted(TASKS), default="push", help="Fetch task (default: push)")
+    p.add_argument("--n", type=positive_int, default=200, help="successful episodes to keep (default: 200)")
+    p.add_argument("--seed", type=int, default=0, help="draws the reset seeds and the noise (default: 0)")
+    p.add_argument("--out", type=Path, default=None, help="dataset folder (default: datasets/fetch_<env>_<n>)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    p.add_argument("--noise", type=non_negative_float, default=0.0, metavar="SIGMA",
+                   help="gaussian noise std on the executed action; the clean action is the label")
+    p.add_argument("--video", action="store_true", help="also record the camera as a video feature (MUJOCO_GL=egl)")
+    p.add_argument("--keep-failures", action="store_true", help="keep unsuccessful episodes too")
+    p.add_argument("--max-attempts", type=positive_int, default=None, help="attempt budget (default: 2 n + 20)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    a = p.parse_args(argv)
+    cfg = DemoConfig(task=a.env, n=a.n, seed=a.seed, out=a.out, overwrite=a.overwrite, noise=a.noise,
+                     video=a.video, keep_failures=a.keep_failures, max_attempts=a.max_attempts)
+    cfg.progress = not a.no_progress
+    return p, cfg
+
+
+def main(argv=None) -> int:
+    parser, cfg = parse_args(argv)
+    # A kill becomes an exception, so the half-written dataset is removed on the way out.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        report = make_demos(cfg, progress=cfg.progress)
+    except DemoError as e:
+        parser.error(str(e))
+    except ExpertFailedError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(
+        f"{report.env_id}: kept {report.episodes} episodes ({report.frames} frames) from {report.attempts} attempts;"
+        f" expert success {report.success_rate:.1%} at the last step, {report.success_rate_any:.1%} at any step"
+    )
+    print(f"dataset: {report.out.resolve()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""The demonstration stage: scripted-expert rollouts of a Fetch task into a LeRobot dataset."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
+from vins_lerobot.data.rollout import rollout
+from vins_lerobot.data.writer import EpisodeWriter
+from vins_lerobot.envs.fetch import FPS, TASKS, get_task, make_env
+from vins_lerobot.experts import make_expert
+
+PROVENANCE_KEY = "vins_lerobot"  # the key of our record in meta/info.json
+DEFAULT_DATASETS_DIR = Path("datasets")
+SEED_RANGE = 2**31 - 1
+_VERSIONED_PACKAGES = ("lerobot_policy_vins", "lerobot", "mujoco", "gymnasium", "gymnasium-robotics", "numpy")
+
+
+class DemoError(ValueError):
+    """Bad arguments for make_demos, found before any work is done."""
+
+
+class ExpertFailedError(RuntimeError):
+    """The expert could not produce enough successful episodes within the attempt budget."""
+
+
+@dataclass
+class DemoConfig:
+    task: str = "push"  # reach, push or pick (or a FetchX-v4 id)
+    n: int = 200  # successful episodes to keep
+    seed: int = 0  # draws the env.reset seeds and the action noise
+    out: Path | None = None  # default: datasets/fetch_<task>_<n>[_noise<sigma>]
+    overwrite: bool = False
+    noise: float = 0.0  # std of gaussian noise on the executed action; the label stays clean
+    video: bool = False  # also record the camera, as a LeRobot video feature (MUJOCO_GL=egl)
+    video_size: int = DEFAULT_VIDEO_SIZE
+    keep_failures: bool = False  # keep unsuccessful episodes too (default: drop them, as the paper does)
+    max_attempts: int | None = None  # default: 2 n + 20
+
+    def resolved_out(self) -> Path:
+        if self.out is not None:
+            return Path(self.out)
+        name = f"fetch_{get_task(self.task).name}_{self.n}"
+        if self.noise > 0:
+            name += f"_noise{self.noise:g}"
+        return DEFAULT_DATASETS_DIR / name
+
+    def attempt_budget(self) -> int:
+        return self.max_attempts if self.max_attempts is not None else 2 * self.n + 20
+
+
+@dataclass
+class DemoReport:
+    out: Path
+    task: str
+    env_id: str
+    episodes: int
+    frames: int
+    attempts: int
+    successes: int  # final-step successes among the attempts
+    successes_any: int  # any-step successes among the attempts
+    episode_seeds: list[int] = field(repr=False)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.attempts
+
+    @property
+    def success_rate_any(self) -> float:
+        return self.successes_any / self.attempts
+
+
+def validate(cfg: DemoConfig) -> None:
+    """Every check that needs no simulation, so bad input fails before any work is done."""
+    if cfg.task not in TASKS:
+        try:
+            get_task(cfg.task)
+        except ValueError as e:
+            raise DemoError(str(e)) from None
+    if cfg.n <= 0:
+        raise DemoError(f"--n must be a positive number of episodes, got {cfg.n}")
+    if not np.isfinite(cfg.noise) or cfg.noise < 0:
+        raise DemoError(f"--noise must be a standard deviation >= 0, got {cfg.noise}")
+    if cfg.video_size <= 0:
+        raise DemoError(f"video size must be positive, got {cfg.video_size}")
+    if cfg.attempt_budget() < cfg.n:
+        raise DemoError(f"max attempts ({cfg.attempt_budget()}) is below --n ({cfg.n})")
+    out = cfg.resolved_out()
+    if out.exists() and not cfg.overwrite:
+        raise DemoError(f"{out} already exists; pass --overwrite to replace it, or choose another --out")
+    if out.exists() and not out.is_dir():
+        raise DemoError(f"{out} exists and is not a dataset folder; remove it or choose another --out")
+
+
+def reset_seeds(seed: int):
+    """Distinct env.reset seeds drawn from `seed`: different seeds give different initial states."""
+    rng = np.random.default_rng(seed)
+    seen: set[int] = set()
+    while True:
+        s = int(rng.integers(SEED_RANGE))
+        if s not in seen:
+            seen.add(s)
+            yield s
+
+
+def package_versions() -> dict[str, str]:
+    versions = {}
+    for name in _VERSIONED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
+    """Roll the scripted expert out until `cfg.n` episodes are kept, and write them as a dataset."""
+    from tqdm import tqdm
+
+    validate(cfg)
+    task = get_task(cfg.task)
+    out = cfg.resolved_out()
+    if cfg.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # must be set before the first render
+        env = make_env(task, render_mode="rgb_array", width=cfg.video_size, height=cfg.video_size)
+    else:
+        env = make_env(task)
+    expert = make_expert(task.name)
+    features = demo_features(task, cfg.video_size if cfg.video else None)
+    budget = cfg.attempt_budget()
+    attempts = successes = successes_any = frames = 0
+    kept_seeds: list[int] = []
+    attempted_seeds: list[int] = []
+    writer = EpisodeWriter(out, f"local/{out.name}", features, FPS, task.instruction, overwrite=cfg.overwrite)
+    bar = tqdm(total=cfg.n, desc=f"{task.env_id} demos", unit="ep", disable=not progress, dynamic_ncols=True)
+    try:
+        with writer:
+            for seed in reset_seeds(cfg.seed):
+                if len(kept_seeds) == cfg.n:
+                    break
+                if len(kept_seeds) + (budget - attempts) < cfg.n:
+                    raise ExpertFailedError(
+                        f"the {task.name} expert succeeded in only {successes} of {attempts} attempts"
+                        f" (noise {cfg.noise:g}); it cannot reach --n {cfg.n} within {budget} attempts."
+                        " Lower --noise, or pass --keep-failures to keep failed episodes. Nothing was written."
+                    )
+                noise_rng = np.random.default_rng([seed, 1])
+                episode = rollout(env, expert, seed, cfg.noise, noise_rng, render=cfg.video)
+                attempts += 1
+                attempted_seeds.append(seed)
+                successes += episode.success
+                successes_any += episode.success_any
+                if episode.success or cfg.keep_failures:
+                    writer.add(episode)
+                    kept_seeds.append(seed)
+                    frames += episode.length
+                    bar.update(1)
+                bar.set_postfix_str(f"expert success {successes}/{attempts}", refresh=False)
+            report = DemoReport(
+                out=out,
+                task=task.name,
+                env_id=task.env_id,
+                episodes=len(kept_seeds),
+                frames=frames,
+                attempts=attempts,
+                successes=successes,
+                successes_any=successes_any,
+                episode_seeds=kept_seeds,
+            )
+            writer.commit({PROVENANCE_KEY: provenance(cfg, expert, report, attempted_seeds)})
+    finally:
+        bar.close()
+        env.close()
+    return report
+
+
+def provenance(cfg: DemoConfig, expert, report: DemoReport, attempted_seeds: list[int]) -> dict:
+    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
+    return {
+        "env_id": report.env_id,
+        "expert": {"name": expert.name, "version": expert.version},
+        "config": config,
+        "success_rate": report.success_rate,
+        "success_rate_any_step": report.success_rate_any,
+        "attempts": report.attempts,
+        # env.reset seed of each kept episode, by episode_index; evaluation must use other seeds.
+        "episode_seeds": report.episode_seeds,
+        "attempted_seeds": attempted_seeds,
+        "package_versions": package_versions(),
+    }
+
+
+def dataset_seeds(root: Path) -> set[int]:
+    """Every env.reset seed a dataset made by make_demos used (kept or not)."""
+    from lerobot.datasets.utils import load_info
+
+    record = load_info(Path(root)).get(PROVENANCE_KEY, {})
+    return set(record.get("attempted_seeds", [])) | set(record.get("episode_seeds", []))

@@ -1,0 +1,76 @@
+"""Expert rollouts in MuJoCo, as per-episode arrays keyed by the dataset's feature names."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from vins_lerobot.data.features import (
+    ACTION,
+    DONE,
+    EXECUTED_ACTION,
+    OBS_ACHIEVED_GOAL,
+    OBS_GOAL,
+    OBS_IMAGE,
+    OBS_STATE,
+    REWARD,
+    SUCCESS,
+)
+
+
+@dataclass
+class Episode:
+    seed: int  # the env.reset seed
+    frames: dict[str, np.ndarray]  # feature key -> array of shape (T, *feature shape)
+    success: bool  # info["is_success"] at the last step
+    success_any: bool  # at any step (the paper's metric)
+
+    @property
+    def length(self) -> int:
+        return len(self.frames[ACTION])
+
+
+def rollout(
+    env: gym.Env,
+    expert,
+    seed: int,
+    noise: float = 0.0,
+    noise_rng: np.random.Generator | None = None,
+    render: bool = False,
+) -> Episode:
+    """One episode: the expert's clean action is the label, `noise` * N(0, 1) is added to what is executed."""
+    obs, _ = env.reset(seed=seed)
+    columns: dict[str, list] = {
+        k: [] for k in (OBS_STATE, OBS_GOAL, OBS_ACHIEVED_GOAL, ACTION, EXECUTED_ACTION, REWARD, DONE, SUCCESS)
+    }
+    if render:
+        columns[OBS_IMAGE] = []
+    success_any = False
+    done = False
+    while not done:
+        label = np.clip(expert(obs), -1.0, 1.0)
+        executed = label
+        if noise > 0:
+            executed = np.clip(label + noise * noise_rng.standard_normal(label.shape), -1.0, 1.0)
+        columns[OBS_STATE].append(obs["observation"])
+        columns[OBS_GOAL].append(obs["desired_goal"])
+        columns[OBS_ACHIEVED_GOAL].append(obs["achieved_goal"])
+        if render:
+            columns[OBS_IMAGE].append(env.render())
+        obs, reward, terminated, truncated, info = env.step(executed)
+        done = terminated or truncated
+        success = bool(info["is_success"])
+        success_any |= success
+        columns[ACTION].append(label)
+        columns[EXECUTED_ACTION].append(executed)
+        columns[REWARD].append([reward])
+        columns[DONE].append([done])
+        columns[SUCCESS].append([success])
+    frames = {k: np.asarray(v, dtype=np.float32) for k, v in columns.items() if k not in (DONE, SUCCESS, OBS_IMAGE)}
+    frames[DONE] = np.asarray(columns[DONE], dtype=bool)
+    frames[SUCCESS] = np.asarray(columns[SUCCESS], dtype=bool)
+    if render:
+        frames[OBS_IMAGE] = np.asarray(columns[OBS_IMAGE], dtype=np.uint8)
+    return Episode(seed=seed, frames=frames, success=success, success_any=success_any)
