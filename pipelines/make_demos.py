@@ -7,8 +7,12 @@ import signal
 import sys
 from pathlib import Path
 
-from vins_lerobot.data.demos import DemoConfig, DemoError, ExpertFailedError, make_demos
+from vins_lerobot.data.demos import PROVENANCE_KEY, DemoConfig, DemoError, ExpertFailedError, make_demos
 from vins_lerobot.envs.fetch import TASKS
+
+
+# The paper's demonstration counts: 10 for Reach, 200 for Pick and Push.
+DEFAULT_SET = [("reach", 10), ("push", 200), ("pick", 200)]
 
 
 def positive_int(text: str) -> int:
@@ -38,11 +42,41 @@ def parse_args(argv=None) -> tuple[argparse.ArgumentParser, DemoConfig]:
     p.add_argument("--keep-failures", action="store_true", help="keep unsuccessful episodes too")
     p.add_argument("--max-attempts", type=positive_int, default=None, help="attempt budget (default: 2 n + 20)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--defaults", action="store_true",
+                   help="make the default datasets (" + ", ".join(f"{e} {n}" for e, n in DEFAULT_SET)
+                   + ") under datasets/, skipping those already there")
     a = p.parse_args(argv)
     cfg = DemoConfig(task=a.env, n=a.n, seed=a.seed, out=a.out, overwrite=a.overwrite, noise=a.noise,
                      video=a.video, keep_failures=a.keep_failures, max_attempts=a.max_attempts)
     cfg.progress = not a.no_progress
+    cfg.defaults = a.defaults
     return p, cfg
+
+
+def make_default_set(progress: bool) -> int:
+    """The embedded default job: the default datasets, with where they are and how good the expert was."""
+    from lerobot.datasets.utils import load_info
+
+    for env, n in DEFAULT_SET:
+        cfg = DemoConfig(task=env, n=n)
+        out = cfg.resolved_out()
+        if out.exists():
+            info = load_info(out)
+            record = info.get(PROVENANCE_KEY, {})
+            print(f"{record.get('env_id', env)}: already made, {info['total_episodes']} episodes;"
+                  f" expert success {record.get('success_rate', float('nan')):.1%} at the last step")
+            print(f"dataset: {out.resolve()}")
+            continue
+        print_report(make_demos(cfg, progress=progress))
+    return 0
+
+
+def print_report(report) -> None:
+    print(
+        f"{report.env_id}: kept {report.episodes} episodes ({report.frames} frames) from {report.attempts} attempts;"
+        f" expert success {report.success_rate:.1%} at the last step, {report.success_rate_any:.1%} at any step"
+    )
+    print(f"dataset: {report.out.resolve()}")
 
 
 def main(argv=None) -> int:
@@ -50,17 +84,14 @@ def main(argv=None) -> int:
     # A kill becomes an exception, so the half-written dataset is removed on the way out.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
-        report = make_demos(cfg, progress=cfg.progress)
+        if cfg.defaults:
+            return make_default_set(cfg.progress)
+        print_report(make_demos(cfg, progress=cfg.progress))
     except DemoError as e:
         parser.error(str(e))
     except ExpertFailedError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    print(
-        f"{report.env_id}: kept {report.episodes} episodes ({report.frames} frames) from {report.attempts} attempts;"
-        f" expert success {report.success_rate:.1%} at the last step, {report.success_rate_any:.1%} at any step"
-    )
-    print(f"dataset: {report.out.resolve()}")
     return 0
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,28 @@ def _pid_alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+@contextlib.contextmanager
+def _native_stderr_held():
+    """Hold back what native code (the AV1 encoder, FFmpeg's muxer) prints, unless the block fails."""
+    import sys
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield
+        except BaseException:
+            os.dup2(saved, 2)
+            held.seek(0)
+            sys.stderr.write(held.read().decode(errors="replace"))
+            raise
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 class EpisodeWriter:
@@ -131,11 +154,15 @@ class EpisodeWriter:
 
     # The stock path: one `add_frame` per step, one `save_episode` per episode.
     def _save_stock(self, episode: Episode) -> None:
+        import datasets
+
+        datasets.disable_progress_bars()  # a "Map" bar per episode otherwise
         for t in range(episode.length):
             frame = {k: v[t] for k, v in episode.frames.items()}
             frame["task"] = self.task_text
             self.dataset.add_frame(frame)
-        self.dataset.save_episode()
+        with _native_stderr_held():
+            self.dataset.save_episode()
 
     # The bulk path: what `save_episode` writes, for many episodes at a time.
     def _flush(self) -> None:
@@ -162,7 +189,9 @@ class EpisodeWriter:
             buffer["episode_index"] = np.full(n, episode_index)
             buffer["index"] = np.arange(self._total_frames, self._total_frames + n)
             buffer["task_index"] = np.full(n, task_index)
-            stats = compute_episode_stats(buffer, features)
+            with warnings.catch_warnings():  # np.histogram on bool features (next.done) warns; stats are right
+                warnings.simplefilter("ignore", RuntimeWarning)
+                stats = compute_episode_stats(buffer, features)
             row = {
                 "episode_index": episode_index,
                 "tasks": [self.task_text],
@@ -180,7 +209,9 @@ class EpisodeWriter:
             self._total_frames += n
             for key in columns:
                 columns[key].append(buffer[key])
-        table_dict = {k: np.concatenate(v) for k, v in columns.items()}
+        # (1,)-shaped features are scalar columns: flatten them, as datasets would element by element.
+        table_dict = {k: np.concatenate(v).reshape(-1) if tuple(features[k]["shape"]) == (1,) else np.concatenate(v)
+                      for k, v in columns.items()}
         table = datasets.Dataset.from_dict(table_dict, features=self.dataset.hf_features, split="train")
         table = table.with_format("arrow")[:]
         if self._parquet_writer is None:

@@ -1,0 +1,28 @@
+# Two commands on a fresh machine: `make demo` (the main job) and `make test`. Both create .venv first.
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test benchmark system-deps clean-venv
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+# Native libraries: EGL for headless MuJoCo rendering, FFmpeg's for video decoding (--video datasets).
+system-deps:
+	@bash scripts/system_deps.sh
+
+demo: $(STAMP)
+	$(PY) pipelines/make_demos.py --defaults
+
+test: $(STAMP) system-deps
+	$(PY) -m pytest -q
+
+benchmark: $(STAMP)
+	$(PY) benchmarks/make_demos.py
+
+clean-venv:
+	rm -rf $(VENV)
