@@ -1,0 +1,3 @@
+"""LeRobot plugin entry: lerobot-train / lerobot-eval import `lerobot_policy_*` distributions by name."""
+
+import vins_lerobot.policies  # noqa: F401  (registers the bc and vins policy types)

@@ -1,0 +1,78 @@
+"""Train a policy with lerobot-train's flags, on the dataset held in memory.
+
+    python pipelines/train.py --policy.type=vins --dataset.root=datasets/fetch_push_200 --output_dir=outputs/vins_push
+
+Same flags as `lerobot-train` (LeRobot's TrainPipelineConfig and parser); the defaults that differ are
+set for small state-only datasets on a CPU: --batch_size=256 --steps=20000 --save_freq=5000
+--log_freq=200 --num_workers=0 --eval_freq=0 --wandb.enable=false. --dataset.repo_id defaults to
+local/<root folder name>. `--resume=true --output_dir=X` picks up X/checkpoints/last.
+"""
+
+
+import logging
+import sys
+from pathlib import Path
+
+import vins_lerobot.policies  # noqa: F401  (registers bc and vins before the parser runs)
+
+DEFAULTS = {
+    "batch_size": "256",
+    "steps": "20000",
+    "save_freq": "5000",
+    "log_freq": "200",
+    "num_workers": "0",
+    "eval_freq": "0",
+    "wandb.enable": "false",
+}
+
+
+def _value(argv: list, name: str):
+    for i, arg in enumerate(argv):
+        if arg.startswith(f"--{name}="):
+            return arg.split("=", 1)[1]
+        if arg == f"--{name}" and i + 1 < len(argv):
+            return argv[i + 1]
+    return None
+
+
+def with_defaults(argv: list[str]) -> list[str]:
+    """Our CPU defaults, then the user's flags (which win); repo_id and resume's config_path derived."""
+    argv = list(argv)
+    extra = [f"--{k}={v}" for k, v in DEFAULTS.items() if _value(argv, k) is None]
+    root = _value(argv, "dataset.root")
+    if root and _value(argv, "dataset.repo_id") is None:
+        extra.append(f"--dataset.repo_id=local/{Path(root).name}")
+    resume = (_value(argv, "resume") or "").lower() in ("true", "1")
+    out = _value(argv, "output_dir")
+    if resume and out and _value(argv, "config_path") is None:
+        config = Path(out) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        if not config.is_file():
+            raise SystemExit(f"error: --resume: no checkpoint at {config}; train into --output_dir={out} first")
+        extra.append(f"--config_path={config}")
+    return extra + argv
+
+
+def main() -> int:
+    from lerobot.configs import parser
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from vins_lerobot.training.in_memory import TrainingError, train
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    sys.argv = [sys.argv[0], *with_defaults(sys.argv[1:])]
+
+    @parser.wrap()
+    def run(cfg: TrainPipelineConfig):
+        return train(cfg)
+
+    try:
+        out = run()
+    except (TrainingError, FileExistsError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1
+    print(f"checkpoints: {Path(out).resolve() / 'checkpoints'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

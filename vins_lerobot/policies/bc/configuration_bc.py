@@ -1,0 +1,16 @@
+"""Behavioural cloning, the baseline: `--policy.type=bc`."""
+
+from dataclasses import dataclass
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from vins_lerobot.policies.common import FetchPolicyConfig
+
+
+@PreTrainedConfig.register_subclass("bc")
+@dataclass
+class BcConfig(FetchPolicyConfig):
+    """An MLP from the normalised (state, goal) to the action, trained with MSE on the expert's actions.
+
+    Every field is documented on `FetchPolicyConfig`; BC adds none.
+    """

@@ -1,0 +1,56 @@
+"""Behavioural cloning: pi_BC(s, g) -> a, MSE on the demonstrations' actions."""
+
+from __future__ import annotations
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+from torch import Tensor, nn
+
+from vins_lerobot.policies.bc.configuration_bc import BcConfig
+from vins_lerobot.policies.common import check_policy_config, current, mlp
+from vins_lerobot.policies.vins.losses import bc_loss
+
+
+class BCActor(nn.Module):
+    """pi_BC: MLP on the concatenated normalised state and goal, tanh into the action box."""
+
+    def __init__(self, state_dim: int, goal_dim: int, action_dim: int, hidden_dim: int, n_hidden_layers: int):
+        super().__init__()
+        self.net = mlp(state_dim + goal_dim, action_dim, hidden_dim, n_hidden_layers)
+
+    def forward(self, state: Tensor, goal: Tensor) -> Tensor:
+        return torch.tanh(self.net(torch.cat([state, goal], dim=-1)))
+
+
+class BcPolicy(PreTrainedPolicy):
+    config_class = BcConfig
+    name = "bc"
+
+    def __init__(self, config: BcConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        check_policy_config("bc", config, BcConfig)
+        super().__init__(config)
+        config.validate_features()
+        config.resolve_state_names(dataset_meta)
+        self.actor = BCActor(config.state_dim, config.goal_dim, config.action_dim, config.hidden_dim,
+                             config.n_hidden_layers)
+
+    def get_optim_params(self):
+        return self.actor.parameters()
+
+    def reset(self) -> None:
+        pass
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        c = self.config
+        loss = bc_loss(self.actor(current(batch[c.state_key]), current(batch[c.goal_key])), batch[ACTION])
+        return loss, {"bc_loss": loss.item()}
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        c = self.config
+        return self.actor(batch[c.state_key], batch[c.goal_key])
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch)[:, None]

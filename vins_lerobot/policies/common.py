@@ -1,0 +1,185 @@
+"""What the bc and vins policies share: the config base, MLPs, feature checks and the processors."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode
+from lerobot.optim.optimizers import AdamConfig
+from lerobot.processor import (
+    AddBatchDimensionProcessorStep,
+    DeviceProcessorStep,
+    NormalizerProcessorStep,
+    PolicyAction,
+    PolicyProcessorPipeline,
+    RenameObservationsProcessorStep,
+    UnnormalizerProcessorStep,
+)
+from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
+from lerobot.utils.constants import ACTION, POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
+from torch import Tensor, nn
+
+from vins_lerobot.data.features import OBS_GOAL, OBS_STATE
+from vins_lerobot.envs.fetch import TASKS
+
+MAKE_DEMOS_HINT = "was it made by pipelines/make_demos.py?"
+
+
+@dataclass
+class FetchPolicyConfig(PreTrainedConfig):
+    """MLP policies on the normalised state and goal of a Fetch dataset (not registered itself).
+
+    Inputs: `state_key` (the env's observation vector) and `goal_key` (desired_goal), each normalised
+    by the dataset's mean and std in the preprocessor (saved beside the weights); stds below `min_std`
+    are raised to it, since some dims are constant in the demonstrations (Push's fingers) and would
+    otherwise blow up off them. Actions are already in [-1, 1] and are not normalised.
+    """
+
+    n_obs_steps: int = 1
+    state_key: str = OBS_STATE  # the state feature
+    goal_key: str = OBS_GOAL  # the goal feature; None-free: every Fetch task is goal-conditioned
+    state_names: list[str] | None = None  # names of the state dims, read from the dataset at creation
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ENV": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+    min_std: float = 1e-2  # floor of the normalisation std, in the feature's units
+    hidden_dim: int = 256  # width of every MLP
+    n_hidden_layers: int = 2  # depth of every MLP
+    lr: float = 1e-3  # Adam learning rate of the BC policy (and the default of the others)
+    push_to_hub: bool = False  # local checkpoints only; set with a repo_id to publish
+    device: str | None = "cpu"  # small MLPs: the CPU is fast enough and deterministic
+
+    @property
+    def observation_delta_indices(self) -> list | None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> list | None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> list | None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        # No global clipping: the value loss (in steps) would otherwise rescale the BC gradients too.
+        return AdamConfig(lr=self.lr, grad_clip_norm=0.0)
+
+    def get_scheduler_preset(self):
+        return None
+
+    def validate_features(self) -> None:
+        for key in (self.state_key, self.goal_key):
+            if key not in self.input_features:
+                raise ValueError(
+                    f"the {self.type} policy needs the input feature '{key}', which the dataset lacks "
+                    f"(it has {sorted(self.input_features)}); {MAKE_DEMOS_HINT}"
+                )
+        if ACTION not in self.output_features:
+            raise ValueError(f"the {self.type} policy needs an 'action' feature; {MAKE_DEMOS_HINT}")
+
+    @property
+    def state_dim(self) -> int:
+        return self.input_features[self.state_key].shape[0]
+
+    @property
+    def goal_dim(self) -> int:
+        return self.input_features[self.goal_key].shape[0]
+
+    @property
+    def action_dim(self) -> int:
+        return self.output_features[ACTION].shape[0]
+
+    def resolve_state_names(self, dataset_meta=None) -> list[str]:
+        """Names of the state dims: from the dataset, else the Fetch layout of that size, else generic."""
+        if self.state_names is None:
+            names = None
+            if dataset_meta is not None:
+                names = dataset_meta.features.get(self.state_key, {}).get("names")
+            if names is None:
+                names = next((list(t.state_names) for t in TASKS.values() if t.state_dim == self.state_dim), None)
+            self.state_names = list(names) if names else [f"state_{i}" for i in range(self.state_dim)]
+        if len(self.state_names) != self.state_dim:
+            raise ValueError(f"{len(self.state_names)} state names for a state of {self.state_dim} dims")
+        return self.state_names
+
+
+def check_policy_config(policy_name: str, config: Any, expected: type) -> None:
+    if not isinstance(config, expected):
+        raise ValueError(
+            f"a {policy_name} policy cannot be built from a '{getattr(config, 'type', type(config).__name__)}'"
+            f" config: this checkpoint is of another policy type; load it with its own type"
+        )
+
+
+def mlp(in_dim: int, out_dim: int, hidden_dim: int, n_hidden_layers: int, layer_norm: bool = False) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    width = in_dim
+    for _ in range(n_hidden_layers):
+        layers.append(nn.Linear(width, hidden_dim))
+        if layer_norm:
+            layers.append(nn.LayerNorm(hidden_dim))
+        layers.append(nn.ReLU())
+        width = hidden_dim
+    layers.append(nn.Linear(width, out_dim))
+    return nn.Sequential(*layers)
+
+
+def current(x: Tensor) -> Tensor:
+    """The frame t of an observation that may come stacked with its next frame, (B, 2, D) -> (B, D)."""
+    return x[:, 0] if x.dim() == 3 else x
+
+
+def floor_std(stats: dict | None, min_std: float) -> dict | None:
+    """The dataset stats with every std raised to at least `min_std`."""
+    if stats is None:
+        return None
+    floored = {}
+    for key, feature_stats in stats.items():
+        feature_stats = dict(feature_stats)
+        if "std" in feature_stats:
+            std = torch.as_tensor(feature_stats["std"], dtype=torch.float32)
+            feature_stats["std"] = torch.clamp(std, min=min_std)
+        floored[key] = feature_stats
+    return floored
+
+
+def make_state_goal_processors(
+    config: FetchPolicyConfig, dataset_stats: dict[str, dict[str, Tensor]] | None = None
+) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
+    """LeRobot's standard pipeline: rename, batch dim, device, normalise; out: unnormalise, to CPU."""
+    stats = floor_std(dataset_stats, config.min_std)
+    features = {**config.input_features, **config.output_features}
+    input_steps = [
+        RenameObservationsProcessorStep(rename_map={}),
+        AddBatchDimensionProcessorStep(),
+        DeviceProcessorStep(device=config.device),
+        NormalizerProcessorStep(features=features, norm_map=config.normalization_mapping, stats=stats,
+                                device=config.device),
+    ]
+    output_steps = [
+        UnnormalizerProcessorStep(features=config.output_features, norm_map=config.normalization_mapping,
+                                  stats=stats),
+        DeviceProcessorStep(device="cpu"),
+    ]
+    return (
+        PolicyProcessorPipeline[dict[str, Any], dict[str, Any]](steps=input_steps, name=POLICY_PREPROCESSOR_DEFAULT_NAME),
+        PolicyProcessorPipeline[PolicyAction, PolicyAction](
+            steps=output_steps,
+            name=POLICY_POSTPROCESSOR_DEFAULT_NAME,
+            to_transition=policy_action_to_transition,
+            to_output=transition_to_policy_action,
+        ),
+    )
+
+
+__all__ = ["FeatureType", "FetchPolicyConfig", "check_policy_config", "current", "floor_std",
+           "make_state_goal_processors", "mlp"]

@@ -1,0 +1,75 @@
+"""VINS (Luo, Xu, Ma, ICLR 2020): `--policy.type=vins`. Every knob the paper names is a field here."""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from vins_lerobot.policies.common import FetchPolicyConfig
+
+# V sees positions, not velocities: the paper found a subset of the state helped, and the relative
+# position is left out because it is derivable from the two positions and would not move consistently
+# under a perturbation of the gripper alone. Names missing from a task's state (Reach has no object)
+# are skipped.
+DEFAULT_VALUE_STATE_NAMES = [
+    "grip_pos_x", "grip_pos_y", "grip_pos_z",
+    "object_pos_x", "object_pos_y", "object_pos_z",
+    "gripper_state_r", "gripper_state_l",
+]
+# Negative samples move the gripper (the part of the state the policy controls directly).
+DEFAULT_PERTURB_STATE_NAMES = ["grip_pos_x", "grip_pos_y", "grip_pos_z"]
+
+
+@PreTrainedConfig.register_subclass("vins")
+@dataclass
+class VinsConfig(FetchPolicyConfig):
+    """One policy holding VINS's three learned parts, trained together (Algorithm 2):
+
+    - the BC prior pi_BC(s, g) (MSE on actions);
+    - the dynamics model M(s, a), predicting the normalised state change (l2-norm loss);
+    - the value V(s, g) and its target network, trained with TD (gamma, reward -1 per step until the
+      goal, no bootstrap past the episode's end) plus mu x negative sampling: a perturbed state
+      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth V_target(s) - lambda ||s - s~||.
+
+    All distances and perturbations are in normalised units (the dataset's std). The goal is kept fixed
+    under perturbation and carried unchanged through M. `select_action` is the induced policy: k
+    candidates a0 + alpha * xi, xi ~ U[-1, 1]^m (a0 itself among them), the one whose predicted next
+    state has the highest V wins; a0 is pi_BC(s) or, with `use_bc_prior=false`, 0 (then use alpha ~1).
+    """
+
+    # Value function V and its target network.
+    value_state_names: list[str] = field(default_factory=lambda: list(DEFAULT_VALUE_STATE_NAMES))  # V's inputs (+ goal)
+    value_layer_norm: bool = True  # LayerNorm in V's hidden layers
+    value_lr: float = 1e-3  # Adam learning rate of V
+    gamma: float = 1.0  # discount; the paper uses none
+    tau: float = 0.01  # target update V_target <- V_target + tau (V - V_target), after every step
+    # Negative sampling.
+    negative_sampling: bool = True  # false: the "w/o NS" ablation (TD only)
+    perturb_state_names: list[str] = field(default_factory=lambda: list(DEFAULT_PERTURB_STATE_NAMES))  # dims of s~ != s
+    perturb_sigma: float = 0.5  # std of the gaussian perturbation, normalised units
+    ns_lambda: float = 5.0  # lambda: value lost per normalised unit of distance (value in steps)
+    ns_mu: float = 1.0  # mu: weight of L_ns in the value loss
+    # Dynamics model M.
+    model_lr: float = 1e-3  # Adam learning rate of M
+    # Induced policy (random shooting around a0).
+    use_bc_prior: bool = True  # a0 = pi_BC(s) ("option 1"); false: a0 = 0 (the "w/o BC" ablation)
+    n_candidates: int = 200  # k
+    alpha: float = 0.1  # search radius around a0, in action units
+    candidate_seed: int = 0  # seeds the candidates at every reset(), so rollouts are reproducible
+
+    @property
+    def observation_delta_indices(self) -> list:
+        return [0, 1]  # (s, s') pairs for TD and the model
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.n_candidates < 1:
+            raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
+        if self.alpha < 0 or self.perturb_sigma < 0 or self.ns_lambda < 0 or self.ns_mu < 0:
+            raise ValueError("alpha, perturb_sigma, ns_lambda and ns_mu must be >= 0")
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if not 0 <= self.gamma <= 1:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
+
+    def get_optimizer_preset(self):
+        return super().get_optimizer_preset()  # per-part learning rates come as param groups

@@ -1,0 +1,44 @@
+"""Every VINS loss, in the paper's notation (Luo, Xu, Ma, ICLR 2020, Algorithm 2), in one place.
+
+Shapes: batch first; values V are (B,), states (B, D), actions (B, m).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def bc_loss(pi_s: Tensor, a: Tensor) -> Tensor:
+    """Behavioural cloning: mean ||pi_BC(s) - a||^2 / m (MSE on the expert's actions)."""
+    return torch.mean((pi_s - a) ** 2)
+
+
+def model_loss(m_sa: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tensor:
+    """Dynamics: L_model = ||M(s, a) - s'||_2, the l2 norm (not its square), averaged over real transitions."""
+    err = torch.linalg.vector_norm(m_sa - s_next, dim=-1)
+    return _masked_mean(err, mask)
+
+
+def td_loss(v_s: Tensor, r: Tensor, v_target_s_next: Tensor, terminal: Tensor, gamma: float) -> Tensor:
+    """Value, TD part: L_td = (r + gamma V_target(s') - V(s))^2, with no bootstrap from terminal s'."""
+    target = r + gamma * (1.0 - terminal.float()) * v_target_s_next
+    return torch.mean((target.detach() - v_s) ** 2)
+
+
+def negative_sampling_loss(v_s_tilde: Tensor, v_target_s: Tensor, dist: Tensor, lam: float) -> Tensor:
+    """Value, negative sampling: L_ns = (V_target(s) - lambda ||s - s~|| - V(s~))^2; the anchor is V_target."""
+    target = v_target_s - lam * dist
+    return torch.mean((target.detach() - v_s_tilde) ** 2)
+
+
+def value_loss(l_td: Tensor, l_ns: Tensor | None, mu: float) -> Tensor:
+    """Total value loss: L_td + mu L_ns (L_td alone without negative sampling, the "w/o NS" ablation)."""
+    return l_td if l_ns is None else l_td + mu * l_ns
+
+
+def _masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
+    if mask is None:
+        return x.mean()
+    mask = mask.float()
+    return (x * mask).sum() / mask.sum().clamp(min=1.0)

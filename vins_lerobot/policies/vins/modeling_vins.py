@@ -1,0 +1,163 @@
+"""VINS: BC prior, dynamics model and negatively-sampled value function; acts by value-guided search."""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+from torch import Tensor, nn
+
+from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
+from vins_lerobot.policies.bc.modeling_bc import BCActor
+from vins_lerobot.policies.common import MAKE_DEMOS_HINT, check_policy_config, current, mlp
+from vins_lerobot.policies.vins import losses
+from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+
+
+class DynamicsModel(nn.Module):
+    """M(s, a) = s + f(s, a): predicts the next normalised state through its change."""
+
+    def __init__(self, state_dim: int, action_dim: int, hidden_dim: int, n_hidden_layers: int):
+        super().__init__()
+        self.net = mlp(state_dim + action_dim, state_dim, hidden_dim, n_hidden_layers)
+
+    def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        return state + self.net(torch.cat([state, action], dim=-1))
+
+
+class ValueFunction(nn.Module):
+    """V(s, g) on a subset of the normalised state dims and the goal."""
+
+    def __init__(self, state_indices: list[int], goal_dim: int, hidden_dim: int, n_hidden_layers: int,
+                 layer_norm: bool):
+        super().__init__()
+        self.register_buffer("state_indices", torch.tensor(state_indices, dtype=torch.long), persistent=False)
+        self.net = mlp(len(state_indices) + goal_dim, 1, hidden_dim, n_hidden_layers, layer_norm=layer_norm)
+
+    def forward(self, state: Tensor, goal: Tensor) -> Tensor:
+        x = torch.cat([state.index_select(-1, self.state_indices), goal], dim=-1)
+        return self.net(x).squeeze(-1)
+
+
+def _indices(names: list[str], state_names: list[str], what: str) -> list[int]:
+    idx = [state_names.index(n) for n in names if n in state_names]
+    if not idx:
+        raise ValueError(f"none of the {what} {names} is a dim of this state ({state_names[:5]}...)")
+    return idx
+
+
+class VinsPolicy(PreTrainedPolicy):
+    config_class = VinsConfig
+    name = "vins"
+
+    def __init__(self, config: VinsConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        check_policy_config("vins", config, VinsConfig)
+        super().__init__(config)
+        config.validate_features()
+        if dataset_meta is not None:
+            missing = [k for k in (REWARD, DONE) if k not in dataset_meta.features]
+            if missing:
+                raise ValueError(f"VINS trains its value function on {missing}, which the dataset lacks; {MAKE_DEMOS_HINT}")
+        state_names = config.resolve_state_names(dataset_meta)
+        c = config
+        self.bc = BCActor(c.state_dim, c.goal_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
+        self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
+        value_idx = _indices(c.value_state_names, state_names, "value_state_names")
+        self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
+        self.value_target = copy.deepcopy(self.value).requires_grad_(False)
+        perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
+        self.register_buffer("perturb_indices", torch.tensor(perturb_idx, dtype=torch.long), persistent=False)
+        self._generator = torch.Generator()
+        self.reset()
+
+    def get_optim_params(self):
+        c = self.config
+        return [
+            {"params": list(self.bc.parameters()), "lr": c.lr},
+            {"params": list(self.model.parameters()), "lr": c.model_lr},
+            {"params": list(self.value.parameters()), "lr": c.value_lr},
+        ]
+
+    def reset(self) -> None:
+        self._generator.manual_seed(self.config.candidate_seed)
+
+    # Training: Algorithm 2, one minibatch.
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        c = self.config
+        states, goals = batch[c.state_key], batch[c.goal_key]  # (B, 2, D): s and s'
+        s, s_next, g = states[:, 0], states[:, 1], goals[:, 0]
+        pad = batch.get(f"{c.state_key}_is_pad")
+        real_next = ~pad[:, 1] if pad is not None else torch.ones_like(s[:, 0], dtype=torch.bool)
+        terminal = batch[DONE].reshape(-1).bool() | ~real_next
+        r = batch[REWARD].reshape(-1).float()
+        # What the env executed drives s'; stock lerobot-train drops that column, then the label is used.
+        a_exec = batch.get(EXECUTED_ACTION, batch[ACTION])
+
+        l_bc = losses.bc_loss(self.bc(s, g), batch[ACTION])
+        l_model = losses.model_loss(self.model(s, a_exec), s_next, mask=real_next)
+
+        v_s = self.value(s, g)
+        with torch.no_grad():
+            v_target_next = self.value_target(s_next, g)
+        l_td = losses.td_loss(v_s, r, v_target_next, terminal, c.gamma)
+        l_ns = None
+        if c.negative_sampling:
+            s_tilde, dist = self.perturb(s)
+            with torch.no_grad():
+                v_target_s = self.value_target(s, g)
+            l_ns = losses.negative_sampling_loss(self.value(s_tilde, g), v_target_s, dist, c.ns_lambda)
+        l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
+
+        loss = l_bc + l_model + l_value
+        logs = {"bc_loss": l_bc.item(), "model_loss": l_model.item(), "td_loss": l_td.item(),
+                "value_mean": v_s.mean().item()}
+        if l_ns is not None:
+            logs["ns_loss"] = l_ns.item()
+        return loss, logs
+
+    def perturb(self, s: Tensor) -> tuple[Tensor, Tensor]:
+        """s~ = s + sigma * N(0, I) on the perturbed dims; returns s~ and ||s - s~||."""
+        idx = self.perturb_indices
+        noise = self.config.perturb_sigma * torch.randn(s.shape[0], len(idx), device=s.device, dtype=s.dtype)
+        s_tilde = s.clone()
+        s_tilde[:, idx] += noise
+        return s_tilde, torch.linalg.vector_norm(noise, dim=-1)
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """V_target <- V_target + tau (V - V_target); LeRobot calls this after every optimizer step."""
+        torch._foreach_lerp_(list(self.value_target.parameters()), list(self.value.parameters()), self.config.tau)
+
+    # Acting: the induced policy.
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        c = self.config
+        s, g = current(batch[c.state_key]), current(batch[c.goal_key])
+        candidates = self.candidates(s, g)  # (B, k, m)
+        scores = self.score_candidates(s, g, candidates)  # (B, k)
+        best = scores.argmax(dim=1)
+        return candidates[torch.arange(len(best), device=best.device), best]
+
+    @torch.no_grad()
+    def candidates(self, s: Tensor, g: Tensor) -> Tensor:
+        """a0 + alpha * xi_i, xi_i ~ U[-1, 1]^m, clipped to the action box; candidate 0 is a0 itself."""
+        c = self.config
+        a0 = self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
+        xi = torch.rand(s.shape[0], c.n_candidates, c.action_dim, generator=self._generator) * 2 - 1
+        cands = (a0[:, None] + c.alpha * xi.to(s.device)).clamp(-1.0, 1.0)
+        cands[:, 0] = a0
+        return cands
+
+    @torch.no_grad()
+    def score_candidates(self, s: Tensor, g: Tensor, candidates: Tensor) -> Tensor:
+        """V(M(s, a)) for every candidate, in one batched pass: (B, k)."""
+        b, k, m = candidates.shape
+        s_rep = s[:, None].expand(b, k, s.shape[-1])
+        g_rep = g[:, None].expand(b, k, g.shape[-1])
+        return self.value(self.model(s_rep, candidates), g_rep)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch)[:, None]

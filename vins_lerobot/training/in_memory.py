@@ -1,0 +1,163 @@
+"""LeRobot training with the dataset held in memory: the same policies, batches and checkpoints as
+`lerobot-train`, without per-item data loading (which is ~99% of stock training time on small MLPs).
+
+The dataset is read once into tensors, stacked along the policy's delta indices exactly as
+`LeRobotDataset` would (clamped to the episode, with `*_is_pad`), normalised once by the policy's own
+preprocessor, and minibatches are drawn with `torch.randint` from the global RNG (so `--resume`
+restores the sampling stream with LeRobot's saved RNG state).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from pathlib import Path
+
+import torch
+from lerobot.configs.train import TrainPipelineConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.optim.factory import make_optimizer_and_scheduler
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+from lerobot.utils.constants import ACTION
+from lerobot.utils.random_utils import set_seed
+from lerobot.utils.train_utils import (
+    get_step_checkpoint_dir,
+    load_training_state,
+    save_checkpoint,
+    update_last_checkpoint,
+)
+
+from vins_lerobot.data.features import EXECUTED_ACTION
+
+OBS_PREFIX = "observation."
+REWARD, DONE = "next.reward", "next.done"
+
+
+class TrainingError(RuntimeError):
+    """Training cannot start or go on (bad dataset, non-finite loss)."""
+
+
+def check_dataset_root(cfg: TrainPipelineConfig) -> Path:
+    """The dataset must be a complete local LeRobot dataset: no Hub fallback, a clear error instead."""
+    root = cfg.dataset.root
+    if root is None:
+        raise TrainingError("--dataset.root is required: the path of a dataset made by pipelines/make_demos.py")
+    root = Path(root)
+    if not (root / "meta" / "info.json").is_file():
+        hint = "it does not exist" if not root.exists() else "it has no meta/info.json"
+        raise TrainingError(f"--dataset.root={root} is not a LeRobot dataset ({hint}); make one with pipelines/make_demos.py")
+    return root
+
+
+def episode_offsets(episode_index: torch.Tensor, offsets: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Row indices of frame t + o for each offset o, clamped to t's episode, and the padding mask."""
+    n = len(episode_index)
+    starts = torch.zeros(n, dtype=torch.long)
+    ends = torch.zeros(n, dtype=torch.long)
+    change = torch.nonzero(episode_index[1:] != episode_index[:-1]).flatten() + 1
+    bounds = torch.cat([torch.tensor([0]), change, torch.tensor([n])])
+    for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        starts[lo:hi], ends[lo:hi] = lo, hi - 1
+    rows = torch.arange(n)
+    query = torch.stack([rows + o for o in offsets], dim=1)
+    pad = (query < starts[:, None]) | (query > ends[:, None])
+    return torch.maximum(torch.minimum(query, ends[:, None]), starts[:, None]), pad
+
+
+def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torch.Tensor]:
+    """Every frame of the dataset as the batch LeRobot's DataLoader would give for this policy config."""
+    table = dataset.hf_dataset.with_format("torch")[:]
+    episode_index = table["episode_index"]
+    tensors: dict[str, torch.Tensor] = {}
+    for key in dataset.meta.features:
+        if key not in table:
+            continue  # video features are not in the parquet table
+        if key.startswith(OBS_PREFIX) and policy_cfg.observation_delta_indices is not None:
+            offsets = policy_cfg.observation_delta_indices
+        elif key == ACTION and policy_cfg.action_delta_indices is not None:
+            offsets = policy_cfg.action_delta_indices
+        elif key == REWARD and policy_cfg.reward_delta_indices is not None:
+            offsets = policy_cfg.reward_delta_indices
+        else:
+            tensors[key] = table[key]
+            continue
+        rows, pad = episode_offsets(episode_index, list(offsets))
+        tensors[key] = table[key][rows]
+        tensors[f"{key}_is_pad"] = pad
+    return tensors
+
+
+def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[str, torch.Tensor]:
+    """Run the policy's own preprocessor once over the whole dataset; keep columns it does not know."""
+    processed = preprocessor(dict(tensors))
+    out = {k: v for k, v in processed.items() if isinstance(v, torch.Tensor)}
+    if EXECUTED_ACTION in tensors:  # not a LeRobot batch key: the preprocessor drops it
+        out[EXECUTED_ACTION] = tensors[EXECUTED_ACTION]
+    return out
+
+
+def train(cfg: TrainPipelineConfig, progress: bool = True) -> Path:
+    """Train `cfg.policy` on `cfg.dataset`; returns the output folder (LeRobot's checkpoint layout)."""
+    from tqdm import tqdm
+
+    cfg.validate()
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
+    root = check_dataset_root(cfg)
+    if cfg.seed is not None:
+        set_seed(cfg.seed)
+    dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
+    policy = make_policy(cfg.policy, ds_meta=dataset.meta)
+    if cfg.policy.pretrained_path:  # resuming or fine-tuning: keep the checkpoint's normalisation
+        preprocessor, postprocessor = make_pre_post_processors(cfg.policy, pretrained_path=cfg.policy.pretrained_path)
+    else:
+        preprocessor, postprocessor = make_pre_post_processors(cfg.policy, dataset_stats=dataset.meta.stats)
+    optimizer, scheduler = make_optimizer_and_scheduler(cfg, policy)
+    step = 0
+    if cfg.resume:
+        step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
+
+    device = torch.device(cfg.policy.device or "cpu")
+    data = {k: v.to(device) for k, v in normalised_tensors(load_training_tensors(dataset, cfg.policy), preprocessor).items()}
+    n_frames = len(next(iter(data.values())))
+    logging.info("training %s on %d frames of %s, in memory; output %s", cfg.policy.type, n_frames, root, cfg.output_dir)
+
+    policy.train()
+    bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.policy.type}", unit="step", disable=not progress,
+               dynamic_ncols=True)
+    last_saved = None
+    logs: dict = {}
+    start = time.perf_counter()
+    try:
+        while step < cfg.steps:
+            idx = torch.randint(n_frames, (cfg.batch_size,), device=device)
+            batch = {k: v[idx] for k, v in data.items()}
+            loss, logs = policy.forward(batch)
+            if not math.isfinite(loss.item()):
+                where = f"; the last good checkpoint is {last_saved}" if last_saved else "; no checkpoint was written"
+                raise TrainingError(f"non-finite loss at step {step + 1} ({logs}){where}. Lower the learning rates.")
+            loss.backward()
+            if cfg.optimizer.grad_clip_norm > 0:
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.optimizer.grad_clip_norm)
+            optimizer.step()
+            optimizer.zero_grad(set_to_none=True)
+            if scheduler is not None:
+                scheduler.step()
+            if hasattr(policy, "update"):
+                policy.update()
+            step += 1
+            bar.update(1)
+            if cfg.log_freq > 0 and step % cfg.log_freq == 0:
+                bar.set_postfix({k: f"{v:.3g}" for k, v in {"loss": loss.item(), **logs}.items()}, refresh=False)
+            if cfg.save_checkpoint and (step % cfg.save_freq == 0 or step == cfg.steps):
+                checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
+                save_checkpoint(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
+                update_last_checkpoint(checkpoint_dir)
+                last_saved = checkpoint_dir
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - start
+    logging.info("done: %d steps in %.1f s; last losses %s", step, elapsed, logs)
+    return Path(cfg.output_dir)
