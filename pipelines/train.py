@@ -38,11 +38,14 @@ def _value(argv: list, name: str):
 def with_defaults(argv: list[str]) -> list[str]:
     """Our CPU defaults, then the user's flags (which win); repo_id and resume's config_path derived."""
     argv = list(argv)
-    extra = [f"--{k}={v}" for k, v in DEFAULTS.items() if _value(argv, k) is None]
+    resume = (_value(argv, "resume") or "").lower() in ("true", "1")
+    if resume:  # the checkpoint's train_config.json holds the run's settings; flags given still win
+        extra = []
+    else:
+        extra = [f"--{k}={v}" for k, v in DEFAULTS.items() if _value(argv, k) is None]
     root = _value(argv, "dataset.root")
     if root and _value(argv, "dataset.repo_id") is None:
         extra.append(f"--dataset.repo_id=local/{Path(root).name}")
-    resume = (_value(argv, "resume") or "").lower() in ("true", "1")
     out = _value(argv, "output_dir")
     if resume and out and _value(argv, "config_path") is None:
         config = Path(out) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
@@ -66,11 +69,11 @@ def main() -> int:
         return train(cfg)
 
     try:
-        out = run()
+        result = run()
     except (TrainingError, FileExistsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1
-    print(f"checkpoints: {Path(out).resolve() / 'checkpoints'}")
+    print(f"checkpoints: {result.output_dir.resolve() / 'checkpoints'}")
     return 0
 
 

@@ -18,3 +18,24 @@ def push_demos(tmp_path_factory):
     root = tmp_path_factory.mktemp("demos") / "fetch_push_6"
     report = make_demos(DemoConfig(task="push", n=6, seed=3, out=root), progress=False)
     return report
+
+
+def small_train_config(policy_type, dataset_root, output_dir, steps=30, **policy_kwargs):
+    """A few-step in-memory training run of small networks on a tiny real dataset."""
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+
+    config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
+    return TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id=f"local/{dataset_root.name}", root=str(dataset_root)),
+        policy=config_class(hidden_dim=64, **policy_kwargs), output_dir=output_dir, steps=steps, batch_size=64,
+        save_freq=max(steps // 2, 1), log_freq=10, num_workers=0, eval_freq=0, seed=7,
+    )
+
+
+@pytest.fixture
+def train_config():
+    return small_train_config

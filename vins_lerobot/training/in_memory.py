@@ -13,6 +13,7 @@ import logging
 import math
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -33,6 +34,17 @@ from vins_lerobot.data.features import EXECUTED_ACTION
 
 OBS_PREFIX = "observation."
 REWARD, DONE = "next.reward", "next.done"
+
+
+@dataclass
+class TrainResult:
+    output_dir: Path
+    policy: object  # the trained PreTrainedPolicy, in eval mode
+    preprocessor: object
+    postprocessor: object
+    steps: int
+    seconds: float  # wall time of the update loop
+    last_logs: dict
 
 
 class TrainingError(RuntimeError):
@@ -98,8 +110,8 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     return out
 
 
-def train(cfg: TrainPipelineConfig, progress: bool = True) -> Path:
-    """Train `cfg.policy` on `cfg.dataset`; returns the output folder (LeRobot's checkpoint layout)."""
+def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
+    """Train `cfg.policy` on `cfg.dataset` into `cfg.output_dir` (LeRobot's checkpoint layout)."""
     from tqdm import tqdm
 
     cfg.validate()
@@ -160,4 +172,5 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> Path:
         bar.close()
     elapsed = time.perf_counter() - start
     logging.info("done: %d steps in %.1f s; last losses %s", step, elapsed, logs)
-    return Path(cfg.output_dir)
+    policy.eval()
+    return TrainResult(Path(cfg.output_dir), policy, preprocessor, postprocessor, step, elapsed, logs)

@@ -1,0 +1,53 @@
+"""The VINS losses against values computed by hand."""
+
+import math
+
+import torch
+
+from vins_lerobot.policies.vins import losses
+
+
+def test_bc_loss_is_mse():
+    pi = torch.tensor([[0.5, -0.5], [1.0, 0.0]])
+    a = torch.tensor([[0.0, 0.0], [0.0, 0.0]])
+    assert losses.bc_loss(pi, a).item() == (0.25 + 0.25 + 1.0 + 0.0) / 4
+
+
+def test_model_loss_is_the_l2_norm_not_its_square():
+    pred = torch.tensor([[3.0, 4.0], [0.0, 0.0]])
+    target = torch.zeros(2, 2)
+    assert losses.model_loss(pred, target).item() == (5.0 + 0.0) / 2
+    # Masked-out rows (padded last frames) do not count.
+    assert losses.model_loss(pred, target, mask=torch.tensor([True, False])).item() == 5.0
+
+
+def test_td_loss_bootstraps_except_at_terminal_states():
+    v_s = torch.tensor([-3.0, -1.0])
+    r = torch.tensor([-1.0, 0.0])
+    v_next = torch.tensor([-2.0, -7.0])
+    terminal = torch.tensor([False, True])
+    # targets: -1 + 0.9 * -2 = -2.8 ; 0 (terminal)
+    expected = ((-2.8 - -3.0) ** 2 + (0.0 - -1.0) ** 2) / 2
+    assert math.isclose(losses.td_loss(v_s, r, v_next, terminal, gamma=0.9).item(), expected, rel_tol=1e-6)
+
+
+def test_negative_sampling_loss_anchors_on_target_minus_lambda_distance():
+    v_tilde = torch.tensor([-10.0, -4.0])
+    v_target_s = torch.tensor([-5.0, -2.0])
+    dist = torch.tensor([1.0, 0.5])
+    # targets: -5 - 5 * 1 = -10 ; -2 - 5 * 0.5 = -4.5
+    expected = (0.0 ** 2 + (-4.5 - -4.0) ** 2) / 2
+    assert math.isclose(losses.negative_sampling_loss(v_tilde, v_target_s, dist, lam=5.0).item(), expected)
+
+
+def test_value_loss_weights_ns_by_mu_and_drops_it_without_ns():
+    l_td, l_ns = torch.tensor(2.0), torch.tensor(3.0)
+    assert losses.value_loss(l_td, l_ns, mu=0.5).item() == 3.5
+    assert losses.value_loss(l_td, None, mu=0.5).item() == 2.0
+
+
+def test_targets_carry_no_gradient():
+    v_s = torch.tensor([0.0], requires_grad=True)
+    v_next = torch.tensor([1.0], requires_grad=True)
+    losses.td_loss(v_s, torch.tensor([-1.0]), v_next, torch.tensor([False]), 1.0).backward()
+    assert v_next.grad is None and v_s.grad is not None

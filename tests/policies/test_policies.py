@@ -1,0 +1,102 @@
+"""Every policy type trains through each entry point, saves, reloads and acts identically."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from lerobot.policies.factory import get_policy_class
+
+from vins_lerobot.eval.rollout import load_policy, observation_batch
+from vins_lerobot.envs.fetch import make_env
+from vins_lerobot.training.in_memory import train
+
+ROOT = Path(__file__).resolve().parents[2]
+POLICY_TYPES = ["bc", "vins"]
+
+
+def env_observations(n=4):
+    env = make_env("push")
+    obs = [env.reset(seed=100 + i)[0] for i in range(n)]
+    for _ in range(5):  # a few off-reset states too
+        obs.append(env.step(env.action_space.sample())[0])
+    return observation_batch(obs)
+
+
+def act(policy, preprocessor, postprocessor, batch):
+    policy.reset()
+    return postprocessor(policy.select_action(preprocessor(dict(batch))))
+
+
+def checkpoint(output_dir: Path) -> Path:
+    return output_dir / "checkpoints" / "last" / "pretrained_model"
+
+
+@pytest.mark.parametrize("policy_type", POLICY_TYPES)
+def test_trained_policy_acts_identically_after_reload(policy_type, push_demos, train_config, tmp_path):
+    result = train(train_config(policy_type, push_demos.out, tmp_path / "run"), progress=False)
+    batch = env_observations()
+    before = act(result.policy, result.preprocessor, result.postprocessor, batch)
+    after = act(*load_policy(checkpoint(result.output_dir)), batch)
+    assert before.shape == (9, 4)
+    assert torch.equal(before, after)
+    assert before.abs().max() <= 1.0
+    files = {p.name for p in checkpoint(result.output_dir).iterdir()}
+    assert {"config.json", "model.safetensors", "train_config.json", "policy_preprocessor.json",
+            "policy_postprocessor.json"} <= files
+
+
+@pytest.mark.parametrize("policy_type", POLICY_TYPES)
+@pytest.mark.parametrize("entry_point", ["lerobot-train", "pipelines/train.py"])
+def test_cli_entry_points_train_checkpoints_that_load(policy_type, entry_point, push_demos, tmp_path):
+    out = tmp_path / "run"
+    if entry_point == "lerobot-train":
+        command = [str(Path(sys.executable).with_name("lerobot-train"))]
+    else:
+        command = [sys.executable, str(ROOT / "pipelines" / "train.py")]
+    flags = [f"--policy.type={policy_type}", f"--dataset.repo_id=local/{push_demos.out.name}",
+             f"--dataset.root={push_demos.out}", f"--output_dir={out}", "--steps=4", "--batch_size=8",
+             "--save_freq=2", "--num_workers=0", "--eval_freq=0", "--wandb.enable=false", "--policy.hidden_dim=32"]
+    result = subprocess.run(command + flags, capture_output=True, text=True, cwd=tmp_path, timeout=600,
+                            env={**__import__("os").environ, "HF_HUB_OFFLINE": "1"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["000002", "000004", "last"]
+    policy, pre, post = load_policy(checkpoint(out))
+    assert policy.name == policy_type and not policy.config.push_to_hub
+    batch = env_observations()
+    first = act(policy, pre, post, batch)
+    assert first.shape == (9, 4) and first.abs().max() <= 1.0
+    assert torch.equal(first, act(*load_policy(checkpoint(out)), batch))
+
+
+def test_seeded_cpu_training_is_deterministic(push_demos, train_config, tmp_path):
+    a = train(train_config("vins", push_demos.out, tmp_path / "a"), progress=False).policy.state_dict()
+    b = train(train_config("vins", push_demos.out, tmp_path / "b"), progress=False).policy.state_dict()
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_checkpoint_of_another_type_is_refused(push_demos, train_config, tmp_path):
+    result = train(train_config("bc", push_demos.out, tmp_path / "bc", steps=2), progress=False)
+    with pytest.raises(ValueError, match="another policy type"):
+        get_policy_class("vins").from_pretrained(checkpoint(result.output_dir))
+
+
+def test_vins_needs_rewards(tmp_path, train_config):
+    """A dataset with states, goals and actions but no next.reward / next.done cannot train VINS."""
+    import numpy as np
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from vins_lerobot.data.features import ACTION, OBS_GOAL, OBS_STATE, demo_features
+    from vins_lerobot.envs.fetch import get_task
+
+    features = {k: v for k, v in demo_features(get_task("push")).items() if k in (OBS_STATE, OBS_GOAL, ACTION)}
+    ds = LeRobotDataset.create("local/no_reward", 25, features, root=tmp_path / "no_reward", use_videos=False)
+    for t in range(10):
+        ds.add_frame({OBS_STATE: np.zeros(25, np.float32), OBS_GOAL: np.zeros(3, np.float32),
+                      ACTION: np.zeros(4, np.float32), "task": "x"})
+    ds.save_episode()
+    ds.finalize()
+    with pytest.raises(ValueError, match="next.reward"):
+        train(train_config("vins", tmp_path / "no_reward", tmp_path / "run", steps=2), progress=False)

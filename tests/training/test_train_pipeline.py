@@ -1,0 +1,72 @@
+"""pipelines/train.py as a user runs it: resume, bad input, non-finite losses."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file
+
+from vins_lerobot.training.in_memory import episode_offsets, train
+
+ROOT = Path(__file__).resolve().parents[2]
+TRAIN = [sys.executable, str(ROOT / "pipelines" / "train.py")]
+
+
+def run(args, cwd):
+    return subprocess.run(TRAIN + args, capture_output=True, text=True, cwd=cwd, timeout=600,
+                          env={**os.environ, "HF_HUB_OFFLINE": "1"})
+
+
+def test_episode_offsets_clamp_to_the_episode_and_mark_padding():
+    episode = torch.tensor([0, 0, 0, 1, 1])
+    rows, pad = episode_offsets(episode, [0, 1])
+    assert rows.tolist() == [[0, 1], [1, 2], [2, 2], [3, 4], [4, 4]]
+    assert pad[:, 1].tolist() == [False, False, True, False, True]
+
+
+def test_resume_continues_exactly_where_an_uninterrupted_run_goes(push_demos, train_config, tmp_path):
+    straight = train(train_config("vins", push_demos.out, tmp_path / "straight", steps=20), progress=False)
+    first = train(train_config("vins", push_demos.out, tmp_path / "resumed", steps=10), progress=False)
+    assert first.steps == 10
+    flags = ["--resume=true", f"--output_dir={tmp_path / 'resumed'}", "--steps=20", "--save_freq=10"]
+    result = run(flags, tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    resumed = load_file(tmp_path / "resumed/checkpoints/last/pretrained_model/model.safetensors")
+    expected = straight.policy.state_dict()
+    assert all(torch.equal(resumed[k], expected[k]) for k in resumed)
+    steps = json.loads((tmp_path / "resumed/checkpoints/last/training_state/training_step.json").read_text())
+    assert steps["step"] == 20
+
+
+def test_missing_dataset_root_is_one_clear_error(tmp_path):
+    result = run(["--policy.type=vins", f"--dataset.root={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'o'}"],
+                 tmp_path)
+    assert result.returncode == 2
+    assert "is not a LeRobot dataset" in result.stderr and "make_demos" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_resume_without_a_checkpoint_is_one_clear_error(tmp_path):
+    result = run(["--resume=true", f"--output_dir={tmp_path / 'o'}"], tmp_path)
+    assert result.returncode != 0 and "no checkpoint" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_existing_output_dir_is_refused(push_demos, tmp_path):
+    (tmp_path / "o").mkdir()
+    result = run(["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={tmp_path / 'o'}"], tmp_path)
+    assert result.returncode == 2 and "already exists" in result.stderr
+
+
+def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(push_demos, tmp_path):
+    out = tmp_path / "o"
+    result = run(["--policy.type=vins", f"--dataset.root={push_demos.out}", f"--output_dir={out}",
+                  "--steps=200", "--save_freq=1", "--batch_size=32", "--policy.hidden_dim=32",
+                  "--policy.value_lr=1e30", "--policy.lr=1e30", "--policy.model_lr=1e30"], tmp_path)
+    assert result.returncode == 1, result.stderr[-2000:]
+    assert "non-finite loss" in result.stderr and "last good checkpoint" in result.stderr
+    weights = load_file(out / "checkpoints/last/pretrained_model/model.safetensors")
+    assert all(torch.isfinite(w).all() for w in weights.values())
