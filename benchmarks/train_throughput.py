@@ -1,0 +1,115 @@
+"""Training steps/s side by side at one batch size on the same data, and select_action latency.
+
+    python benchmarks/train_throughput.py [--dataset datasets/fetch_push_200] [--steps 600] [--batch 256]
+
+Rows: pipelines/train.py's in-memory loop for vins; a bare PyTorch loop with the same networks and losses
+on in-memory tensors; stock lerobot-train (timed as the difference of a long and a short run, so its
+start-up cancels). Targets (issue 3): pipelines/train.py >= 0.8x the bare loop and >= 30x stock
+lerobot-train; vins select_action <= 2 ms a call at the default k on one thread.
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+torch.set_num_threads(1)
+
+from lerobot.configs.default import DatasetConfig  # noqa: E402
+from lerobot.configs.train import TrainPipelineConfig  # noqa: E402
+from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
+from lerobot.policies.factory import make_policy, make_pre_post_processors  # noqa: E402
+
+from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
+from vins_lerobot.envs.fetch import make_env  # noqa: E402
+from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E402
+from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
+
+
+def pipeline_rate(root: Path, steps: int, batch: int, out: Path) -> float:
+    cfg = TrainPipelineConfig(dataset=DatasetConfig(repo_id=f"local/{root.name}", root=str(root)),
+                              policy=VinsConfig(), output_dir=out, steps=steps, batch_size=batch,
+                              save_freq=steps, num_workers=0, eval_freq=0, seed=0)
+    result = train(cfg, progress=False)
+    return result.steps / result.seconds
+
+
+def bare_rate(root: Path, steps: int, batch: int) -> float:
+    cfg = VinsConfig()
+    ds = LeRobotDataset(f"local/{root.name}", root=root)
+    policy = make_policy(cfg, ds_meta=ds.meta)
+    pre, _ = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
+    data = normalised_tensors(load_training_tensors(ds, cfg), pre)
+    opt = torch.optim.Adam(policy.get_optim_params())
+    n = len(data["action"])
+    start = time.perf_counter()
+    for _ in range(steps):
+        idx = torch.randint(n, (batch,))
+        loss, _ = policy.forward({k: v[idx] for k, v in data.items()})
+        loss.backward()
+        opt.step()
+        opt.zero_grad(set_to_none=True)
+        policy.update()
+    return steps / (time.perf_counter() - start)
+
+
+def stock_rate(root: Path, batch: int, tmp: Path, short: int = 5, long: int = 25) -> float:
+    def wall(steps: int) -> float:
+        out = tmp / f"stock_{steps}"
+        cmd = [str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=vins",
+               f"--dataset.repo_id=local/{root.name}", f"--dataset.root={root}", f"--output_dir={out}",
+               f"--steps={steps}", f"--batch_size={batch}", "--num_workers=0", "--eval_freq=0",
+               "--save_checkpoint=false", "--wandb.enable=false", "--log_freq=1000"]
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        return time.perf_counter() - start
+
+    return (long - short) / (wall(long) - wall(short))
+
+
+def select_action_latency_ms(root: Path, calls: int = 500) -> float:
+    cfg = VinsConfig()
+    ds = LeRobotDataset(f"local/{root.name}", root=root)
+    policy = make_policy(cfg, ds_meta=ds.meta).eval()
+    pre, _ = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
+    env = make_env("push")
+    batch = pre(observation_batch([env.reset(seed=1)[0]]))
+    for _ in range(50):
+        policy.select_action(batch)
+    start = time.perf_counter()
+    for _ in range(calls):
+        policy.select_action(batch)
+    return 1000 * (time.perf_counter() - start) / calls
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--dataset", type=Path, default=Path("datasets/fetch_push_200"))
+    p.add_argument("--steps", type=int, default=600)
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--repeats", type=int, default=2, help="interleaved repeats of the in-memory rows; best kept")
+    a = p.parse_args()
+    if not (a.dataset / "meta/info.json").exists():
+        sys.exit(f"error: no dataset at {a.dataset}; run `make demo` (or pipelines/make_demos.py) first")
+    with tempfile.TemporaryDirectory() as tmp:
+        pipeline = bare = 0.0
+        for r in range(a.repeats):  # interleaved, so machine load hits both alike
+            pipeline = max(pipeline, pipeline_rate(a.dataset, a.steps, a.batch, Path(tmp) / f"pipeline{r}"))
+            bare = max(bare, bare_rate(a.dataset, a.steps, a.batch))
+        stock = stock_rate(a.dataset, a.batch, Path(tmp))
+    latency = select_action_latency_ms(a.dataset)
+    print(f"vins training on {a.dataset.name}, batch {a.batch}, one thread:")
+    print(f"  pipelines/train.py   {pipeline:8.1f} steps/s")
+    print(f"  bare PyTorch loop    {bare:8.1f} steps/s   pipeline/bare  = {pipeline / bare:5.2f}  (target >= 0.8)")
+    print(f"  stock lerobot-train  {stock:8.2f} steps/s   pipeline/stock = {pipeline / stock:5.1f}  (target >= 30)")
+    print(f"vins select_action at k={VinsConfig().n_candidates}: {latency:.2f} ms a call (target <= 2 ms)")
+
+
+if __name__ == "__main__":
+    main()
