@@ -11,6 +11,8 @@ from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.processor import (
     AddBatchDimensionProcessorStep,
+    ObservationProcessorStep,
+    ProcessorStepRegistry,
     DeviceProcessorStep,
     NormalizerProcessorStep,
     PolicyAction,
@@ -19,7 +21,7 @@ from lerobot.processor import (
     UnnormalizerProcessorStep,
 )
 from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
-from lerobot.utils.constants import ACTION, POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
 from torch import Tensor, nn
 
 from vins_lerobot.data.features import OBS_GOAL, OBS_STATE
@@ -152,6 +154,29 @@ def floor_std(stats: dict | None, min_std: float) -> dict | None:
     return floored
 
 
+@dataclass
+@ProcessorStepRegistry.register(name="vins_goal_from_environment_state")
+class GoalFromEnvironmentStateStep(ObservationProcessorStep):
+    """lerobot-eval hands a `fetch` env's goal over as observation.environment_state: file it under the goal.
+
+    Its own step (not the rename step's map) because lerobot-eval overrides the rename map from its CLI.
+    """
+
+    goal_key: str = OBS_GOAL
+
+    def observation(self, observation):
+        if OBS_ENV_STATE in observation and self.goal_key not in observation:
+            observation = dict(observation)
+            observation[self.goal_key] = observation.pop(OBS_ENV_STATE)
+        return observation
+
+    def get_config(self) -> dict[str, Any]:
+        return {"goal_key": self.goal_key}
+
+    def transform_features(self, features):
+        return features
+
+
 def make_state_goal_processors(
     config: FetchPolicyConfig, dataset_stats: dict[str, dict[str, Tensor]] | None = None
 ) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
@@ -160,6 +185,7 @@ def make_state_goal_processors(
     features = {**config.input_features, **config.output_features}
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
+        GoalFromEnvironmentStateStep(goal_key=config.goal_key),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),
         NormalizerProcessorStep(features=features, norm_map=config.normalization_mapping, stats=stats,

@@ -1,0 +1,89 @@
+"""The `fetch` env type for stock `lerobot-eval --env.type=fetch --env.task=FetchPush-v4`.
+
+lerobot-eval maps only a few raw observation keys (`agent_pos` -> observation.state,
+`environment_state` -> observation.environment_state); our policies' preprocessors rename
+observation.environment_state to the goal feature, so the env hands the goal over under that key.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from vins_lerobot.envs.fetch import FPS, TASKS, get_task, make_env
+
+GYM_NAMESPACE = "vins_lerobot"
+os.environ.setdefault("MUJOCO_GL", "egl")  # lerobot-eval renders videos; headless needs EGL
+
+
+class LeRobotFetchObservation(gym.ObservationWrapper):
+    """Fetch's dict observation as lerobot-eval's keys: agent_pos (the state) and environment_state (the goal)."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        space = env.observation_space
+        self.observation_space = gym.spaces.Dict(
+            {"agent_pos": space["observation"], "environment_state": space["desired_goal"]}
+        )
+        self.task = get_task(env.spec.id).instruction if env.spec else ""
+
+    def observation(self, observation: dict) -> dict:
+        return {
+            "agent_pos": observation["observation"].astype(np.float32),
+            "environment_state": observation["desired_goal"].astype(np.float32),
+        }
+
+
+def make_lerobot_fetch_env(task: str, render_mode: str | None = None, **kwargs) -> gym.Env:
+    return LeRobotFetchObservation(make_env(task, render_mode=render_mode, **kwargs))
+
+
+def register_gym_ids() -> None:
+    for task in TASKS.values():
+        env_id = f"{GYM_NAMESPACE}/{task.env_id}"
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point=make_lerobot_fetch_env, kwargs={"task": task.env_id})
+
+
+@EnvConfig.register_subclass("fetch")
+@dataclass
+class FetchEnvConfig(EnvConfig):
+    """A Fetch task (FetchReach-v4, FetchPush-v4, FetchPickAndPlace-v4) as lerobot-eval sees it."""
+
+    task: str | None = "FetchPush-v4"
+    fps: int = FPS
+    render_mode: str = "rgb_array"
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
+    )
+
+    def __post_init__(self):
+        task = get_task(self.task)
+        self.task = task.env_id
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(task.state_dim,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(3,)),
+        }
+
+    @property
+    def package_name(self) -> str:
+        return "vins_lerobot.envs.lerobot_env"  # lerobot-eval imports it when the gym id is unknown
+
+    @property
+    def gym_id(self) -> str:
+        return f"{GYM_NAMESPACE}/{self.task}"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {"render_mode": self.render_mode}
+
+
+register_gym_ids()
