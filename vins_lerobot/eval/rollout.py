@@ -9,7 +9,12 @@ import numpy as np
 import torch
 
 from vins_lerobot.data.features import OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_STATE
-from vins_lerobot.envs.fetch import FetchTask, make_env
+from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, FetchTask, make_env
+
+# Below this height the block has fallen off the table (the table top is at z ~0.4 m).
+OFF_TABLE_Z = 0.3
+MOVED_DISTANCE = 0.01  # m: less than this, the object was never moved
+OUTCOMES = ("success", "reached_goal_then_left", "moved_not_to_goal", "never_moved_object", "knocked_off_table")
 
 
 @dataclass
@@ -19,9 +24,24 @@ class EpisodeRecord:
     final_success: bool  # at the last step
     steps_to_success: int | None
     episode_return: float
+    outcome: str  # one of OUTCOMES
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def classify(first_success: int | None, final_success: bool, object_path: np.ndarray | None) -> str:
+    """Where an episode ended up; for Reach (no object) only the success classes and 'moved_not_to_goal'."""
+    if final_success:
+        return "success"
+    if first_success is not None:
+        return "reached_goal_then_left"
+    if object_path is not None:
+        if object_path[:, 2].min() < OFF_TABLE_Z:
+            return "knocked_off_table"
+        if np.linalg.norm(object_path - object_path[0], axis=1).max() < MOVED_DISTANCE:
+            return "never_moved_object"
+    return "moved_not_to_goal"
 
 
 def observation_batch(observations: list[dict]) -> dict[str, torch.Tensor]:
@@ -33,54 +53,74 @@ def observation_batch(observations: list[dict]) -> dict[str, torch.Tensor]:
     }
 
 
-def load_policy(path: str | Path):
-    """A trained policy and its processors from a `pretrained_model` folder (safetensors only)."""
+def load_policy(path: str | Path, overrides: dict | None = None):
+    """A trained policy and its processors from a `pretrained_model` folder (safetensors only).
+
+    `overrides` sets eval-time config fields (e.g. {"use_bc_prior": False, "alpha": 1.0}).
+    """
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
     import vins_lerobot.policies  # noqa: F401
 
     config = PreTrainedConfig.from_pretrained(path)
+    for key, value in (overrides or {}).items():
+        if not hasattr(config, key):
+            raise ValueError(f"a {config.type} policy has no option '{key}'")
+        setattr(config, key, value)
     policy = get_policy_class(config.type).from_pretrained(path, config=config)
     preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(path))
     return policy, preprocessor, postprocessor
 
 
 @torch.no_grad()
-def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: list[int], n_envs: int = 8,
-                 progress=None) -> list[EpisodeRecord]:
-    """Roll `policy` out once per seed, `n_envs` episodes at a time; records in the order of `seeds`."""
-    envs = [make_env(task) for _ in range(min(n_envs, len(seeds)))]
-    records: list[EpisodeRecord] = []
+def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: list[int], oracle: bool = False,
+                 envs: list | None = None) -> list[EpisodeRecord]:
+    """Roll `policy` out once per seed, all seeds stepped together; records in the order of `seeds`.
+
+    `policy.reset()` is called once for the batch, so a batch of the same seeds gives the same episodes.
+    """
+    from vins_lerobot.eval.oracle import oracle_induced_action
+
+    own_envs = envs is None
+    envs = envs[: len(seeds)] if envs is not None else [make_env(task) for _ in seeds]
     try:
-        for start in range(0, len(seeds), len(envs)):
-            chunk = seeds[start:start + len(envs)]
-            active = envs[: len(chunk)]
-            observations = [env.reset(seed=s)[0] for env, s in zip(active, chunk, strict=True)]
-            policy.reset()
-            returns = np.zeros(len(chunk))
-            first_success = [None] * len(chunk)
-            done = False
-            t = 0
-            while not done:
-                action = postprocessor(policy.select_action(preprocessor(observation_batch(observations))))
-                action = action.cpu().numpy()
-                observations = []
-                for i, env in enumerate(active):
-                    obs, reward, terminated, truncated, info = env.step(action[i])
-                    observations.append(obs)
-                    returns[i] += reward
-                    if info["is_success"] and first_success[i] is None:
-                        first_success[i] = t + 1
-                    done = terminated or truncated
-                    final = bool(info["is_success"])
-                    if done:
-                        records.append(EpisodeRecord(chunk[i], first_success[i] is not None, final, first_success[i],
-                                                     float(returns[i])))
-                t += 1
-            if progress is not None:
-                progress(records)
+        observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
+        policy.reset()
+        n = len(seeds)
+        returns = np.zeros(n)
+        first_success: list[int | None] = [None] * n
+        final = [False] * n
+        paths = [[o["observation"][OBJECT_POS]] for o in observations] if task.has_object else None
+        done, t = False, 0
+        while not done:
+            batch = preprocessor(observation_batch(observations))
+            if oracle:
+                action = oracle_induced_action(policy, preprocessor, envs, batch)
+            else:
+                action = policy.select_action(batch)
+            action = postprocessor(action).cpu().numpy()
+            observations = []
+            t += 1
+            for i, env in enumerate(envs):
+                obs, reward, terminated, truncated, info = env.step(action[i])
+                observations.append(obs)
+                returns[i] += reward
+                final[i] = bool(info["is_success"])
+                if final[i] and first_success[i] is None:
+                    first_success[i] = t
+                if paths is not None:
+                    paths[i].append(obs["observation"][OBJECT_POS])
+                done = terminated or truncated
+        return [
+            EpisodeRecord(seeds[i], first_success[i] is not None, final[i], first_success[i], float(returns[i]),
+                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None))
+            for i in range(n)
+        ]
     finally:
-        for env in envs:
-            env.close()
-    return records
+        if own_envs:
+            for env in envs:
+                env.close()
+
+
+__all__ = ["GRIP_POS", "OUTCOMES", "EpisodeRecord", "classify", "load_policy", "observation_batch", "run_episodes"]

@@ -1,0 +1,62 @@
+"""Roll a trained policy out in MuJoCo and report its success rate.
+
+    python pipelines/evaluate.py --policy.path=outputs/vins_push/checkpoints/last/pretrained_model --env push --n-episodes 2000
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from vins_lerobot.envs.fetch import TASKS
+
+
+def parse_override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def main(argv=None) -> int:
+    from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a pretrained_model folder")
+    p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
+    p.add_argument("--n-episodes", type=int, default=500)
+    p.add_argument("--oracle-model", action="store_true", help="vins: score candidates with the true simulator")
+    p.add_argument("--set", dest="overrides", type=parse_override, action="append", default=[], metavar="KEY=VALUE",
+                   help="eval-time policy option, e.g. --set use_bc_prior=false --set alpha=1 --set n_candidates=32")
+    p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
+                   help="the demonstrations, for their seeds (default: the checkpoint's training dataset)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: <policy.path>/../eval_<env>)")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    request = EvalRequest(policy_path=a.policy_path, task=a.env, n_episodes=a.n_episodes, oracle=a.oracle_model,
+                          overrides=dict(a.overrides), dataset_root=a.dataset_root, workers=a.workers, out_dir=a.out)
+    try:
+        from vins_lerobot.eval.evaluate import resolve
+
+        task, _, _ = resolve(request)
+        if request.out_dir is None:
+            request.out_dir = a.policy_path.parent / f"eval_{task.name}{'_oracle' if a.oracle_model else ''}"
+        summary = evaluate(request, progress=not a.no_progress)
+    except (EvalError, ValueError) as e:
+        p.error(str(e))
+    lo, hi = summary["success_ci95"]
+    flo, fhi = summary["final_success_ci95"]
+    print(f"{summary['env_id']}, {summary['n_episodes']} episodes: success {summary['success_rate']:.1%}"
+          f" (95% CI {lo:.1%}-{hi:.1%}) at any step, {summary['final_success_rate']:.1%} ({flo:.1%}-{fhi:.1%})"
+          f" at the last; mean return {summary['mean_return']:.2f}; {summary['episodes_per_s']:.1f} episodes/s")
+    print("outcomes: " + ", ".join(f"{k} {v}" for k, v in summary["outcomes"].items()))
+    print(f"records: {request.out_dir / 'records.jsonl'}\nsummary: {request.out_dir / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,184 @@
+"""Evaluation of a checkpoint in MuJoCo: paired seeds disjoint from the demonstrations, batched
+episodes on every core, per-episode records and a summary with a 95% confidence interval."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vins_lerobot.data.demos import dataset_seeds, reset_seeds
+from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, load_policy, run_episodes
+from vins_lerobot.envs.fetch import get_task
+
+# Evaluation seeds come from their own stream, minus any seed a dataset used: the same list for every
+# method evaluated on a task, so comparisons are paired.
+EVAL_SEED_STREAM = 20_200_410
+BATCH_ENVS = 10  # episodes stepped together; fixed, so results do not depend on the number of workers
+
+
+class EvalError(ValueError):
+    """A bad evaluation request, found before any episode runs."""
+
+
+@dataclass
+class EvalRequest:
+    policy_path: Path
+    task: str | None = None  # default: the task of the checkpoint's dataset
+    n_episodes: int = 500
+    oracle: bool = False  # score candidates with the simulator (vins only)
+    overrides: dict = field(default_factory=dict)  # eval-time policy options, e.g. {"use_bc_prior": False}
+    dataset_root: Path | None = None  # default: the checkpoint's training dataset
+    workers: int | None = None  # default: every core
+    out_dir: Path | None = None  # where records.jsonl and summary.json go
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate."""
+    if n == 0:
+        return (0.0, 0.0)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def checkpoint_dataset_root(policy_path: Path) -> Path | None:
+    train_config = policy_path / "train_config.json"
+    if not train_config.is_file():
+        return None
+    root = json.loads(train_config.read_text()).get("dataset", {}).get("root")
+    return Path(root) if root else None
+
+
+def evaluation_seeds(n: int, exclude: set[int]) -> list[int]:
+    seeds = []
+    for s in reset_seeds(EVAL_SEED_STREAM):
+        if s not in exclude:
+            seeds.append(s)
+        if len(seeds) == n:
+            return seeds
+    return seeds
+
+
+def resolve(request: EvalRequest):
+    """Checks that need no rollout; returns (task, seeds, dataset root)."""
+    from lerobot.utils.constants import ACTION
+
+    path = Path(request.policy_path)
+    if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
+        raise EvalError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
+                        " pass a checkpoints/<step>/pretrained_model folder")
+    if request.n_episodes <= 0:
+        raise EvalError(f"--n-episodes must be positive, got {request.n_episodes}")
+    root = request.dataset_root or checkpoint_dataset_root(path)
+    if root is None or not (Path(root) / "meta/info.json").is_file():
+        raise EvalError(f"cannot read the demonstration seeds: no dataset at {root}; pass --dataset.root")
+    from lerobot.datasets.utils import load_info
+
+    record = load_info(Path(root)).get("vins_lerobot", {})
+    task = get_task(request.task or record.get("env_id") or "")
+    config = json.loads((path / "config.json").read_text())
+    state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
+    if state_shape and state_shape[0] != task.state_dim:
+        raise EvalError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
+                        f" it was trained on another task; pass the matching --env")
+    if config.get("output_features", {}).get(ACTION, {}).get("shape", [4])[0] != 4:
+        raise EvalError("the policy's action is not the 4-dim Fetch action")
+    if request.oracle and config.get("type") != "vins":
+        raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
+    return task, evaluation_seeds(request.n_episodes, dataset_seeds(Path(root))), Path(root)
+
+
+_WORKER_CACHE: dict = {}
+
+
+def _run_batch(policy_path: str, overrides: dict, task_name: str, seeds: list[int], oracle: bool) -> list[dict]:
+    """One batch of episodes in a worker process; the policy is loaded once per process."""
+    import torch
+
+    torch.set_num_threads(1)
+    key = (policy_path, tuple(sorted(overrides.items())))
+    if key not in _WORKER_CACHE:
+        _WORKER_CACHE.clear()
+        _WORKER_CACHE[key] = load_policy(policy_path, overrides)
+    policy, pre, post = _WORKER_CACHE[key]
+    return [r.to_dict() for r in run_episodes(policy, pre, post, get_task(task_name), seeds, oracle=oracle)]
+
+
+def summarise(records: list[EpisodeRecord], seconds: float) -> dict:
+    n = len(records)
+    wins = sum(r.success for r in records)
+    final = sum(r.final_success for r in records)
+    counts = Counter(r.outcome for r in records)
+    return {
+        "n_episodes": n,
+        "success_rate": wins / n,
+        "success_ci95": wilson_interval(wins, n),
+        "final_success_rate": final / n,
+        "final_success_ci95": wilson_interval(final, n),
+        "mean_return": sum(r.episode_return for r in records) / n,
+        "episodes_per_s": n / seconds if seconds > 0 else float("nan"),
+        "outcomes": {k: counts.get(k, 0) for k in OUTCOMES},
+    }
+
+
+def evaluate(request: EvalRequest, progress: bool = True) -> dict:
+    """Run the evaluation; returns the summary (also written to out_dir with the per-episode records)."""
+    from tqdm import tqdm
+
+    task, seeds, root = resolve(request)
+    batches = [seeds[i:i + BATCH_ENVS] for i in range(0, len(seeds), BATCH_ENVS)]
+    workers = max(1, min(request.workers or os.cpu_count() or 1, len(batches)))
+    start = time.perf_counter()
+    results: dict[int, list[dict]] = {}
+    bar = tqdm(total=len(seeds), desc=f"eval {task.env_id}", unit="ep", disable=not progress, dynamic_ncols=True)
+    wins = done = 0
+    args = (str(request.policy_path), dict(request.overrides), task.name)
+    if workers == 1:
+        for i, b in enumerate(batches):
+            results[i] = _run_batch(*args, b, request.oracle)
+            wins, done = wins + sum(r["success"] for r in results[i]), done + len(b)
+            bar.update(len(b))
+            bar.set_postfix_str(f"success {wins / done:.1%}", refresh=False)
+    else:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+            futures = {pool.submit(_run_batch, *args, b, request.oracle): i for i, b in enumerate(batches)}
+            for future in as_completed(futures):
+                i = futures[future]
+                results[i] = future.result()
+                wins, done = wins + sum(r["success"] for r in results[i]), done + len(batches[i])
+                bar.update(len(batches[i]))
+                bar.set_postfix_str(f"success {wins / done:.1%}", refresh=False)
+    bar.close()
+    seconds = time.perf_counter() - start
+    records = [EpisodeRecord(**r) for i in range(len(batches)) for r in results[i]]
+    summary = {
+        "policy_path": str(request.policy_path),
+        "env_id": task.env_id,
+        "dataset_root": str(root),
+        "oracle_model": request.oracle,
+        "overrides": request.overrides,
+        "seed_stream": EVAL_SEED_STREAM,
+        **summarise(records, seconds),
+    }
+    if request.out_dir is not None:
+        write_results(Path(request.out_dir), records, summary)
+    return summary
+
+
+def write_results(out_dir: Path, records: list[EpisodeRecord], summary: dict) -> None:
+    """records.jsonl and summary.json, each written to a temporary file and renamed into place."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name, text in (("records.jsonl", "".join(json.dumps(r.to_dict()) + "\n" for r in records)),
+                       ("summary.json", json.dumps(summary, indent=2) + "\n")):
+        tmp = out_dir / f".{name}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, out_dir / name)
