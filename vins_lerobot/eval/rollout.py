@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -68,7 +70,8 @@ def load_policy(path: str | Path, overrides: dict | None = None):
         if not hasattr(config, key):
             raise ValueError(f"a {config.type} policy has no option '{key}'")
         setattr(config, key, value)
-    policy = get_policy_class(config.type).from_pretrained(path, config=config)
+    with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
+        policy = get_policy_class(config.type).from_pretrained(path, config=config)
     preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(path))
     return policy, preprocessor, postprocessor
 

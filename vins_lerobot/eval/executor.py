@@ -1,0 +1,54 @@
+"""Where the study's jobs run: a local process pool by default, a Ray cluster when given its address.
+
+Both call the same job function with the same arguments, and jobs are deterministic (seeded, one torch
+thread, fixed evaluation batches), so results are identical either way.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+
+def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: str | None = None
+             ) -> Iterator[tuple[Any, Any, BaseException | None]]:
+    """Yield (job, result, error) as jobs finish; a crashed job yields its exception instead of a result."""
+    if not jobs:
+        return
+    if ray_address:
+        yield from _run_ray(fn, jobs, ray_address)
+        return
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    if workers == 1:
+        for job in jobs:
+            try:
+                yield job, fn(job), None
+            except Exception as e:  # reported by the caller, never dropped
+                yield job, None, e
+        return
+    # spawn: a fresh interpreter per worker, so no torch or MuJoCo state is inherited mid-flight
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, job): job for job in jobs}
+        for future in as_completed(futures):
+            error = future.exception()
+            yield futures[future], None if error else future.result(), error
+
+
+def _run_ray(fn: Callable, jobs: list, address: str):
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    pending = {remote.remote(job): job for job in jobs}
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        ref = done[0]
+        job = pending.pop(ref)
+        try:
+            yield job, ray.get(ref), None
+        except Exception as e:
+            yield job, None, e
