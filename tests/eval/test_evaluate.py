@@ -1,0 +1,121 @@
+"""Evaluation: paired seeds disjoint from the demos, records and summary, oracle model, bad input."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vins_lerobot.data.demos import dataset_seeds
+from vins_lerobot.envs.fetch import make_env
+from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, evaluation_seeds, resolve, wilson_interval
+from vins_lerobot.eval.oracle import simulate_candidates
+from vins_lerobot.eval.rollout import classify
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_evaluation_seeds_avoid_the_demonstrations_and_are_shared(push_demos, trained_checkpoints):
+    demo = dataset_seeds(push_demos.out)
+    _, seeds_bc, _ = resolve(EvalRequest(trained_checkpoints["bc"], n_episodes=30))
+    _, seeds_vins, _ = resolve(EvalRequest(trained_checkpoints["vins"], n_episodes=30))
+    assert seeds_bc == seeds_vins and len(set(seeds_bc)) == 30
+    assert not set(seeds_bc) & demo
+    # A seed a dataset used is skipped, the rest of the list stays.
+    first = evaluation_seeds(5, set())
+    assert evaluation_seeds(4, {first[1]}) == [first[0]] + first[2:5]
+
+
+def test_evaluate_writes_records_and_summary_independent_of_workers(trained_checkpoints, tmp_path):
+    one = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=12, workers=1, out_dir=tmp_path / "a"),
+                   progress=False)
+    two = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=12, workers=2, out_dir=tmp_path / "b"),
+                   progress=False)
+    records = [json.loads(line) for line in (tmp_path / "a/records.jsonl").read_text().splitlines()]
+    assert len(records) == 12
+    assert {"seed", "success", "final_success", "steps_to_success", "episode_return", "outcome"} <= records[0].keys()
+    assert (tmp_path / "a/records.jsonl").read_text() == (tmp_path / "b/records.jsonl").read_text()
+    summary = json.loads((tmp_path / "a/summary.json").read_text())
+    assert summary["success_rate"] == one["success_rate"] == two["success_rate"]
+    assert sum(summary["outcomes"].values()) == 12
+    assert summary["outcomes"]["success"] == sum(r["final_success"] for r in records)
+    lo, hi = summary["success_ci95"]
+    assert lo <= summary["success_rate"] <= hi
+
+
+def test_oracle_candidates_match_env_step_and_leave_the_state_alone():
+    env = make_env("push")
+    env.reset(seed=11)
+    for _ in range(3):
+        env.step(np.array([0.2, 0.1, 0.3, 0.0]))
+    actions = np.array([[0.5, -0.5, 0.0, 0.0], [0.0, 0.3, -0.2, 1.0]])
+    predicted = simulate_candidates(env, actions)
+    real = env.step(actions[1])[0]["observation"]
+    np.testing.assert_allclose(predicted[1], real, atol=1e-9)
+
+
+def test_oracle_evaluation_runs(trained_checkpoints, tmp_path):
+    summary = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=2, oracle=True, workers=1,
+                                   overrides={"n_candidates": 4}), progress=False)
+    assert summary["n_episodes"] == 2 and summary["oracle_model"]
+
+
+def test_outcome_classes():
+    still = np.tile([1.3, 0.7, 0.425], (5, 1))
+    assert classify(3, True, still) == "success"
+    assert classify(3, False, still) == "reached_goal_then_left"
+    assert classify(None, False, still) == "never_moved_object"
+    assert classify(None, False, np.vstack([still, [1.3, 0.8, 0.425]])) == "moved_not_to_goal"
+    assert classify(None, False, np.vstack([still, [1.3, 0.9, 0.1]])) == "knocked_off_table"
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(50, 100)
+    assert lo == pytest.approx(0.4038, abs=1e-3) and hi == pytest.approx(0.5962, abs=1e-3)
+
+
+def run_cli(args):
+    return subprocess.run([sys.executable, str(ROOT / "pipelines/evaluate.py"), "--no-progress", *args],
+                          capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+
+
+def test_cli_prints_rates_and_writes_files(trained_checkpoints, tmp_path):
+    result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "4", "--out", str(tmp_path / "e")])
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "95% CI" in result.stdout and "episodes/s" in result.stdout and "outcomes:" in result.stdout
+    assert (tmp_path / "e/summary.json").is_file() and (tmp_path / "e/records.jsonl").is_file()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--policy.path=/nonexistent"], "not a policy checkpoint"),
+    (["--n-episodes", "0"], "--n-episodes must be positive"),
+    (["--env", "reach"], "trained on another task"),
+    (["--oracle-model"], "needs a vins policy"),
+])
+def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, message):
+    base = [] if any(a.startswith("--policy.path") for a in args) else [f"--policy.path={trained_checkpoints['bc']}"]
+    result = run_cli(base + args + ["--out", str(tmp_path / "e")])
+    assert result.returncode == 2
+    assert message in result.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "e").exists()
+
+
+def test_evaluate_refuses_a_policy_of_another_task_before_any_episode(trained_checkpoints):
+    with pytest.raises(EvalError, match="another task"):
+        resolve(EvalRequest(trained_checkpoints["vins"], task="reach"))
+
+
+def test_stock_lerobot_eval_runs_our_env(trained_checkpoints, tmp_path):
+    result = subprocess.run(
+        [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={trained_checkpoints['vins']}",
+         "--env.type=fetch", "--env.task=FetchPush-v4", "--eval.n_episodes=2", "--eval.batch_size=2",
+         f"--output_dir={tmp_path / 'le'}"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path,
+        env={**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    info = json.loads((tmp_path / "le/eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
