@@ -1,0 +1,42 @@
+"""Diagnostics on held-out expert transitions."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from vins_lerobot.eval.diagnose import diagnose, dim_groups, monte_carlo_returns
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_monte_carlo_returns_restart_at_each_episode():
+    reward = torch.tensor([-1.0, -1.0, 0.0, -1.0, 0.0])
+    episode = torch.tensor([0, 0, 0, 1, 1])
+    assert monte_carlo_returns(reward, episode, 1.0).tolist() == [-2.0, -1.0, 0.0, -1.0, 0.0]
+
+
+def test_dim_groups():
+    assert dim_groups(["grip_pos_x", "grip_pos_y", "gripper_state_r"]) == {"grip_pos": [0, 1], "gripper_state": [2]}
+
+
+def test_diagnose_reports_every_number(trained_checkpoints, tmp_path):
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    held_out = make_demos(DemoConfig(task="push", n=2, seed=999, out=tmp_path / "held_out"), progress=False).out
+    report = diagnose(trained_checkpoints["vins"], held_out)
+    assert report["frames"] == 100
+    assert 0.0 <= report["ranking_accuracy"] <= 1.0
+    assert set(report["model_one_step_error"]) >= {"grip_pos", "object_pos", "object_velp"}
+    assert report["value_on_perturbed_vs_ns_target"]["mean_lambda_distance"] > 0
+    with pytest.raises(ValueError, match="need a vins policy"):
+        diagnose(trained_checkpoints["bc"], held_out)
+    cli = subprocess.run([sys.executable, str(ROOT / "pipelines/diagnose.py"), f"--policy.path={trained_checkpoints['vins']}",
+                          f"--dataset.root={held_out}"], capture_output=True, text=True, timeout=300)
+    assert cli.returncode == 0, cli.stderr[-2000:]
+    assert "ranking accuracy" in cli.stdout
+    bad = subprocess.run([sys.executable, str(ROOT / "pipelines/diagnose.py"), f"--policy.path={trained_checkpoints['vins']}",
+                          f"--dataset.root={tmp_path / 'nope'}"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "not a LeRobot dataset" in bad.stderr

@@ -1,0 +1,107 @@
+"""Diagnostics of a vins checkpoint on held-out expert transitions: where VINS wins or loses.
+
+Everything is measured on a dataset the policy was not trained on (make one with make_demos and a
+fresh --seed), in the policy's normalised units unless a name says metres.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from pathlib import Path
+
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from vins_lerobot.data.features import DONE, REWARD
+from vins_lerobot.eval.rollout import load_policy
+from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors
+
+
+def monte_carlo_returns(reward: torch.Tensor, episode_index: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Sum of (discounted) rewards from each frame to the end of its episode."""
+    out = torch.zeros_like(reward)
+    running = 0.0
+    for i in range(len(reward) - 1, -1, -1):
+        if i == len(reward) - 1 or episode_index[i + 1] != episode_index[i]:
+            running = 0.0
+        running = float(reward[i]) + gamma * running
+        out[i] = running
+    return out
+
+
+def dim_groups(state_names: list[str]) -> "OrderedDict[str, list[int]]":
+    """grip_pos_x, grip_pos_y, ... -> {"grip_pos": [0, 1, ...]}."""
+    groups: OrderedDict[str, list[int]] = OrderedDict()
+    for i, name in enumerate(state_names):
+        groups.setdefault(name.rsplit("_", 1)[0], []).append(i)
+    return groups
+
+
+@torch.no_grad()
+def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
+    policy, pre, _ = load_policy(policy_path)
+    if policy.name != "vins":
+        raise ValueError(f"diagnostics need a vins policy (V, M and the BC prior); {policy_path} is '{policy.name}'")
+    c = policy.config
+    ds = LeRobotDataset(f"local/{Path(dataset_root).name}", root=dataset_root)
+    raw = load_training_tensors(ds, c)
+    data = normalised_tensors(raw, pre)
+    s, s_next = data[c.state_key][:, 0], data[c.state_key][:, 1]
+    g = data[c.goal_key][:, 0]
+    real_next = ~data[f"{c.state_key}_is_pad"][:, 1]
+    a_expert = data["action"]
+    a_exec = data.get("executed_action", a_expert)
+    torch.manual_seed(seed)
+
+    v = policy.value(s, g)
+    mc = monte_carlo_returns(raw[REWARD].float(), raw["episode_index"], c.gamma)
+    s_tilde, dist = policy.perturb(s)
+    ns_target = policy.value_target(s, g) - c.ns_lambda * dist
+    v_tilde = policy.value(s_tilde, g)
+
+    pred = policy.model(s, a_exec)
+    err = (pred - s_next)[real_next]
+    stds = torch.as_tensor(ds.meta.stats[c.state_key]["std"], dtype=torch.float32).clamp(min=c.min_std)
+    groups = {
+        name: {"rmse_normalised": float(err[:, idx].pow(2).mean().sqrt()),
+               "rmse_raw": float((err[:, idx] * stds[idx]).pow(2).mean().sqrt())}
+        for name, idx in dim_groups(c.state_names).items()
+    }
+
+    a_bc = policy.bc(s, g)
+    policy.reset()
+    chosen = torch.cat([policy.select_action({c.state_key: s[i:i + 512], c.goal_key: g[i:i + 512]})
+                        for i in range(0, len(s), 512)])
+    v_expert = policy.value(policy.model(s, a_expert), g)
+    v_bc = policy.value(policy.model(s, a_bc), g)
+    return {
+        "dataset": str(dataset_root),
+        "frames": len(s),
+        "value_vs_mc_return": {"mae": float((v - mc).abs().mean()), "bias": float((v - mc).mean()),
+                               "mean_v": float(v.mean()), "mean_mc_return": float(mc.mean())},
+        "value_on_perturbed_vs_ns_target": {"mae": float((v_tilde - ns_target).abs().mean()),
+                                            "bias": float((v_tilde - ns_target).mean()),
+                                            "mean_drop": float((v - v_tilde).mean()),
+                                            "mean_lambda_distance": float((c.ns_lambda * dist).mean())},
+        "model_one_step_error": groups,
+        "ranking_accuracy": float((v_expert > v_bc).float().mean()),
+        "action_distance_to_expert": {"vins": float((chosen - a_expert).norm(dim=-1).mean()),
+                                      "bc": float((a_bc - a_expert).norm(dim=-1).mean())},
+        "terminal_frames": int(raw[DONE].sum()),
+    }
+
+
+def format_report(r: dict) -> str:
+    v, ns, act = r["value_vs_mc_return"], r["value_on_perturbed_vs_ns_target"], r["action_distance_to_expert"]
+    lines = [
+        f"held-out expert transitions: {r['frames']} frames of {r['dataset']}",
+        f"V vs Monte-Carlo return: MAE {v['mae']:.2f} steps, bias {v['bias']:+.2f} (mean V {v['mean_v']:.2f},"
+        f" mean return {v['mean_mc_return']:.2f})",
+        f"V on perturbed states vs the NS target: MAE {ns['mae']:.2f}, bias {ns['bias']:+.2f};"
+        f" V drops {ns['mean_drop']:.2f} for lambda*distance {ns['mean_lambda_distance']:.2f}",
+        "model one-step RMSE per dim group (normalised / raw units):",
+        *[f"  {k:16s} {e['rmse_normalised']:.3f} / {e['rmse_raw']:.5f}" for k, e in r["model_one_step_error"].items()],
+        f"ranking accuracy P[V(M(s, a_expert)) > V(M(s, a_BC))]: {r['ranking_accuracy']:.3f}",
+        f"mean distance to the expert's action: VINS {act['vins']:.4f}, BC {act['bc']:.4f}",
+    ]
+    return "\n".join(lines)
