@@ -22,7 +22,13 @@ def parse_override(text: str) -> tuple[str, object]:
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate
+    from vins_lerobot.eval.evaluate import (
+        EVAL_SEED_STREAM,
+        VALIDATION_SEED_STREAM,
+        EvalError,
+        EvalRequest,
+        evaluate,
+    )
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a pretrained_model folder")
@@ -35,10 +41,13 @@ def main(argv=None) -> int:
                    help="the demonstrations, for their seeds (default: the checkpoint's training dataset)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: <policy.path>/../eval_<env>)")
+    p.add_argument("--validation", action="store_true",
+                   help="use the validation seed stream (for tuning; the default stream is for reporting)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     request = EvalRequest(policy_path=a.policy_path, task=a.env, n_episodes=a.n_episodes, oracle=a.oracle_model,
-                          overrides=dict(a.overrides), dataset_root=a.dataset_root, workers=a.workers, out_dir=a.out)
+                          overrides=dict(a.overrides), dataset_root=a.dataset_root, workers=a.workers, out_dir=a.out,
+                          seed_stream=VALIDATION_SEED_STREAM if a.validation else EVAL_SEED_STREAM)
     try:
         from vins_lerobot.eval.evaluate import resolve
 

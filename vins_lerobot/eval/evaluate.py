@@ -19,6 +19,7 @@ from vins_lerobot.envs.fetch import get_task
 # Evaluation seeds come from their own stream, minus any seed a dataset used: the same list for every
 # method evaluated on a task, so comparisons are paired.
 EVAL_SEED_STREAM = 20_200_410
+VALIDATION_SEED_STREAM = 7_777  # for tuning and investigation: never tune on the evaluation seeds
 BATCH_ENVS = 10  # episodes stepped together; fixed, so results do not depend on the number of workers
 
 
@@ -36,6 +37,7 @@ class EvalRequest:
     dataset_root: Path | None = None  # default: the checkpoint's training dataset
     workers: int | None = None  # default: every core
     out_dir: Path | None = None  # where records.jsonl and summary.json go
+    seed_stream: int = EVAL_SEED_STREAM  # VALIDATION_SEED_STREAM for tuning
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -56,9 +58,9 @@ def checkpoint_dataset_root(policy_path: Path) -> Path | None:
     return Path(root) if root else None
 
 
-def evaluation_seeds(n: int, exclude: set[int]) -> list[int]:
+def evaluation_seeds(n: int, exclude: set[int], stream: int = EVAL_SEED_STREAM) -> list[int]:
     seeds = []
-    for s in reset_seeds(EVAL_SEED_STREAM):
+    for s in reset_seeds(stream):
         if s not in exclude:
             seeds.append(s)
         if len(seeds) == n:
@@ -92,7 +94,7 @@ def resolve(request: EvalRequest):
         raise EvalError("the policy's action is not the 4-dim Fetch action")
     if request.oracle and config.get("type") != "vins":
         raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
-    return task, evaluation_seeds(request.n_episodes, dataset_seeds(Path(root))), Path(root)
+    return task, evaluation_seeds(request.n_episodes, dataset_seeds(Path(root)), request.seed_stream), Path(root)
 
 
 _WORKER_CACHE: dict = {}
@@ -166,7 +168,7 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
         "dataset_root": str(root),
         "oracle_model": request.oracle,
         "overrides": request.overrides,
-        "seed_stream": EVAL_SEED_STREAM,
+        "seed_stream": request.seed_stream,
         **summarise(records, seconds),
     }
     if request.out_dir is not None:

@@ -106,31 +106,44 @@ def plan(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profil
     return jobs
 
 
-def run_job(job: Job) -> dict:
-    """Train one variant with one seed, evaluate its methods, write the job's raw result."""
+def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, profile: Profile, seed: int):
+    """Train one policy on a study dataset into run_dir (from scratch); returns the TrainResult."""
     import torch
     from lerobot.configs.default import DatasetConfig
     from lerobot.configs.train import TrainPipelineConfig
 
-    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.training.in_memory import train
 
     torch.set_num_threads(1)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    profile = Profile(**job.profile)
-    data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
-    run_dir = Path(job.root) / "runs" / job.dataset / job.variant / f"seed{job.seed}"
-    policy_type, fields = VARIANTS[job.variant]
     config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)), policy=config_class(**fields),
         output_dir=run_dir, steps=profile.steps, batch_size=profile.batch_size, save_freq=profile.steps,
-        num_workers=0, eval_freq=0, seed=job.seed,
+        num_workers=0, eval_freq=0, seed=seed,
     )
-    trained = train(cfg, progress=False)
+    return train(cfg, progress=False)
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def run_job(job: Job) -> dict:
+    """Train one variant with one seed, evaluate its methods, write the job's raw result."""
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+
+    profile = Profile(**job.profile)
+    data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
+    run_dir = Path(job.root) / "runs" / job.dataset / job.variant / f"seed{job.seed}"
+    policy_type, fields = VARIANTS[job.variant]
+    trained = train_policy(data, run_dir, policy_type, fields, profile, job.seed)
     checkpoint = run_dir / "checkpoints" / "last" / "pretrained_model"
     methods = {}
     for method in job.methods():
@@ -143,11 +156,7 @@ def run_job(job: Job) -> dict:
         methods[method] = summary
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "train_seconds": trained.seconds,
               "train_losses": trained.last_logs, "methods": methods}
-    path = job.result_path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=1))
-    os.replace(tmp, path)
+    write_json_atomic(job.result_path, result)
     return result
 
 

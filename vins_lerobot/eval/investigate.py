@@ -1,0 +1,114 @@
+"""The investigation behind the study: which VINS choices matter, measured on validation seeds.
+
+Train-time variants retrain vins on one study dataset; eval-time variants (k, alpha) reuse the study's
+vins checkpoints. Every number here comes from the validation seed stream, never the reporting one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from vins_lerobot.eval.study import Profile, dataset_path, train_policy, write_json_atomic
+
+# name -> VinsConfig fields (train time)
+TRAIN_VARIANTS = {
+    "default (lambda 5, sigma 0.5, gripper perturbed)": {},
+    "lambda 2": {"ns_lambda": 2.0},
+    "lambda 20": {"ns_lambda": 20.0},
+    "sigma 0.25": {"perturb_sigma": 0.25},
+    "sigma 1.0": {"perturb_sigma": 1.0},
+    "mu 0.3": {"ns_mu": 0.3},
+    "perturb gripper and object": {"perturb_state_names": [
+        "grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]},
+    "V on the full state": {"value_state_names": ["ALL"]},
+    "no negative sampling": {"negative_sampling": False},
+}
+# name -> eval-time overrides on the study's default vins checkpoints
+EVAL_VARIANTS = {
+    "k 1 (the BC prior alone)": {"n_candidates": 1},
+    "k 50": {"n_candidates": 50},
+    "k 200 (default)": {},
+    "k 500": {"n_candidates": 500},
+    "alpha 0.05": {"alpha": 0.05},
+    "alpha 0.2": {"alpha": 0.2},
+}
+
+
+@dataclass(frozen=True)
+class ProbeJob:
+    kind: str  # "train" or "eval"
+    name: str
+    dataset: str  # e.g. push_100_clean
+    seed: int
+    root: str
+    trials: int
+    profile: dict = field(hash=False, compare=False, default_factory=dict)
+
+    @property
+    def result_path(self) -> Path:
+        slug = "".join(ch if ch.isalnum() else "_" for ch in self.name)
+        return Path(self.root) / "investigation" / self.dataset / self.kind / slug / f"seed{self.seed}.json"
+
+
+def run_probe(job: ProbeJob) -> dict:
+    from vins_lerobot.eval.evaluate import VALIDATION_SEED_STREAM, EvalRequest, evaluate
+
+    task, n, regime = job.dataset.split("_")
+    if job.kind == "train":
+        fields = dict(TRAIN_VARIANTS[job.name])
+        if fields.get("value_state_names") == ["ALL"]:
+            from vins_lerobot.envs.fetch import get_task
+
+            fields["value_state_names"] = list(get_task(task).state_names)
+        run_dir = Path(job.root) / "investigation_runs" / job.dataset / job.result_path.parent.name / f"seed{job.seed}"
+        train_policy(dataset_path(Path(job.root), task, int(n), regime), run_dir, "vins", fields, Profile(**job.profile),
+                     job.seed)
+        checkpoint, overrides = run_dir / "checkpoints/last/pretrained_model", {}
+    else:
+        checkpoint = Path(job.root) / "runs" / job.dataset / "vins" / f"seed{job.seed}" / "checkpoints/last/pretrained_model"
+        overrides = EVAL_VARIANTS[job.name]
+    summary = evaluate(EvalRequest(checkpoint, task=task, n_episodes=job.trials, overrides=overrides, workers=1,
+                                   seed_stream=VALIDATION_SEED_STREAM), progress=False)
+    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "summary": summary}
+    write_json_atomic(job.result_path, result)
+    return result
+
+
+def plan_probes(root: Path, datasets: list[str], seeds: int, trials: int, profile: Profile) -> list[ProbeJob]:
+    jobs = []
+    for dataset in datasets:
+        for seed in range(seeds):
+            jobs += [ProbeJob("eval", name, dataset, seed, str(root), trials, asdict(profile)) for name in EVAL_VARIANTS]
+            jobs += [ProbeJob("train", name, dataset, seed, str(root), trials, asdict(profile)) for name in TRAIN_VARIANTS]
+    return jobs
+
+
+def write_report(root: Path, out: Path, meta: dict) -> Path:
+    import numpy as np
+
+    rows: dict = {}
+    for path in sorted((Path(root) / "investigation").glob("*/*/*/seed*.json")):
+        r = json.loads(path.read_text())
+        job = r["job"]
+        rows.setdefault((job["dataset"], job["kind"], job["name"]), []).append(
+            (r["summary"]["success_rate"], r["summary"]["outcomes"]))
+    lines = ["# Investigation: which VINS choices matter", "",
+             f"Validation seeds (never the reporting ones); success % at any step, mean ± std over training seeds; "
+             f"{meta}.", ""]
+    for dataset in sorted({k[0] for k in rows}):
+        lines += [f"## {dataset}", "", "| variant | kind | success % | seeds | never moved | moved, not to goal | knocked off |",
+                  "|---|---|---|---|---|---|---|"]
+        for (d, kind, name), values in rows.items():
+            if d != dataset:
+                continue
+            rates = 100 * np.array([v[0] for v in values])
+            outcome = {k: sum(v[1][k] for v in values) for k in ("never_moved_object", "moved_not_to_goal", "knocked_off_table")}
+            std = rates.std(ddof=1) if len(rates) > 1 else 0.0
+            lines.append(f"| {name} | {kind} | {rates.mean():.1f} ± {std:.1f} | {len(rates)} | "
+                         f"{outcome['never_moved_object']} | {outcome['moved_not_to_goal']} | {outcome['knocked_off_table']} |")
+        lines.append("")
+    path = Path(out) / "investigation.md"
+    path.write_text("\n".join(lines))
+    return path
