@@ -14,22 +14,19 @@ from vins_lerobot.eval.study import Profile, dataset_path, train_policy, write_j
 
 # name -> VinsConfig fields (train time)
 TRAIN_VARIANTS = {
-    "default (lambda 5, sigma 0.5, gripper perturbed)": {},
     "lambda 2": {"ns_lambda": 2.0},
     "lambda 20": {"ns_lambda": 20.0},
     "sigma 0.25": {"perturb_sigma": 0.25},
     "sigma 1.0": {"perturb_sigma": 1.0},
-    "mu 0.3": {"ns_mu": 0.3},
     "perturb gripper and object": {"perturb_state_names": [
         "grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]},
     "V on the full state": {"value_state_names": ["ALL"]},
-    "no negative sampling": {"negative_sampling": False},
-}
+}  # the defaults and "no negative sampling" are the study's own vins and vins_no_ns runs
 # name -> eval-time overrides on the study's default vins checkpoints
 EVAL_VARIANTS = {
     "k 1 (the BC prior alone)": {"n_candidates": 1},
     "k 50": {"n_candidates": 50},
-    "k 200 (default)": {},
+    "k 200, alpha 0.1 (the defaults)": {},
     "k 500": {"n_candidates": 500},
     "alpha 0.05": {"alpha": 0.05},
     "alpha 0.2": {"alpha": 0.2},
@@ -77,11 +74,12 @@ def run_probe(job: ProbeJob) -> dict:
 
 
 def plan_probes(root: Path, datasets: list[str], seeds: int, trials: int, profile: Profile) -> list[ProbeJob]:
+    """Train-time probes first: the eval-time ones need the study's vins checkpoints to exist."""
     jobs = []
-    for dataset in datasets:
-        for seed in range(seeds):
-            jobs += [ProbeJob("eval", name, dataset, seed, str(root), trials, asdict(profile)) for name in EVAL_VARIANTS]
-            jobs += [ProbeJob("train", name, dataset, seed, str(root), trials, asdict(profile)) for name in TRAIN_VARIANTS]
+    for kind, names in (("train", TRAIN_VARIANTS), ("eval", EVAL_VARIANTS)):
+        for dataset in datasets:
+            for seed in range(seeds):
+                jobs += [ProbeJob(kind, name, dataset, seed, str(root), trials, asdict(profile)) for name in names]
     return jobs
 
 
