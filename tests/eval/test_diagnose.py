@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from vins_lerobot.eval.diagnose import diagnose, dim_groups, monte_carlo_returns
+from vins_lerobot.eval.diagnose import diagnose, dim_groups
+from vins_lerobot.training.in_memory import monte_carlo_returns
 
 ROOT = Path(__file__).resolve().parents[2]
 

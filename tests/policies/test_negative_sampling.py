@@ -1,8 +1,10 @@
 """Negative sampling does its job: off the demonstrations, V falls by about lambda x distance."""
 
+import pytest
 import torch
 
-from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train
+from vins_lerobot.data.features import MC_RETURN
+from vins_lerobot.training.in_memory import load_training_tensors, monte_carlo_returns, normalised_tensors, train
 
 
 def value_gap(result, dataset_root):
@@ -30,3 +32,76 @@ def test_negative_sampling_lowers_value_off_the_demonstrations(push_demos, train
                                  negative_sampling=False), progress=False)
     gap_without, _ = value_gap(without, push_demos.out)
     assert abs(gap_without) < 0.4 * expected, (gap_without, expected)
+
+
+def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambda_distance(push_demos, train_config,
+                                                                                           tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    cfg = train_config("vins", push_demos.out, tmp_path / "mc", steps=1500, ns_lambda=5.0, ns_anchor="mc_return")
+    result = train(cfg, progress=False)
+    policy = result.policy
+    tensors = load_training_tensors(LeRobotDataset("local/fetch_push_6", root=push_demos.out), policy.config)
+    data = normalised_tensors(tensors, result.preprocessor)
+    s, g = data[policy.config.state_key][:, 0], data[policy.config.goal_key][:, 0]
+    torch.manual_seed(0)
+    with torch.no_grad():
+        s_tilde, dist = policy.perturb(s)
+        residual = policy.value(s_tilde, g) - (data[MC_RETURN] - policy.config.ns_lambda * dist)
+    # An absolute target, unlike V_target's: V(s~) lands on G(s) - lambda ||s - s~|| on average.
+    assert abs(residual.mean().item()) < 0.25 * (policy.config.ns_lambda * dist).mean().item(), residual.mean()
+
+
+def test_the_trainer_supplies_the_monte_carlo_return_only_when_asked(push_demos, train_config, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset("local/fetch_push_6", root=push_demos.out)
+    cfg = train_config("vins", push_demos.out, tmp_path, ns_anchor="mc_return").policy
+    tensors = load_training_tensors(ds, cfg)
+    table = ds.hf_dataset.with_format("torch")[:]
+    expected = monte_carlo_returns(table["next.reward"], table["episode_index"], cfg.gamma)
+    assert torch.equal(tensors[MC_RETURN], expected)
+    last = torch.nonzero(table["episode_index"][1:] != table["episode_index"][:-1]).flatten()
+    assert torch.equal(tensors[MC_RETURN][last], table["next.reward"].reshape(-1)[last])  # G = r at an episode end
+    assert MC_RETURN not in load_training_tensors(ds, train_config("vins", push_demos.out, tmp_path).policy)
+
+
+def test_the_monte_carlo_anchor_refuses_a_batch_without_returns(push_demos, train_config, tmp_path):
+    # Stock lerobot-train's batches have no Monte-Carlo return: say so instead of a KeyError.
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import make_policy
+
+    ds = LeRobotDataset("local/fetch_push_6", root=push_demos.out)
+    cfg = train_config("vins", push_demos.out, tmp_path, ns_anchor="mc_return").policy
+    policy = make_policy(cfg, ds_meta=ds.meta)
+    tensors = load_training_tensors(ds, cfg)
+    batch = {k: v[:8] for k, v in tensors.items() if k != MC_RETURN}
+    with pytest.raises(ValueError, match="pipelines/train.py"):
+        policy.forward(batch)
+
+
+def test_an_unknown_anchor_is_refused(train_config, tmp_path):
+    with pytest.raises(ValueError, match="ns_anchor must be one of"):
+        train_config("vins", tmp_path, tmp_path, ns_anchor="median")
+
+
+def test_interpolated_states_lie_between_s_and_s_next_with_interpolated_targets(push_demos, train_config, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import make_policy
+
+    ds = LeRobotDataset("local/fetch_push_6", root=push_demos.out)
+    policy = make_policy(train_config("vins", push_demos.out, tmp_path, interpolate_states=True).policy, ds_meta=ds.meta)
+    s, s_next = torch.zeros(3, 25), torch.ones(3, 25)
+    g = torch.full((3, 3), 0.5)
+    r = torch.tensor([-1.0, -1.0, 0.0])
+    terminal = torch.tensor([False, False, True])
+    real_next = torch.tensor([True, False, True])
+    g_mc = torch.tensor([-4.0, -1.0, 0.0])
+    torch.manual_seed(0)
+    s2, s_next2, g2, r2, term2, g_mc2 = policy.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
+    assert s2.shape == (6, 25) and torch.equal(s2[:3], s) and torch.equal(s_next2, torch.cat([s_next, s_next]))
+    b = s2[3:, 0]  # s = 0, s' = 1: the state itself is b
+    assert torch.all((0 <= b) & (b <= 1)) and b[1] == 0  # no interpolation past an episode's end
+    assert torch.allclose(s2[3:], b[:, None].expand(3, 25))
+    assert torch.allclose(r2[3:], (1 - b) * r) and torch.allclose(g_mc2[3:], g_mc - b * r)
+    assert torch.equal(term2, torch.cat([terminal, terminal])) and torch.equal(g2, torch.cat([g, g]))

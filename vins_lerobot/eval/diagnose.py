@@ -14,19 +14,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from vins_lerobot.data.features import DONE, REWARD
 from vins_lerobot.eval.rollout import load_policy
-from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors
-
-
-def monte_carlo_returns(reward: torch.Tensor, episode_index: torch.Tensor, gamma: float) -> torch.Tensor:
-    """Sum of (discounted) rewards from each frame to the end of its episode."""
-    out = torch.zeros_like(reward)
-    running = 0.0
-    for i in range(len(reward) - 1, -1, -1):
-        if i == len(reward) - 1 or episode_index[i + 1] != episode_index[i]:
-            running = 0.0
-        running = float(reward[i]) + gamma * running
-        out[i] = running
-    return out
+from vins_lerobot.training.in_memory import load_training_tensors, monte_carlo_returns, normalised_tensors
 
 
 def dim_groups(state_names: list[str]) -> "OrderedDict[str, list[int]]":

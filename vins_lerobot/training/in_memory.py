@@ -30,10 +30,9 @@ from lerobot.utils.train_utils import (
     update_last_checkpoint,
 )
 
-from vins_lerobot.data.features import EXECUTED_ACTION
+from vins_lerobot.data.features import EXECUTED_ACTION, MC_RETURN, REWARD
 
 OBS_PREFIX = "observation."
-REWARD, DONE = "next.reward", "next.done"
 
 
 @dataclass
@@ -78,11 +77,27 @@ def episode_offsets(episode_index: torch.Tensor, offsets: list[int]) -> tuple[to
     return torch.maximum(torch.minimum(query, ends[:, None]), starts[:, None]), pad
 
 
+def monte_carlo_returns(reward: torch.Tensor, episode_index: torch.Tensor, gamma: float) -> torch.Tensor:
+    """G_t: the sum of (discounted) rewards from each frame to the end of its episode."""
+    reward = reward.reshape(-1).double()
+    out = torch.zeros_like(reward)
+    running = 0.0
+    for i in range(len(reward) - 1, -1, -1):
+        if i == len(reward) - 1 or episode_index[i + 1] != episode_index[i]:
+            running = 0.0
+        running = float(reward[i]) + gamma * running
+        out[i] = running
+    return out.float()
+
+
 def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torch.Tensor]:
-    """Every frame of the dataset as the batch LeRobot's DataLoader would give for this policy config."""
+    """Every frame of the dataset as the batch LeRobot's DataLoader would give for this policy config,
+    plus the Monte-Carlo return of each frame when the policy asks for it (`needs_mc_return`)."""
     table = dataset.hf_dataset.with_format("torch")[:]
     episode_index = table["episode_index"]
     tensors: dict[str, torch.Tensor] = {}
+    if getattr(policy_cfg, "needs_mc_return", False):
+        tensors[MC_RETURN] = monte_carlo_returns(table[REWARD], episode_index, policy_cfg.gamma)
     for key in dataset.meta.features:
         if key not in table:
             continue  # video features are not in the parquet table
@@ -105,8 +120,9 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     """Run the policy's own preprocessor once over the whole dataset; keep columns it does not know."""
     processed = preprocessor(dict(tensors))
     out = {k: v for k, v in processed.items() if isinstance(v, torch.Tensor)}
-    if EXECUTED_ACTION in tensors:  # not a LeRobot batch key: the preprocessor drops it
-        out[EXECUTED_ACTION] = tensors[EXECUTED_ACTION]
+    for key in (EXECUTED_ACTION, MC_RETURN):  # not LeRobot batch keys: the preprocessor drops them
+        if key in tensors:
+            out[key] = tensors[key]
     return out
 
 

@@ -17,6 +17,7 @@ DEFAULT_VALUE_STATE_NAMES = [
 ]
 # Negative samples move the gripper (the part of the state the policy controls directly).
 DEFAULT_PERTURB_STATE_NAMES = ["grip_pos_x", "grip_pos_y", "grip_pos_z"]
+NS_ANCHORS = ("target", "mc_return")
 
 
 @PreTrainedConfig.register_subclass("vins")
@@ -28,7 +29,8 @@ class VinsConfig(FetchPolicyConfig):
     - the dynamics model M(s, a), predicting the normalised state change (l2-norm loss);
     - the value V(s, g) and its target network, trained with TD (gamma, reward -1 per step until the
       goal, no bootstrap past the episode's end) plus mu x negative sampling: a perturbed state
-      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth V_target(s) - lambda ||s - s~||.
+      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth V_target(s) - lambda ||s - s~||
+      (or G(s) - lambda ||s - s~|| with `ns_anchor=mc_return`).
 
     All distances and perturbations are in normalised units (the dataset's std). The goal is kept fixed
     under perturbation and carried unchanged through M. `select_action` is the induced policy: k
@@ -48,13 +50,26 @@ class VinsConfig(FetchPolicyConfig):
     perturb_sigma: float = 0.5  # std of the gaussian perturbation, normalised units
     ns_lambda: float = 5.0  # lambda: value lost per normalised unit of distance (value in steps)
     ns_mu: float = 1.0  # mu: weight of L_ns in the value loss
+    # The value s~ is pulled towards: "target" = V_target(s) (the paper), "mc_return" = the demonstration's
+    # Monte-Carlo return G(s), which cannot drift through bootstrapping (pipelines/train.py supplies G).
+    ns_anchor: str = "target"
+    # Augmentation the paper mentions: also train V on s_b = s + b (s' - s), b ~ U[0, 1], between consecutive
+    # demonstration states, with the interpolated TD target (1 - b) r + gamma V_target(s').
+    interpolate_states: bool = False
     # Dynamics model M.
     model_lr: float = 1e-3  # Adam learning rate of M
+    # The dims M predicts and is trained on (None: the whole state); the others it carries over unchanged,
+    # so V should read only predicted dims. E.g. V's own dims, sparing M the velocities it need not learn.
+    model_state_names: list[str] | None = None
     # Induced policy (random shooting around a0).
     use_bc_prior: bool = True  # a0 = pi_BC(s) ("option 1"); false: a0 = 0 (the "w/o BC" ablation)
     n_candidates: int = 200  # k
     alpha: float = 0.1  # search radius around a0, in action units
     candidate_seed: int = 0  # seeds the candidates at every reset(), so rollouts are reproducible
+
+    @property
+    def needs_mc_return(self) -> bool:
+        return self.negative_sampling and self.ns_anchor == "mc_return"
 
     @property
     def observation_delta_indices(self) -> list:
@@ -66,6 +81,8 @@ class VinsConfig(FetchPolicyConfig):
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
         if self.alpha < 0 or self.perturb_sigma < 0 or self.ns_lambda < 0 or self.ns_mu < 0:
             raise ValueError("alpha, perturb_sigma, ns_lambda and ns_mu must be >= 0")
+        if self.ns_anchor not in NS_ANCHORS:
+            raise ValueError(f"ns_anchor must be one of {NS_ANCHORS}, got {self.ns_anchor!r}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
         if not 0 <= self.gamma <= 1:

@@ -26,9 +26,12 @@ def td_loss(v_s: Tensor, r: Tensor, v_target_s_next: Tensor, terminal: Tensor, g
     return torch.mean((target.detach() - v_s) ** 2)
 
 
-def negative_sampling_loss(v_s_tilde: Tensor, v_target_s: Tensor, dist: Tensor, lam: float) -> Tensor:
-    """Value, negative sampling: L_ns = (V_target(s) - lambda ||s - s~|| - V(s~))^2; the anchor is V_target."""
-    target = v_target_s - lam * dist
+def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam: float) -> Tensor:
+    """Value, negative sampling: L_ns = (anchor(s) - lambda ||s - s~|| - V(s~))^2.
+
+    The paper's anchor is V_target(s); the alternative is the Monte-Carlo return G(s) of the demonstration.
+    """
+    target = anchor - lam * dist
     return torch.mean((target.detach() - v_s_tilde) ** 2)
 
 

@@ -9,7 +9,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
-from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
+from vins_lerobot.data.features import DONE, EXECUTED_ACTION, MC_RETURN, REWARD
 from vins_lerobot.policies.bc.modeling_bc import BCActor
 from vins_lerobot.policies.common import MAKE_DEMOS_HINT, check_policy_config, current, mlp
 from vins_lerobot.policies.vins import losses
@@ -17,14 +17,19 @@ from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
 
 class DynamicsModel(nn.Module):
-    """M(s, a) = s + f(s, a): predicts the next normalised state through its change."""
+    """M(s, a) = s + f(s, a): predicts the next normalised state through its change, on the dims
+    `predicted_indices` (default: all); the other dims are carried over unchanged."""
 
-    def __init__(self, state_dim: int, action_dim: int, hidden_dim: int, n_hidden_layers: int):
+    def __init__(self, state_dim: int, action_dim: int, hidden_dim: int, n_hidden_layers: int,
+                 predicted_indices: list[int] | None = None):
         super().__init__()
-        self.net = mlp(state_dim + action_dim, state_dim, hidden_dim, n_hidden_layers)
+        predicted = list(range(state_dim)) if predicted_indices is None else predicted_indices
+        self.register_buffer("predicted_indices", torch.tensor(predicted, dtype=torch.long), persistent=False)
+        self.net = mlp(state_dim + action_dim, len(predicted), hidden_dim, n_hidden_layers)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
-        return state + self.net(torch.cat([state, action], dim=-1))
+        delta = self.net(torch.cat([state, action], dim=-1))
+        return state.index_add(-1, self.predicted_indices, delta)
 
 
 class ValueFunction(nn.Module):
@@ -63,7 +68,8 @@ class VinsPolicy(PreTrainedPolicy):
         state_names = config.resolve_state_names(dataset_meta)
         c = config
         self.bc = BCActor(c.state_dim, c.goal_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
-        self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
+        model_idx = None if c.model_state_names is None else _indices(c.model_state_names, state_names, "model_state_names")
+        self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers, model_idx)
         value_idx = _indices(c.value_state_names, state_names, "value_state_names")
         self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
         self.value_target = copy.deepcopy(self.value).requires_grad_(False)
@@ -96,7 +102,15 @@ class VinsPolicy(PreTrainedPolicy):
         a_exec = batch.get(EXECUTED_ACTION, batch[ACTION])
 
         l_bc = losses.bc_loss(self.bc(s, g), batch[ACTION])
-        l_model = losses.model_loss(self.model(s, a_exec), s_next, mask=real_next)
+        predicted = self.model.predicted_indices  # L_model on the dims M predicts
+        l_model = losses.model_loss(self.model(s, a_exec)[:, predicted], s_next[:, predicted], mask=real_next)
+
+        g_mc = batch.get(MC_RETURN)
+        if c.needs_mc_return and g_mc is None:
+            raise ValueError(f"ns_anchor=mc_return needs the batch key {MC_RETURN!r}, the Monte-Carlo return that "
+                             "pipelines/train.py computes; stock lerobot-train does not: use pipelines/train.py")
+        if c.interpolate_states:
+            s, s_next, g, r, terminal, g_mc = self.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
 
         v_s = self.value(s, g)
         with torch.no_grad():
@@ -105,9 +119,12 @@ class VinsPolicy(PreTrainedPolicy):
         l_ns = None
         if c.negative_sampling:
             s_tilde, dist = self.perturb(s)
-            with torch.no_grad():
-                v_target_s = self.value_target(s, g)
-            l_ns = losses.negative_sampling_loss(self.value(s_tilde, g), v_target_s, dist, c.ns_lambda)
+            if c.ns_anchor == "mc_return":
+                anchor = g_mc.reshape(-1)
+            else:
+                with torch.no_grad():
+                    anchor = self.value_target(s, g)
+            l_ns = losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, c.ns_lambda)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
 
         loss = l_bc + l_model + l_value
@@ -116,6 +133,15 @@ class VinsPolicy(PreTrainedPolicy):
         if l_ns is not None:
             logs["ns_loss"] = l_ns.item()
         return loss, logs
+
+    def interpolate(self, s, s_next, g, r, terminal, real_next, g_mc):
+        """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
+        b = torch.rand(s.shape[0], 1, device=s.device, dtype=s.dtype) * real_next[:, None]  # b = 0 past the end
+        s_b = s + b * (s_next - s)
+        cat = torch.cat
+        g_mc_b = None if g_mc is None else cat([g_mc.reshape(-1), g_mc.reshape(-1) - b[:, 0] * r])  # G_t - b r_t
+        return (cat([s, s_b]), cat([s_next, s_next]), cat([g, g]), cat([r, (1 - b[:, 0]) * r]),
+                cat([terminal, terminal]), g_mc_b)
 
     def perturb(self, s: Tensor) -> tuple[Tensor, Tensor]:
         """s~ = s + sigma * N(0, I) on the perturbed dims; returns s~ and ||s - s~||."""
