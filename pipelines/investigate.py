@@ -28,15 +28,16 @@ def main(argv=None) -> int:
         if not (a.work_dir / "datasets" / f"fetch_{d}").is_dir():
             p.error(f"no study dataset fetch_{d} under {a.work_dir / 'datasets'}; run pipelines/reproduce.py first")
     profile = replace(QUICK, steps=a.steps)
-    jobs = [j for j in plan_probes(a.work_dir, a.datasets, a.seeds, a.trials, profile) if not j.result_path.exists()]
     failed = 0
-    for i, (job, result, error) in enumerate(run_jobs(run_probe, jobs, a.workers, a.ray_address), 1):
-        if error is not None:
-            failed += 1
-            print(f"[{i}/{len(jobs)}] FAILED {job.dataset} {job.name} seed {job.seed}: {error!r}", flush=True)
-        else:
-            print(f"[{i}/{len(jobs)}] {job.dataset} {job.kind} {job.name} seed {job.seed}:"
-                  f" {result['summary']['success_rate']:.0%}", flush=True)
+    for phase in plan_probes(a.work_dir, a.datasets, a.seeds, a.trials, profile):
+        jobs = [j for j in phase if not j.result_path.exists()]
+        for i, (job, result, error) in enumerate(run_jobs(run_probe, jobs, a.workers, a.ray_address), 1):
+            if error is not None:
+                failed += 1
+                print(f"[{i}/{len(jobs)}] FAILED {job.dataset} {job.kind} {job.name} seed {job.seed}: {error!r}", flush=True)
+            else:
+                print(f"[{i}/{len(jobs)}] {job.dataset} {job.kind} {job.name} seed {job.seed}:"
+                      f" {result['summary']['success_rate']:.0%}", flush=True)
     meta = f"git commit {git_commit()}, profile {asdict(profile)}, {a.trials} trials, command `python pipelines/investigate.py {' '.join(sys.argv[1:])}`"
     print(f"wrote {write_report(a.work_dir, a.out, meta)}")
     return 1 if failed else 0

@@ -1,7 +1,8 @@
 """The investigation behind the study: which VINS choices matter, measured on validation seeds.
 
-Train-time variants retrain vins on one study dataset; eval-time variants (k, alpha) reuse the study's
-vins checkpoints. Every number here comes from the validation seed stream, never the reporting one.
+Train-time variants retrain vins on one study dataset; eval-time variants (k, alpha) re-evaluate the
+"defaults" train-time run, so they run after it. Every number here comes from the validation seed stream,
+never the reporting one.
 """
 
 from __future__ import annotations
@@ -11,22 +12,31 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from vins_lerobot.eval.study import Profile, dataset_path, train_policy, write_json_atomic
+from vins_lerobot.policies.vins.configuration_vins import DEFAULT_VALUE_STATE_NAMES
 
+GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]
+DEFAULTS = "defaults (k 200, alpha 0.1)"
 # name -> VinsConfig fields (train time)
 TRAIN_VARIANTS = {
+    DEFAULTS: {},
     "lambda 2": {"ns_lambda": 2.0},
     "lambda 20": {"ns_lambda": 20.0},
     "sigma 0.25": {"perturb_sigma": 0.25},
     "sigma 1.0": {"perturb_sigma": 1.0},
-    "perturb gripper and object": {"perturb_state_names": [
-        "grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]},
+    "perturb gripper and object": {"perturb_state_names": GRIPPER_AND_OBJECT},
+    "mu 0.3": {"ns_mu": 0.3},
+    "mu 3": {"ns_mu": 3.0},
+    "NS anchored to the Monte-Carlo return": {"ns_anchor": "mc_return"},
+    "MC anchor, lambda 30, gripper and object": {"ns_anchor": "mc_return", "ns_lambda": 30.0,
+                                                 "perturb_state_names": GRIPPER_AND_OBJECT},
+    "interpolation augmentation": {"interpolate_states": True},
     "V on the full state": {"value_state_names": ["ALL"]},
-}  # the defaults and "no negative sampling" are the study's own vins and vins_no_ns runs
+    "M trained on V's dims only": {"model_state_names": list(DEFAULT_VALUE_STATE_NAMES)},
+}  # "no negative sampling" is the study's own vins_no_ns run
 # name -> eval-time overrides on the study's default vins checkpoints
 EVAL_VARIANTS = {
     "k 1 (the BC prior alone)": {"n_candidates": 1},
     "k 50": {"n_candidates": 50},
-    "k 200, alpha 0.1 (the defaults)": {},
     "k 500": {"n_candidates": 500},
     "alpha 0.05": {"alpha": 0.05},
     "alpha 0.2": {"alpha": 0.2},
@@ -45,8 +55,15 @@ class ProbeJob:
 
     @property
     def result_path(self) -> Path:
-        slug = "".join(ch if ch.isalnum() else "_" for ch in self.name)
-        return Path(self.root) / "investigation" / self.dataset / self.kind / slug / f"seed{self.seed}.json"
+        return Path(self.root) / "investigation" / self.dataset / self.kind / slug(self.name) / f"seed{self.seed}.json"
+
+
+def slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name)
+
+
+def run_dir_of(root, dataset: str, name: str, seed: int) -> Path:
+    return Path(root) / "investigation_runs" / dataset / slug(name) / f"seed{seed}"
 
 
 def run_probe(job: ProbeJob) -> dict:
@@ -59,12 +76,14 @@ def run_probe(job: ProbeJob) -> dict:
             from vins_lerobot.envs.fetch import get_task
 
             fields["value_state_names"] = list(get_task(task).state_names)
-        run_dir = Path(job.root) / "investigation_runs" / job.dataset / job.result_path.parent.name / f"seed{job.seed}"
+        run_dir = run_dir_of(job.root, job.dataset, job.name, job.seed)
         train_policy(dataset_path(Path(job.root), task, int(n), regime), run_dir, "vins", fields, Profile(**job.profile),
                      job.seed)
         checkpoint, overrides = run_dir / "checkpoints/last/pretrained_model", {}
     else:
-        checkpoint = Path(job.root) / "runs" / job.dataset / "vins" / f"seed{job.seed}" / "checkpoints/last/pretrained_model"
+        checkpoint = run_dir_of(job.root, job.dataset, DEFAULTS, job.seed) / "checkpoints/last/pretrained_model"
+        if not checkpoint.is_dir():
+            raise FileNotFoundError(f"{checkpoint} is missing: the {DEFAULTS!r} train-time probe makes it")
         overrides = EVAL_VARIANTS[job.name]
     summary = evaluate(EvalRequest(checkpoint, task=task, n_episodes=job.trials, overrides=overrides, workers=1,
                                    seed_stream=VALIDATION_SEED_STREAM), progress=False)
@@ -73,14 +92,13 @@ def run_probe(job: ProbeJob) -> dict:
     return result
 
 
-def plan_probes(root: Path, datasets: list[str], seeds: int, trials: int, profile: Profile) -> list[ProbeJob]:
-    """Train-time probes first: the eval-time ones need the study's vins checkpoints to exist."""
-    jobs = []
+def plan_probes(root: Path, datasets: list[str], seeds: int, trials: int, profile: Profile) -> list[list[ProbeJob]]:
+    """Two phases: the train-time probes, then the eval-time ones on the "defaults" checkpoints."""
+    phases = []
     for kind, names in (("train", TRAIN_VARIANTS), ("eval", EVAL_VARIANTS)):
-        for dataset in datasets:
-            for seed in range(seeds):
-                jobs += [ProbeJob(kind, name, dataset, seed, str(root), trials, asdict(profile)) for name in names]
-    return jobs
+        phases.append([ProbeJob(kind, name, dataset, seed, str(root), trials, asdict(profile))
+                       for dataset in datasets for seed in range(seeds) for name in names])
+    return phases
 
 
 def write_report(root: Path, out: Path, meta: dict) -> Path:
