@@ -68,14 +68,31 @@ def evaluation_seeds(n: int, exclude: set[int], stream: int = EVAL_SEED_STREAM) 
     return seeds
 
 
-def resolve(request: EvalRequest):
-    """Checks that need no rollout; returns (task, seeds, dataset root)."""
-    from lerobot.utils.constants import ACTION
-
-    path = Path(request.policy_path)
+def check_checkpoint(path: Path) -> dict:
+    """The checkpoint's config.json, or a clear error when `path` is not a policy checkpoint."""
+    path = Path(path)
     if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
         raise EvalError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
                         " pass a checkpoints/<step>/pretrained_model folder")
+    return json.loads((path / "config.json").read_text())
+
+
+def check_policy_matches_task(config: dict, task) -> None:
+    """A policy trained on another task (another state size or action) is refused before any rollout."""
+    from lerobot.utils.constants import ACTION
+
+    state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
+    if state_shape and state_shape[0] != task.state_dim:
+        raise EvalError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
+                        f" it was trained on another task; pass the matching --env")
+    if config.get("output_features", {}).get(ACTION, {}).get("shape", [4])[0] != 4:
+        raise EvalError("the policy's action is not the 4-dim Fetch action")
+
+
+def resolve(request: EvalRequest):
+    """Checks that need no rollout; returns (task, seeds, dataset root)."""
+    path = Path(request.policy_path)
+    config = check_checkpoint(path)
     if request.n_episodes <= 0:
         raise EvalError(f"--n-episodes must be positive, got {request.n_episodes}")
     root = request.dataset_root or checkpoint_dataset_root(path)
@@ -85,13 +102,7 @@ def resolve(request: EvalRequest):
 
     record = load_info(Path(root)).get("vins_lerobot", {})
     task = get_task(request.task or record.get("env_id") or "")
-    config = json.loads((path / "config.json").read_text())
-    state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
-    if state_shape and state_shape[0] != task.state_dim:
-        raise EvalError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
-                        f" it was trained on another task; pass the matching --env")
-    if config.get("output_features", {}).get(ACTION, {}).get("shape", [4])[0] != 4:
-        raise EvalError("the policy's action is not the 4-dim Fetch action")
+    check_policy_matches_task(config, task)
     if request.oracle and config.get("type") != "vins":
         raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
     return task, evaluation_seeds(request.n_episodes, dataset_seeds(Path(root)), request.seed_stream), Path(root)

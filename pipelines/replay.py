@@ -1,0 +1,131 @@
+"""Record a dataset's episodes, or a policy's rollouts, as a Rerun recording (.rrd); value maps of V.
+
+    python pipelines/replay.py --dataset.root datasets/fetch_push_200 --episode 3 --out replay.rrd
+    python pipelines/replay.py --policy.path=<checkpoint> --env push --seed 123 --out rollout.rrd --value-map
+    python pipelines/replay.py --policy.path=<vins> --value-map-vs=<vins w/o NS> --env push --seed 123 --out vs.rrd
+
+Open a recording with `rerun replay.rrd` (the viewer comes with rerun-sdk), or pass --spawn.
+"""
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from vins_lerobot.envs.fetch import TASKS
+
+
+def main(argv=None) -> int:
+    from vins_lerobot.replay.replay import (
+        ReplayError,
+        ValueMapRequest,
+        checkpoint_config,
+        open_dataset,
+        parse_episodes,
+        policy_title,
+        replay_dataset,
+        replay_rollouts,
+        require_value_function,
+    )
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
+                   help="a dataset made by make_demos (with --episode: what to replay; else the value maps' overlay)")
+    p.add_argument("--episode", nargs="+", default=None, help="episode indices (3, '1 4 7', '1,4,7') or 'all'")
+    p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
+    p.add_argument("--env", choices=sorted(TASKS), default=None, help="the rollouts' task (default: the policy's dataset's)")
+    p.add_argument("--seed", type=int, nargs="+", default=[0], help="reset seeds of the rollouts")
+    p.add_argument("--value-map", action="store_true", help="add maps of V over gripper x-y (needs a vins policy)")
+    p.add_argument("--value-map-vs", type=Path, default=None, metavar="PATH",
+                   help="a second vins checkpoint (e.g. w/o negative sampling), mapped side by side; implies --value-map")
+    p.add_argument("--value-map-every", type=int, default=10, help="a map every N steps (default 10)")
+    p.add_argument("--value-map-size", type=int, default=48, help="grid points per axis (default 48)")
+    p.add_argument("--out", type=Path, required=True, help="the .rrd file to write; PNGs go beside it")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer when done")
+    a = p.parse_args(argv)
+
+    try:
+        if a.out.exists() and not a.overwrite:
+            raise ReplayError(f"--out {a.out} exists; pass --overwrite to replace it")
+        if a.out.suffix != ".rrd":
+            raise ReplayError(f"--out must be a .rrd file, got {a.out}")
+        if a.value_map_every < 1 or a.value_map_size < 2:
+            raise ReplayError("--value-map-every must be >= 1 and --value-map-size >= 2")
+        if a.episode is None and a.policy_path is None:
+            raise ReplayError("nothing to replay: pass --dataset.root with --episode, or --policy.path")
+        if a.episode is not None and a.dataset_root is None:
+            raise ReplayError("--episode needs --dataset.root")
+        want_map = a.value_map or a.value_map_vs is not None
+        paths = [x for x in (a.policy_path, a.value_map_vs) if x is not None]
+        configs = [checkpoint_config(x) for x in paths]
+        if want_map:
+            if a.policy_path is None:
+                raise ReplayError("--value-map needs --policy.path (a vins checkpoint: its V is mapped)")
+            for path, config in zip(paths, configs, strict=True):
+                require_value_function(config, path)
+        dataset = task = None
+        if a.dataset_root is not None:
+            dataset, task = open_dataset(a.dataset_root)
+            if a.episode is not None:
+                parse_episodes(a.episode, dataset.meta.total_episodes)  # range-checked before any work
+        elif a.policy_path is not None:
+            from vins_lerobot.eval.evaluate import checkpoint_dataset_root
+
+            root = checkpoint_dataset_root(a.policy_path)
+            if root is not None and (root / "meta/info.json").is_file():
+                dataset, task = open_dataset(root)  # the training data: the value maps' overlay
+        if a.env is not None:
+            from vins_lerobot.envs.fetch import get_task
+
+            task = get_task(a.env)
+        if task is None:
+            raise ReplayError("pass --env: the policy's dataset is not found to tell its task")
+        from vins_lerobot.eval.evaluate import EvalError, check_policy_matches_task
+
+        for config in configs:
+            try:
+                check_policy_matches_task(config, task)
+            except EvalError as e:
+                raise ReplayError(str(e)) from None
+    except ReplayError as e:
+        p.error(str(e))
+
+    from vins_lerobot.eval.rollout import load_policy
+
+    loaded = [load_policy(path) for path in paths]
+    maps = None
+    if want_map:
+        from vins_lerobot.replay.replay import dataset_states
+
+        maps = ValueMapRequest(every=a.value_map_every, size=a.value_map_size, png_prefix=a.out.with_suffix(""),
+                               policies=[(policy_title(pol, path), pol, pre) for path, (pol, pre, _) in
+                                         zip(paths, loaded, strict=True)],
+                               demo_states=dataset_states(dataset) if dataset is not None else None)
+    if a.episode is not None:
+        result = replay_dataset(a.dataset_root, a.episode, a.out, maps)
+        print(f"recorded {len(result['frames'])} episode(s) of {a.dataset_root}, "
+              f"{sum(result['frames'].values())} frames: {a.out}")
+    else:
+        policy, pre, post = loaded[0]
+        result = replay_rollouts(policy, pre, post, task, a.seed, a.out, maps)
+        for name, r in result["rollouts"].items():
+            outcome = f"success at step {r['steps_to_success']}" if r["success"] else "no success"
+            print(f"{name}: {r['frames']} frames, {outcome}")
+        print(f"recording: {a.out}")
+    for png in result["pngs"]:
+        print(f"value map: {png}")
+    if a.spawn:
+        viewer = shutil.which("rerun")
+        if viewer is None:
+            print("no Rerun viewer on PATH (pip install rerun-sdk); open the file later with `rerun <file>`")
+        else:
+            subprocess.Popen([viewer, str(a.out)])
+    else:
+        print(f"open it with: rerun {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

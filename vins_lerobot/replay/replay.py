@@ -1,0 +1,219 @@
+"""Replay a dataset's episodes, or a policy's rollouts, into one Rerun recording; value maps for vins."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vins_lerobot.data.demos import PROVENANCE_KEY
+from vins_lerobot.data.features import ACTION, OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS
+from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, FetchTask, get_task, make_env
+from vins_lerobot.replay.recording import EpisodeRecorder, Frame, recording_file
+from vins_lerobot.replay.value_map import ValueMap, figure_rgb, render, save_png, value_map
+
+
+class ReplayError(ValueError):
+    """Bad input, found before anything is written."""
+
+
+@dataclass
+class ValueMapRequest:
+    every: int = 10  # a map at every `every`-th step, from step 0
+    size: int = 48  # grid points per axis
+    png_prefix: Path | None = None  # PNGs go to <prefix>_<entity>_t<step>.png
+    policies: list = field(default_factory=list)  # (title, policy, preprocessor): one panel each, side by side
+    demo_states: np.ndarray | None = None  # raw demonstration states, drawn where they lie near the slice
+
+
+def open_dataset(root: Path):
+    """A LeRobot dataset made by make_demos, and its Fetch task; a clear error otherwise."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.utils import load_info
+
+    root = Path(root)
+    if not (root / "meta" / "info.json").is_file():
+        raise ReplayError(f"--dataset.root={root} is not a LeRobot dataset (no meta/info.json);"
+                          " make one with pipelines/make_demos.py")
+    env_id = load_info(root).get(PROVENANCE_KEY, {}).get("env_id")
+    if env_id is None:
+        raise ReplayError(f"{root} was not made by pipelines/make_demos.py (no {PROVENANCE_KEY!r} record in"
+                          " meta/info.json): its Fetch task is unknown")
+    return LeRobotDataset(f"local/{root.name}", root=root), get_task(env_id)
+
+
+def parse_episodes(spec: list[str], n_episodes: int) -> list[int]:
+    """`3`, `1 4 7`, `1,4,7` or `all` -> episode indices, each checked against the dataset's range."""
+    items = [s for part in spec for s in part.split(",") if s]
+    if items == ["all"]:
+        return list(range(n_episodes))
+    episodes = []
+    for item in items:
+        if not item.lstrip("-").isdigit():
+            raise ReplayError(f"--episode takes indices or 'all', got {item!r}")
+        index = int(item)
+        if not 0 <= index < n_episodes:
+            raise ReplayError(f"--episode {index} is out of range: the dataset has {n_episodes} episodes"
+                              f" (0 to {n_episodes - 1})")
+        episodes.append(index)
+    return episodes
+
+
+def dataset_states(dataset) -> np.ndarray:
+    return dataset.hf_dataset.with_format("numpy")[:][OBS_STATE]
+
+
+def episode_frames(dataset, task: FetchTask, episode: int) -> list[Frame]:
+    """The frames of one dataset episode, camera included when the dataset has one."""
+    ep = dataset.meta.episodes[episode]
+    lo, hi = int(ep["dataset_from_index"]), int(ep["dataset_to_index"])
+    table = dataset.hf_dataset.with_format("numpy")[lo:hi]
+    has_video = OBS_IMAGE in dataset.meta.video_keys
+    frames = []
+    for i in range(hi - lo):
+        state = table[OBS_STATE][i]
+        image = None
+        if has_video:  # decoded frame: (3, H, W) floats in [0, 1]
+            chw = dataset[lo + i][OBS_IMAGE]
+            image = (chw.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        frames.append(Frame(grip=state[GRIP_POS], goal=table[OBS_GOAL][i], achieved=table[OBS_ACHIEVED_GOAL][i],
+                            action=table[ACTION][i], reward=float(np.asarray(table[REWARD][i]).reshape(-1)[0]),
+                            success=bool(np.asarray(table[SUCCESS][i]).reshape(-1)[0]),
+                            object=state[OBJECT_POS] if task.has_object else None, image=image))
+    return frames
+
+
+def log_value_maps(recorder: EpisodeRecorder, t: int, task: FetchTask, state: np.ndarray, goal: np.ndarray,
+                   request: ValueMapRequest, written: list[Path]) -> list[ValueMap]:
+    maps = [value_map(policy, pre, task, state, goal, request.size, request.demo_states, title)
+            for title, policy, pre in request.policies]
+    fig = render(maps, suptitle=f"{recorder.prefix}, step {t}: V over gripper x-y at z = {state[GRIP_POS][2]:.3f} m")
+    recorder.log_image(t, "value_map", figure_rgb(fig))
+    if request.png_prefix is not None:
+        path = Path(f"{request.png_prefix}_{recorder.prefix}_t{t:03d}.png")
+        save_png(fig, path)
+        written.append(path)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return maps
+
+
+def replay_dataset(root: Path, episodes: list[str], out: Path, value_maps: ValueMapRequest | None = None) -> dict:
+    """Record the given episodes of a dataset; with `value_maps`, V maps over its own states."""
+    dataset, task = open_dataset(root)
+    indices = parse_episodes(episodes, dataset.meta.total_episodes)
+    all_states = dataset_states(dataset)
+    if value_maps is not None and value_maps.demo_states is None:
+        value_maps.demo_states = all_states
+    written: list[Path] = []
+    frames_per_episode = {}
+    with recording_file(out) as rec:
+        for episode in indices:
+            recorder = EpisodeRecorder(rec, f"episode_{episode}")
+            frames = episode_frames(dataset, task, episode)
+            states = all_states[int(dataset.meta.episodes[episode]["dataset_from_index"]):]
+            for t, frame in enumerate(frames):
+                recorder.log_frame(t, frame)
+                if value_maps is not None and t % value_maps.every == 0:
+                    log_value_maps(recorder, t, task, states[t], frame.goal, value_maps, written)
+            frames_per_episode[recorder.prefix] = len(frames)
+    return {"out": Path(out), "frames": frames_per_episode, "pngs": written, "task": task.name}
+
+
+@torch.no_grad()
+def vins_step(policy, batch: dict) -> tuple[torch.Tensor, dict]:
+    """The induced policy's choice exactly as select_action makes it, with what it looked at."""
+    c = policy.config
+    s, g = batch[c.state_key], batch[c.goal_key]
+    candidates = policy.candidates(s, g)  # (1, k, m)
+    k = candidates.shape[1]
+    predicted = policy.model(s[:, None].expand(1, k, s.shape[-1]), candidates)  # normalised next states
+    values = policy.value(predicted, g[:, None].expand(1, k, g.shape[-1]))
+    best = int(values[0].argmax())
+    return candidates[:, best], {"value_s": float(policy.value(s, g)[0]), "predicted": predicted[0],
+                                 "values": values[0].numpy(), "chosen": best}
+
+
+def state_unnormaliser(preprocessor):
+    """raw = mean + std * normalised, for observation.state, from the policy's own normaliser."""
+    from lerobot.processor import NormalizerProcessorStep
+
+    step = next(s for s in preprocessor.steps if isinstance(s, NormalizerProcessorStep))
+    stats = step.stats[OBS_STATE]
+    mean = torch.as_tensor(stats["mean"], dtype=torch.float32)
+    std = torch.as_tensor(stats["std"], dtype=torch.float32)
+    return lambda x: mean + std * x
+
+
+def replay_rollouts(policy, preprocessor, postprocessor, task: FetchTask, seeds: list[int], out: Path,
+                    value_maps: ValueMapRequest | None = None) -> dict:
+    """Roll the policy out once per seed and record it; for vins also V(s) and its candidates."""
+    from vins_lerobot.eval.rollout import observation_batch
+
+    is_vins = policy.config.type == "vins"
+    unnormalise = state_unnormaliser(preprocessor) if is_vins else None
+    written: list[Path] = []
+    results = {}
+    env = make_env(task)
+    try:
+        with recording_file(out) as rec:
+            for seed in seeds:
+                recorder = EpisodeRecorder(rec, f"rollout_seed_{seed}")
+                obs, _ = env.reset(seed=seed)
+                policy.reset()
+                t, done, first_success = 0, False, None
+                while not done:
+                    batch = preprocessor(observation_batch([obs]))
+                    if is_vins:
+                        action_norm, search = vins_step(policy, batch)
+                    else:
+                        action_norm = policy.select_action(batch)
+                    action = postprocessor(action_norm).cpu().numpy()[0]
+                    state = obs["observation"]
+                    if value_maps is not None and t % value_maps.every == 0:
+                        log_value_maps(recorder, t, task, state, obs["desired_goal"], value_maps, written)
+                    next_obs, reward, terminated, truncated, info = env.step(action)
+                    recorder.log_frame(t, Frame(grip=state[GRIP_POS], goal=obs["desired_goal"],
+                                                achieved=obs["achieved_goal"], action=action, reward=float(reward),
+                                                success=bool(info["is_success"]),
+                                                object=state[OBJECT_POS] if task.has_object else None))
+                    if is_vins:
+                        grip = unnormalise(search["predicted"])[:, GRIP_POS].numpy()
+                        recorder.log_search(t, search["value_s"], grip, search["values"], search["chosen"])
+                    if info["is_success"] and first_success is None:
+                        first_success = t + 1
+                    obs, done, t = next_obs, terminated or truncated, t + 1
+                results[recorder.prefix] = {"frames": t, "success": first_success is not None,
+                                            "steps_to_success": first_success}
+    finally:
+        env.close()
+    return {"out": Path(out), "rollouts": results, "pngs": written, "task": task.name}
+
+
+def policy_title(policy, path: Path) -> str:
+    c = policy.config
+    if c.type != "vins":
+        return f"{c.type} ({path})"
+    return f"vins, {'with' if c.negative_sampling else 'without'} negative sampling"
+
+
+def checkpoint_config(path: Path) -> dict:
+    from vins_lerobot.eval.evaluate import EvalError, check_checkpoint
+
+    try:
+        return check_checkpoint(path)
+    except EvalError as e:
+        raise ReplayError(str(e)) from None
+
+
+def require_value_function(config: dict, path: Path) -> None:
+    if config.get("type") != "vins":
+        raise ReplayError(f"--value-map needs a policy with a value function (type vins); {path} is a"
+                          f" {config.get('type')!r} policy")
+
+
+__all__ = ["ReplayError", "ValueMapRequest", "checkpoint_config", "open_dataset", "parse_episodes",
+           "policy_title", "replay_dataset", "replay_rollouts", "require_value_function"]
