@@ -117,7 +117,8 @@ def main(argv=None) -> int:
     for png in result["pngs"]:
         print(f"value map: {png}")
     if a.spawn:
-        viewer = shutil.which("rerun")
+        beside = Path(sys.executable).parent / "rerun"  # the venv's viewer, even when the venv is not activated
+        viewer = str(beside) if beside.is_file() else shutil.which("rerun")
         if viewer is None:
             print("no Rerun viewer on PATH (pip install rerun-sdk); open the file later with `rerun <file>`")
         else:

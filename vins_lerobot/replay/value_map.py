@@ -82,7 +82,7 @@ def render(maps: list[ValueMap], suptitle: str = ""):
         im = ax.imshow(m.values, origin="lower", extent=extent, cmap="viridis", aspect="equal")
         fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="V (steps to go, negative)")
         if len(m.demo_xy):
-            ax.scatter(m.demo_xy[:, 0], m.demo_xy[:, 1], s=3, c="white", alpha=0.5, label="demonstrations near this z")
+            ax.scatter(m.demo_xy[:, 0], m.demo_xy[:, 1], s=2, c="white", alpha=0.35, label="demonstrations near this z")
         ax.scatter(*m.grip[:2], marker="x", s=80, c="red", label="gripper")
         if m.object is not None:
             ax.scatter(*m.object[:2], marker="s", s=60, facecolors="none", edgecolors="orange", label="object")

@@ -1,0 +1,58 @@
+"""VINS+RL: keep improving V and M of a vins checkpoint with environment interaction (Algorithm 3).
+
+    python pipelines/train_rl.py --policy.path=<vins checkpoint> --env push --env-steps 100000 --output_dir outputs/rl_push
+
+Rerun the same command to resume a killed run from its last checkpoint.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from vins_lerobot.envs.fetch import TASKS
+
+
+def main(argv=None) -> int:
+    from vins_lerobot.rl.vins_rl import RLConfig, RLError, train_rl, validate
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a vins pretrained_model folder")
+    p.add_argument("--output_dir", type=Path, required=True)
+    p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
+    p.add_argument("--env-steps", type=int, default=100_000)
+    p.add_argument("--around-bc", action="store_true", help="search around the BC action (default: around a = 0)")
+    p.add_argument("--alpha", type=float, default=None, help="search radius (default: 1 around 0, the checkpoint's around BC)")
+    p.add_argument("--n-collect", type=int, default=1000, help="n_t: env steps per stage (whole batches of episodes)")
+    p.add_argument("--n-inner", type=int, default=500, help="N_inner: updates of V and M per stage")
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--eval-freq", type=int, default=5000, help="env steps between evaluations and checkpoints")
+    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument("--n-envs", type=int, default=10, help="episodes collected in lockstep")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
+                   help="the demonstrations (default: the checkpoint's training dataset)")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    cfg = RLConfig(policy_path=a.policy_path, output_dir=a.output_dir, task=a.env, env_steps=a.env_steps,
+                   around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,
+                   batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
+                   seed=a.seed, dataset_root=a.dataset_root)
+    try:
+        validate(cfg)
+        out = cfg.output_dir
+        if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
+            raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
+    except RLError as e:
+        p.error(str(e))
+    result = train_rl(cfg, progress=not a.no_progress)
+    curve = result["curve"]
+    print(f"success {curve[0]['success_rate']:.1%} at 0 env steps -> {curve[-1]['success_rate']:.1%} at"
+          f" {curve[-1]['env_steps']}; this run: {result['env_steps_this_run'] / max(result['collect_seconds'], 1e-9):.0f}"
+          f" env steps/s collecting, {result['updates_this_run'] / max(result['update_seconds'], 1e-9):.0f} updates/s")
+    print(f"learning curve: {cfg.output_dir / 'learning_curve.csv'} and .png\n"
+          f"checkpoint: {cfg.output_dir / 'checkpoints/last/pretrained_model'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""VINS+RL as a user runs it: a short run, its checkpoints and curve, resume after a kill, bad input."""
+
+import csv
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from vins_lerobot.rl.buffer import ReplayBuffer
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ["--env", "push", "--env-steps", "400", "--n-collect", "100", "--n-inner", "10", "--batch-size", "32",
+         "--eval-freq", "100", "--eval-episodes", "4", "--n-envs", "2", "--no-progress"]
+
+
+def train_rl(policy_path, out, *extra):
+    return subprocess.run([sys.executable, str(ROOT / "pipelines/train_rl.py"), "--policy.path", str(policy_path),
+                           "--output_dir", str(out), *SMALL, *extra], capture_output=True, text=True, timeout=600)
+
+
+def curve(out: Path) -> list[dict]:
+    with (out / "learning_curve.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def last_weights(out: Path) -> dict:
+    return load_file(str(out / "checkpoints/last/pretrained_model/model.safetensors"))
+
+
+@pytest.fixture(scope="module")
+def full_run(trained_checkpoints, tmp_path_factory):
+    out = tmp_path_factory.mktemp("rl") / "run"
+    result = train_rl(trained_checkpoints["vins"], out)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, result
+
+
+def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
+    out, result = full_run
+    rows = curve(out)
+    assert [int(r["env_steps"]) for r in rows] == [0, 100, 200, 300, 400]
+    assert [int(r["updates"]) for r in rows] == [0, 10, 20, 30, 40]
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
+    assert (out / "learning_curve.png").is_file()
+    assert "env steps/s collecting" in result.stdout and "updates/s" in result.stdout
+    # Only the newest checkpoint keeps the replay buffer; it holds the demos and every collected step.
+    buffers = sorted(out.glob("checkpoints/[0-9]*/training_state/replay_buffer.safetensors"))
+    assert [p.parts[-3] for p in buffers] == ["0000400"]
+    n_demo_frames = 6 * 50
+    assert len(load_file(str(buffers[0]))["s"]) == n_demo_frames + 400
+    # The checkpoint loads in the evaluator, with the RL search (around a = 0, alpha 1) in its config.
+    ev = subprocess.run([sys.executable, str(ROOT / "pipelines/evaluate.py"), "--policy.path",
+                         str(out / "checkpoints/last/pretrained_model"), "--n-episodes", "2", "--workers", "1",
+                         "--no-progress", "--out", str(out / "eval")], capture_output=True, text=True, timeout=600)
+    assert ev.returncode == 0, ev.stderr[-2000:]
+    from vins_lerobot.eval.rollout import load_policy
+
+    policy, _, _ = load_policy(out / "checkpoints/last/pretrained_model")
+    assert policy.config.use_bc_prior is False and policy.config.alpha == 1.0
+
+
+def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints):
+    out, _ = full_run
+    before = load_file(str(trained_checkpoints["vins"] / "model.safetensors"))
+    after = last_weights(out)
+    assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("bc."))
+    assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("value."))
+    assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("model."))
+
+
+def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_checkpoints, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, str(ROOT / "pipelines/train_rl.py"), "--policy.path", str(trained_checkpoints["vins"]),
+           "--output_dir", str(out), *SMALL]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while not (out / "checkpoints/0000200").is_dir() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (out / "checkpoints/0000200").is_dir() and not (out / "checkpoints/0000400").exists()
+    resumed = train_rl(trained_checkpoints["vins"], out)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "resuming from" in resumed.stdout
+    assert curve(out) == curve(full_run[0])  # no duplicated or missing point, the same numbers
+    full = last_weights(full_run[0])
+    assert all(torch.equal(full[k], v) for k, v in last_weights(out).items())
+
+
+def test_the_buffer_appends_samples_and_round_trips(tmp_path):
+    buf = ReplayBuffer(capacity=5, state_dim=2, goal_dim=1, action_dim=1)
+    block = {"s": torch.arange(6.).reshape(3, 2), "s_next": torch.zeros(3, 2), "g": torch.ones(3, 1),
+             "a": torch.zeros(3, 1), "r": -torch.ones(3), "terminal": torch.tensor([False, False, True])}
+    buf.add(**block)
+    assert buf.size == 3 and torch.equal(buf.data["s"][:3], block["s"])
+    assert set(buf.sample(7)["s"][:, 0].tolist()) <= {0.0, 2.0, 4.0}
+    with pytest.raises(ValueError, match="full"):
+        buf.add(**block)
+    buf.save(tmp_path / "b.safetensors")
+    again = ReplayBuffer.load(tmp_path / "b.safetensors", extra_capacity=4)
+    assert again.size == 3 and again.capacity == 7 and torch.equal(again.data["terminal"][:3], block["terminal"])
+
+
+@pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage"])
+def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
+    out = tmp_path / "out"
+    path, extra, message = {
+        "bc_checkpoint": (trained_checkpoints["bc"], [], "starts from a vins checkpoint"),
+        "zero_steps": (trained_checkpoints["vins"], ["--env-steps", "0"], "--env-steps must be positive"),
+        "wrong_env": (trained_checkpoints["vins"], ["--env", "reach"], "another task"),
+        "not_a_checkpoint": (tmp_path, [], "is not a policy checkpoint"),
+        "partial_stage": (trained_checkpoints["vins"], ["--n-collect", "150"], "whole episodes"),
+    }[case]
+    result = train_rl(path, out, *extra)
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert message in result.stderr.strip().splitlines()[-1]
+    assert not out.exists()

@@ -1,0 +1,46 @@
+"""A replay buffer of preallocated tensors, in the policy's normalised units."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+FIELDS = ("s", "s_next", "g", "a", "r", "terminal")
+
+
+class ReplayBuffer:
+    """Transitions (s, a, r, s', terminal) with the goal g; appended in blocks, sampled uniformly."""
+
+    def __init__(self, capacity: int, state_dim: int, goal_dim: int, action_dim: int):
+        self.capacity, self.size = capacity, 0
+        self.data = {
+            "s": torch.zeros(capacity, state_dim), "s_next": torch.zeros(capacity, state_dim),
+            "g": torch.zeros(capacity, goal_dim), "a": torch.zeros(capacity, action_dim),
+            "r": torch.zeros(capacity), "terminal": torch.zeros(capacity, dtype=torch.bool),
+        }
+
+    def add(self, **block: torch.Tensor) -> None:
+        n = len(block["s"])
+        if self.size + n > self.capacity:
+            raise ValueError(f"replay buffer full: {self.size} + {n} > capacity {self.capacity}")
+        for key in FIELDS:
+            self.data[key][self.size:self.size + n] = block[key].reshape(self.data[key][:n].shape)
+        self.size += n
+
+    def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
+        idx = torch.randint(self.size, (batch_size,))
+        return {k: v[idx] for k, v in self.data.items()}
+
+    def save(self, path: Path) -> None:
+        save_file({k: v[:self.size].contiguous() for k, v in self.data.items()}, str(path))
+
+    @classmethod
+    def load(cls, path: Path, extra_capacity: int) -> "ReplayBuffer":
+        """The saved transitions, with room for `extra_capacity` more."""
+        stored = load_file(str(path))
+        capacity = len(stored["s"]) + extra_capacity
+        buf = cls(capacity, stored["s"].shape[1], stored["g"].shape[1], stored["a"].shape[1])
+        buf.add(**stored)
+        return buf

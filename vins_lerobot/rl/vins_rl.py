@@ -1,0 +1,305 @@
+"""VINS+RL (Algorithm 3 of Luo, Xu, Ma 2020): initialised from an offline VINS checkpoint, the agent
+collects n_t env steps per stage with its induced policy, adds them to a replay buffer that starts with
+the demonstrations, then runs N_inner minibatch updates of V (TD only, target network) and of M.
+
+Checkpoints use LeRobot's layout (`checkpoints/<env steps>/pretrained_model` + `training_state`, with
+the replay buffer and the learning curve beside the optimizer and RNG states), so `pipelines/evaluate.py`
+and `lerobot-eval` load them, and a killed run resumes from the last one with nothing lost or repeated.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
+from vins_lerobot.envs.fetch import FetchTask, get_task, make_env
+from vins_lerobot.policies.vins import losses
+from vins_lerobot.rl.buffer import ReplayBuffer
+
+EPISODE_STEPS = 50  # every Fetch episode is 50 steps (a time limit, never a terminal state)
+RL_SEED_STREAM = 31_337  # reset seeds of the collected episodes; demo and evaluation seeds are excluded
+BUFFER_FILE = "replay_buffer.safetensors"
+CURVE_FILE = "learning_curve.json"
+
+
+class RLError(ValueError):
+    """Bad input, found before any work is done."""
+
+
+@dataclass
+class RLConfig:
+    policy_path: Path  # an offline vins pretrained_model
+    output_dir: Path
+    task: str | None = None  # default: the policy's dataset's
+    env_steps: int = 100_000
+    around_bc: bool = False  # search around pi_BC(s) instead of a = 0 (the paper's RL phase searches around 0)
+    alpha: float | None = None  # search radius; default 1.0 around 0, the checkpoint's own around BC
+    n_collect: int = 1000  # n_t: env steps per stage
+    n_inner: int = 500  # N_inner: minibatch updates of V and M per stage
+    batch_size: int = 256
+    eval_freq: int = 5000  # env steps between evaluations (and checkpoints)
+    eval_episodes: int = 50
+    n_envs: int = 10  # episodes collected in lockstep
+    seed: int = 0
+    dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
+
+
+def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
+    """Every check that needs no rollout; returns the task and the demonstrations' root."""
+    from vins_lerobot.eval.evaluate import EvalError, check_checkpoint, check_policy_matches_task, checkpoint_dataset_root
+
+    if cfg.env_steps <= 0:
+        raise RLError(f"--env-steps must be positive, got {cfg.env_steps}")
+    for name in ("n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes", "n_envs"):
+        if getattr(cfg, name) <= 0:
+            raise RLError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
+        raise RLError(f"--n-collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
+                      f" (whole episodes per stage), got {cfg.n_collect}")
+    if cfg.eval_freq % cfg.n_collect:
+        raise RLError(f"--eval-freq must be a multiple of --n-collect ({cfg.n_collect}), got {cfg.eval_freq}")
+    try:
+        config = check_checkpoint(cfg.policy_path)
+    except EvalError as e:
+        raise RLError(str(e)) from None
+    if config.get("type") != "vins":
+        raise RLError(f"VINS+RL starts from a vins checkpoint (its V and M); {cfg.policy_path} is a"
+                      f" {config.get('type')!r} policy")
+    root = cfg.dataset_root or checkpoint_dataset_root(Path(cfg.policy_path))
+    if root is None or not (Path(root) / "meta/info.json").is_file():
+        raise RLError(f"the demonstrations are not found at {root}; pass --dataset.root")
+    from lerobot.datasets.utils import load_info
+
+    env_id = load_info(Path(root)).get("vins_lerobot", {}).get("env_id")
+    task = get_task(cfg.task or env_id or "")
+    try:
+        check_policy_matches_task(config, task)
+    except EvalError as e:
+        raise RLError(str(e)) from None
+    return task, Path(root)
+
+
+def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor]:
+    """The demonstrations as (s, a, r, s', terminal, g), normalised as the policy sees them."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors
+
+    c = policy.config
+    data = normalised_tensors(load_training_tensors(LeRobotDataset(f"local/{root.name}", root=root), c), preprocessor)
+    states = data[c.state_key]
+    pad = data[f"{c.state_key}_is_pad"][:, 1]
+    return {"s": states[:, 0], "s_next": states[:, 1], "g": data[c.goal_key][:, 0],
+            "a": data.get(EXECUTED_ACTION, data[ACTION]), "r": data[REWARD].reshape(-1).float(),
+            "terminal": data[DONE].reshape(-1).bool() | pad}
+
+
+def update(policy, optimizer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M."""
+    c = policy.config
+    s, s_next, g = batch["s"], batch["s_next"], batch["g"]
+    v_s = policy.value(s, g)
+    with torch.no_grad():
+        v_target_next = policy.value_target(s_next, g)
+    l_td = losses.td_loss(v_s, batch["r"], v_target_next, batch["terminal"], c.gamma)
+    predicted = policy.model.predicted_indices
+    l_model = losses.model_loss(policy.model(s, batch["a"])[:, predicted], s_next[:, predicted])
+    optimizer.zero_grad(set_to_none=True)
+    (l_td + l_model).backward()
+    optimizer.step()
+    policy.update()
+    return {"td_loss": l_td.item(), "model_loss": l_model.item()}
+
+
+@torch.no_grad()
+def collect(policy, preprocessor, postprocessor, envs, seeds: list[int]) -> dict[str, torch.Tensor]:
+    """One batch of whole episodes in lockstep with the induced policy; their transitions, normalised."""
+    from vins_lerobot.eval.rollout import observation_batch
+
+    c = policy.config
+    observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
+    policy._generator.manual_seed(seeds[0])  # fresh search noise for every batch, reproducible from its seeds
+    batch = preprocessor(observation_batch(observations))
+    out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
+    for t in range(EPISODE_STEPS):
+        action = policy.select_action(batch)
+        raw = postprocessor(action).cpu().numpy()
+        steps = [env.step(a) for env, a in zip(envs, raw, strict=True)]
+        observations = [s[0] for s in steps]
+        next_batch = preprocessor(observation_batch(observations))
+        out["s"].append(batch[c.state_key])
+        out["s_next"].append(next_batch[c.state_key])
+        out["g"].append(batch[c.goal_key])
+        out["a"].append(action)
+        out["r"].append(torch.tensor([float(s[1]) for s in steps]))
+        out["terminal"].append(torch.full((len(envs),), t == EPISODE_STEPS - 1))  # the time limit ends V's horizon
+        batch = next_batch
+    return {k: torch.cat(v) for k, v in out.items()}
+
+
+def evaluate_now(policy, preprocessor, postprocessor, task, seeds: list[int], envs) -> dict:
+    from vins_lerobot.eval.rollout import run_episodes
+
+    records = []
+    for i in range(0, len(seeds), len(envs)):
+        records += run_episodes(policy, preprocessor, postprocessor, task, seeds[i:i + len(envs)], envs=envs)
+    return {"success_rate": float(np.mean([r.success for r in records])),
+            "final_success_rate": float(np.mean([r.final_success for r in records])),
+            "mean_return": float(np.mean([r.episode_return for r in records]))}
+
+
+def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
+    """learning_curve.csv and .png, rewritten whole from the curve (so a resumed run repeats no row)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    csv_path, png_path = output_dir / "learning_curve.csv", output_dir / "learning_curve.png"
+    partial = csv_path.with_name(".learning_curve.csv.partial")
+    with partial.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(curve[0]))
+        writer.writeheader()
+        writer.writerows(curve)
+    partial.replace(csv_path)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([r["env_steps"] for r in curve], [100 * r["success_rate"] for r in curve], marker="o")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("success % (any step)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    partial_png = png_path.with_name(".learning_curve.partial.png")
+    fig.savefig(partial_png, dpi=110)
+    plt.close(fig)
+    partial_png.replace(png_path)
+
+
+def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, optimizer,
+         buffer: ReplayBuffer, curve: list[dict], train_config: Path) -> Path:
+    """checkpoints/<env steps>/ in LeRobot's layout, written beside and renamed into place; then `last`.
+    Only the newest checkpoint keeps the replay buffer (tens of MB): resuming needs no other."""
+    from lerobot.utils.train_utils import save_training_state, update_last_checkpoint
+
+    final = output_dir / "checkpoints" / f"{env_steps:07d}"  # fixed width: the same names when resumed with another total
+    previous = (output_dir / "checkpoints" / "last").resolve() if (output_dir / "checkpoints" / "last").exists() else None
+    partial = final.with_name(f".{final.name}.partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    pretrained = partial / "pretrained_model"
+    policy.save_pretrained(pretrained)
+    preprocessor.save_pretrained(pretrained)
+    postprocessor.save_pretrained(pretrained)
+    shutil.copy(train_config, pretrained / "train_config.json")  # evaluate.py reads the demos' seeds from it
+    save_training_state(partial, env_steps, optimizer)
+    buffer.save(partial / "training_state" / BUFFER_FILE)
+    (partial / "training_state" / CURVE_FILE).write_text(json.dumps(curve))
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(partial, final)
+    update_last_checkpoint(final)
+    if previous is not None and previous != final.resolve():
+        (previous / "training_state" / BUFFER_FILE).unlink(missing_ok=True)
+    return final
+
+
+def make_optimizer(policy):
+    c = policy.config
+    return torch.optim.Adam([{"params": list(policy.value.parameters()), "lr": c.value_lr},
+                             {"params": list(policy.model.parameters()), "lr": c.model_lr}])
+
+
+def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
+    """Run (or resume) VINS+RL into cfg.output_dir; returns the learning curve and throughput."""
+    from tqdm import tqdm
+
+    from lerobot.utils.train_utils import load_training_state
+
+    from vins_lerobot.data.demos import dataset_seeds
+    from vins_lerobot.eval.evaluate import evaluation_seeds
+    from vins_lerobot.eval.rollout import load_policy
+
+    torch.set_num_threads(1)
+    task, root = validate(cfg)
+    output_dir = Path(cfg.output_dir)
+    last = output_dir / "checkpoints" / "last"
+    resuming = last.is_dir()
+    if not resuming and output_dir.exists() and any(output_dir.iterdir()):
+        raise RLError(f"--output_dir {output_dir} exists and holds no VINS+RL checkpoint; pick a new folder")
+    train_config = Path(cfg.policy_path) / "train_config.json"
+    if resuming:
+        policy, pre, post = load_policy(last / "pretrained_model")
+    else:
+        overrides = {"use_bc_prior": cfg.around_bc}
+        if cfg.alpha is not None or not cfg.around_bc:
+            overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
+        policy, pre, post = load_policy(cfg.policy_path, overrides)
+        torch.manual_seed(cfg.seed)
+    optimizer = make_optimizer(policy)
+    if resuming:
+        step, optimizer, _ = load_training_state(last, optimizer, None)  # restores the RNG states too
+        buffer = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(cfg.env_steps - step, 0))
+        curve = json.loads((last / "training_state" / CURVE_FILE).read_text())
+        log(f"resuming from {last.resolve().name}: {step} env steps done, {buffer.size} transitions in the buffer")
+    else:
+        step, curve = 0, []
+        demos = demo_transitions(policy, pre, root)
+        buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps, demos["s"].shape[1], demos["g"].shape[1],
+                              demos["a"].shape[1])
+        buffer.add(**demos)
+    policy.train()
+    exclude = dataset_seeds(root)
+    eval_seeds = evaluation_seeds(cfg.eval_episodes, exclude)
+    n_episodes = math.ceil(cfg.env_steps / EPISODE_STEPS)
+    collect_seeds = evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + cfg.seed)
+    envs = [make_env(task) for _ in range(cfg.n_envs)]
+    title = f"VINS+RL on {task.env_id} (search around {'BC' if cfg.around_bc else 'a = 0'})"
+    collect_s = update_s = 0.0
+    updates = run_steps = run_updates = 0
+    try:
+        if not curve:  # the starting point: the offline VINS policy under the RL search
+            curve.append({"env_steps": 0, **evaluate_now(policy, pre, post, task, eval_seeds, envs), "updates": 0})
+            save(output_dir, 0, policy, pre, post, optimizer, buffer, curve, train_config)
+            write_curve(output_dir, curve, title)
+            log(f"env steps 0: success {curve[-1]['success_rate']:.1%}")
+        bar = tqdm(total=cfg.env_steps, initial=step, unit="env step", desc="VINS+RL", disable=not progress,
+                   dynamic_ncols=True)
+        while step < cfg.env_steps:
+            start = time.perf_counter()
+            for i in range(0, cfg.n_collect, cfg.n_envs * EPISODE_STEPS):
+                first = (step + i) // EPISODE_STEPS
+                buffer.add(**collect(policy, pre, post, envs, collect_seeds[first:first + cfg.n_envs]))
+            collect_s += time.perf_counter() - start
+            start = time.perf_counter()
+            for _ in range(cfg.n_inner):
+                logs = update(policy, optimizer, buffer.sample(cfg.batch_size))
+            update_s += time.perf_counter() - start
+            updates += cfg.n_inner
+            run_updates += cfg.n_inner
+            run_steps += cfg.n_collect
+            step += cfg.n_collect
+            bar.update(cfg.n_collect)
+            if step % cfg.eval_freq == 0 or step >= cfg.env_steps:
+                row = {"env_steps": step, **evaluate_now(policy, pre, post, task, eval_seeds, envs),
+                       "updates": curve[-1]["updates"] + updates}
+                updates = 0
+                curve.append(row)
+                bar.set_postfix({"success": f"{row['success_rate']:.0%}", **{k: f"{v:.3g}" for k, v in logs.items()}})
+                save(output_dir, step, policy, pre, post, optimizer, buffer, curve, train_config)
+                write_curve(output_dir, curve, title)
+        bar.close()
+    finally:
+        for env in envs:
+            env.close()
+    return {"curve": curve, "output_dir": output_dir, "env_steps_this_run": run_steps, "updates_this_run": run_updates,
+            "collect_seconds": collect_s, "update_seconds": update_s,
+            "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}}
