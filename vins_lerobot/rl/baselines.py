@@ -1,0 +1,128 @@
+"""RL baselines from stable-baselines3 on the same tasks and evaluation: SAC with HER (a) from scratch and
+(b) with the demonstrations preloaded in its replay buffer and the actor pre-trained by BC (close in
+spirit to Nair et al. 2018, the paper's main baseline)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vins_lerobot.data.features import ACTION, OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_STATE
+from vins_lerobot.envs.fetch import FetchTask, make_env
+
+BASELINES = ("sac_her", "sac_her_demos")
+
+
+@dataclass
+class BaselineConfig:
+    kind: str  # one of BASELINES
+    env_steps: int = 100_000
+    eval_freq: int = 5000
+    eval_episodes: int = 50
+    seed: int = 0
+    bc_steps: int = 2000  # actor pre-training steps (sac_her_demos)
+    learning_starts: int = 1000
+
+
+def make_agent(task: FetchTask, cfg: BaselineConfig):
+    """SAC + HER ('future', 4 sampled goals) with the usual Fetch settings of the RL zoo."""
+    from stable_baselines3 import SAC
+    from stable_baselines3.her import HerReplayBuffer
+
+    torch.set_num_threads(1)
+    return SAC("MultiInputPolicy", make_env(task), replay_buffer_class=HerReplayBuffer,
+               replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+               learning_starts=cfg.learning_starts, batch_size=256, gamma=0.95, tau=0.05, learning_rate=1e-3,
+               buffer_size=cfg.env_steps + 100_000, policy_kwargs={"net_arch": [256, 256, 256]},
+               seed=cfg.seed, device="cpu", verbose=0)
+
+
+def demo_episodes(root: Path):
+    """Each episode's observation dicts and actions, from a make_demos dataset."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset(f"local/{Path(root).name}", root=root)
+    table = ds.hf_dataset.with_format("numpy")[:]
+    episodes = table["episode_index"]
+    for e in np.unique(episodes):
+        rows = np.nonzero(episodes == e)[0]
+        yield ({"observation": table[OBS_STATE][rows], "achieved_goal": table[OBS_ACHIEVED_GOAL][rows],
+                "desired_goal": table[OBS_GOAL][rows]}, table[ACTION][rows])
+
+
+def preload_demos(model, root: Path, task: FetchTask) -> int:
+    """Add the demonstrations to the HER buffer as whole episodes (the last frame has no successor, so each
+    episode gives len - 1 transitions, the last marked as a time-limit end); returns the count."""
+    env = model.get_env().envs[0].unwrapped
+    n = 0
+    for obs, actions in demo_episodes(root):
+        length = len(actions)
+        for t in range(length - 1):
+            o = {k: v[t:t + 1] for k, v in obs.items()}
+            o_next = {k: v[t + 1:t + 2] for k, v in obs.items()}
+            reward = env.compute_reward(o_next["achieved_goal"], o_next["desired_goal"], {})
+            last = t == length - 2
+            model.replay_buffer.add(o, o_next, actions[t:t + 1], np.asarray(reward, dtype=np.float32).reshape(1),
+                                    np.array([last]), [{"TimeLimit.truncated": last}])
+            n += 1
+    return n
+
+
+def bc_pretrain(model, root: Path, steps: int, batch_size: int = 256) -> float:
+    """Pre-train SAC's actor (its deterministic action) on the demonstrations by MSE; returns the last loss."""
+    obs_list, act_list = zip(*demo_episodes(root), strict=True)
+    obs = {k: np.concatenate([o[k] for o in obs_list]) for k in obs_list[0]}
+    actions = torch.as_tensor(np.concatenate(act_list))
+    obs_t, _ = model.policy.obs_to_tensor(obs)
+    gen = torch.Generator().manual_seed(0)
+    loss = torch.tensor(0.0)
+    for _ in range(steps):
+        idx = torch.randint(len(actions), (batch_size,), generator=gen)
+        pred = model.actor({k: v[idx] for k, v in obs_t.items()}, deterministic=True)
+        loss = torch.mean((pred - actions[idx]) ** 2)
+        model.actor.optimizer.zero_grad()
+        loss.backward()
+        model.actor.optimizer.step()
+    return float(loss.detach())
+
+
+def evaluate_agent(model, task: FetchTask, seeds: list[int]) -> dict:
+    """Deterministic actions on the evaluation seeds; success = the goal reached at any step."""
+    env = make_env(task)
+    success, final, returns = [], [], []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        done, ret, hit, info = False, 0.0, False, {}
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            ret += reward
+            hit = hit or bool(info["is_success"])
+            done = terminated or truncated
+        success.append(hit)
+        final.append(bool(info["is_success"]))
+        returns.append(ret)
+    env.close()
+    return {"success_rate": float(np.mean(success)), "final_success_rate": float(np.mean(final)),
+            "mean_return": float(np.mean(returns))}
+
+
+def run_baseline(cfg: BaselineConfig, task: FetchTask, dataset_root: Path, eval_seeds: list[int]) -> dict:
+    """Train one baseline, evaluating every eval_freq env steps; returns its learning curve."""
+    if cfg.kind not in BASELINES:
+        raise ValueError(f"unknown baseline {cfg.kind!r}; one of {BASELINES}")
+    model = make_agent(task, cfg)
+    if cfg.kind == "sac_her_demos":
+        preload_demos(model, dataset_root, task)
+        bc_pretrain(model, dataset_root, cfg.bc_steps)
+    curve = [{"env_steps": 0, **evaluate_agent(model, task, eval_seeds)}]
+    start = time.perf_counter()
+    while curve[-1]["env_steps"] < cfg.env_steps:
+        chunk = min(cfg.eval_freq, cfg.env_steps - curve[-1]["env_steps"])
+        model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
+        curve.append({"env_steps": curve[-1]["env_steps"] + chunk, **evaluate_agent(model, task, eval_seeds)})
+    return {"curve": curve, "train_seconds": time.perf_counter() - start}
