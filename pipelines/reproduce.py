@@ -3,6 +3,7 @@
     python pipelines/reproduce.py                     # quick profile (3 seeds x 100 trials, 3000 steps)
     python pipelines/reproduce.py --full              # the paper's protocol: 10 seeds x 2000 trials
     python pipelines/reproduce.py --ray-address auto  # spread the jobs over a Ray cluster
+    python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
 
 Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported and the run exits 1.
 """
@@ -24,6 +25,49 @@ def dataset_spec(text: str) -> tuple[str, int]:
     return task, int(n)
 
 
+def parse_set(text: str) -> tuple[str, int]:
+    key, sep, value = text.partition("=")
+    if not sep or not value.isdigit():
+        raise argparse.ArgumentTypeError(f"expected KEY=N, got {text!r}")
+    return key, int(value)
+
+
+def run_rl(a, p) -> int:
+    from vins_lerobot.eval.executor import run_jobs
+    from vins_lerobot.eval.study import git_commit, make_study_datasets
+    from vins_lerobot.rl.study import RL_REGIME, RL_TASKS, plan_rl, run_rl_job, write_rl_results
+
+    seeds = a.seeds or 3
+    if min(seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
+        p.error("--seeds, --rl-env-steps, --rl-eval-freq, --rl-eval-episodes and --rl-demos must be positive")
+    work = a.work_dir or a.out
+    make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
+    jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra))
+    todo = [j for j in jobs if not j.result_path.exists()]
+    print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
+    failed = 0
+    for i, (job, result, error) in enumerate(run_jobs(run_rl_job, todo, a.workers, a.ray_address), 1):
+        if error is not None:
+            failed += 1
+            print(f"[{i}/{len(todo)}] FAILED {job.task} {job.method} seed {job.seed}: {error!r}", flush=True)
+        else:
+            c = result["curve"]
+            print(f"[{i}/{len(todo)}] {job.task} {job.method} seed {job.seed}: {c[0]['success_rate']:.0%} ->"
+                  f" {c[-1]['success_rate']:.0%} at {c[-1]['env_steps']} env steps", flush=True)
+    meta = (f"git commit {git_commit()}, {seeds} seeds, {a.rl_eval_episodes} evaluation episodes, command"
+            f" `python pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}`")
+    if work != a.out:
+        import shutil
+
+        shutil.copytree(work / "rl" / "raw", a.out / "rl" / "raw", dirs_exist_ok=True)
+    for path in write_rl_results(a.out, a.out, meta):
+        print(f"wrote {path}")
+    if failed:
+        print(f"{failed} RL job(s) failed; rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv=None) -> int:
     from vins_lerobot.eval.study import FULL, PAPER_DATASETS, QUICK, REGIMES
 
@@ -38,7 +82,17 @@ def main(argv=None) -> int:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=None, help="override the profile")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: every core)")
     p.add_argument("--ray-address", default=None, help="run the jobs on this Ray cluster ('auto', or host:port)")
+    p.add_argument("--rl", action="store_true", help="the RL comparison instead (Push and Pick, clean demos)")
+    p.add_argument("--rl-demos", type=int, default=100, help="demonstrations per task the agents start from")
+    p.add_argument("--rl-env-steps", type=int, default=100_000)
+    p.add_argument("--rl-eval-freq", type=int, default=5000)
+    p.add_argument("--rl-eval-episodes", type=int, default=50)
+    p.add_argument("--rl-set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
+                   help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"
+                        " offline_steps")
     a = p.parse_args(argv)
+    if a.rl:
+        return run_rl(a, p)
     profile = FULL if a.full else QUICK
     overrides = {k: getattr(a, k) for k in ("seeds", "trials", "oracle_trials", "k_oracle", "steps")
                  if getattr(a, k) is not None}

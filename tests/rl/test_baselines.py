@@ -21,3 +21,24 @@ def test_both_baselines_learn_and_are_evaluated_on_the_given_seeds(push_demos):
         result = run_baseline(cfg, get_task("push"), push_demos.out, [101, 102])
         assert [c["env_steps"] for c in result["curve"]] == [0, 100, 200]
         assert all(0.0 <= c["success_rate"] <= 1.0 and np.isfinite(c["mean_return"]) for c in result["curve"])
+
+
+def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    args = [sys.executable, str(root / "pipelines/reproduce.py"), "--rl", "--out", str(tmp_path), "--seeds", "1", "--rl-demos", "3",
+            "--rl-env-steps", "100", "--rl-eval-freq", "100", "--rl-eval-episodes", "2", "--workers", "1",
+            "--rl-set", "n_collect=100", "--rl-set", "n_inner=5", "--rl-set", "n_envs=2", "--rl-set", "bc_steps=5",
+            "--rl-set", "learning_starts=50", "--rl-set", "offline_steps=20", "--rl-set", "batch_size=32"]
+    result = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "6 RL jobs, 0 already done" in result.stdout
+    table = (tmp_path / "rl_table.md").read_text()
+    for method in ("VINS+RL", "SAC + HER", "SAC + HER + demos + BC"):
+        assert f"| {method} | 1 |" in table
+    assert (tmp_path / "rl_curves.png").is_file()
+    again = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0 and "6 RL jobs, 6 already done" in again.stdout

@@ -1,0 +1,150 @@
+"""The RL comparison behind `pipelines/reproduce.py --rl`: VINS+RL against SAC + HER baselines on Push and
+PickAndPlace, the same evaluation seeds for every method, several seeds, through the study's executor."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from vins_lerobot.eval.study import QUICK, dataset_path, train_policy, write_json_atomic
+
+RL_TASKS = ("push", "pick")
+RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
+RL_METHODS = {"VINS+RL": "vins_rl", "SAC + HER": "sac_her", "SAC + HER + demos + BC": "sac_her_demos"}
+CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
+PAPER_CLAIM = ("Luo et al. 2020 (Figure 3): VINS+RL reaches higher success than HER, BC+HER (Nair et al. 2018)"
+               " and GAIL-style baselines on Push and PickAndPlace with far fewer env steps, and does not collapse"
+               " below its offline start.")
+
+
+@dataclass(frozen=True)
+class RLJob:
+    task: str
+    method: str  # a value of RL_METHODS
+    seed: int
+    root: str
+    env_steps: int
+    eval_freq: int
+    eval_episodes: int
+    n_demos: int = RL_DEMOS
+    extra: dict = field(hash=False, compare=False, default_factory=dict)  # e.g. smaller stages for tests
+
+    @property
+    def result_path(self) -> Path:
+        return Path(self.root) / "rl" / "raw" / self.task / self.method / f"seed{self.seed}.json"
+
+
+def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
+            extra: dict | None = None):
+    return [RLJob(task, method, seed, str(root), env_steps, eval_freq, eval_episodes, n_demos, dict(extra or {}))
+            for task in RL_TASKS for method in RL_METHODS.values() for seed in range(seeds)]
+
+
+def vins_checkpoint(job: RLJob) -> Path:
+    """The study's offline vins run of this seed; trained here (quick profile) when the study has none."""
+    n, regime = job.n_demos, RL_REGIME
+    dataset = f"{job.task}_{n}_{regime}"
+    run_dir = Path(job.root) / "runs" / dataset / "vins" / f"seed{job.seed}"
+    checkpoint = run_dir / "checkpoints" / "last" / "pretrained_model"
+    if not checkpoint.is_dir():
+        steps = job.extra.get("offline_steps", QUICK.steps)
+        train_policy(dataset_path(Path(job.root), job.task, n, regime), run_dir, "vins", {},
+                     replace(QUICK, steps=steps), job.seed)
+    return checkpoint
+
+
+def run_rl_job(job: RLJob) -> dict:
+    from vins_lerobot.data.demos import dataset_seeds
+    from vins_lerobot.envs.fetch import get_task
+    from vins_lerobot.eval.evaluate import evaluation_seeds
+    from vins_lerobot.rl.baselines import BaselineConfig, run_baseline
+    from vins_lerobot.rl.vins_rl import RLConfig, train_rl
+
+    n, regime = job.n_demos, RL_REGIME
+    data = dataset_path(Path(job.root), job.task, n, regime)
+    if job.method == "vins_rl":
+        run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
+        if not (run_dir / "checkpoints" / "last").is_dir():
+            shutil.rmtree(run_dir, ignore_errors=True)  # killed before its first checkpoint: start over
+        cfg = RLConfig(policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
+                       eval_freq=job.eval_freq, eval_episodes=job.eval_episodes, seed=job.seed, dataset_root=data,
+                       output_dir=run_dir,
+                       **{k: v for k, v in job.extra.items() if k in ("n_collect", "n_inner", "n_envs", "batch_size")})
+        result = train_rl(cfg, progress=False, log=lambda *_: None)  # resumes a killed job from its checkpoint
+        curve, seconds = result["curve"], result["collect_seconds"] + result["update_seconds"]
+    else:
+        seeds = evaluation_seeds(job.eval_episodes, dataset_seeds(data))  # the same seeds as train_rl's
+        cfg = BaselineConfig(job.method, env_steps=job.env_steps, eval_freq=job.eval_freq,
+                             eval_episodes=job.eval_episodes, seed=job.seed,
+                             **{k: v for k, v in job.extra.items() if k in ("bc_steps", "learning_starts")})
+        result = run_baseline(cfg, get_task(job.task), data, seeds)
+        curve, seconds = result["curve"], result["train_seconds"]
+    out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
+    write_json_atomic(job.result_path, out)
+    return out
+
+
+def success_at(curve: list[dict], steps: int) -> float | None:
+    """Success at the last evaluation at or before `steps` env steps, if the run got that far."""
+    if curve[-1]["env_steps"] < steps:
+        return None
+    return [c for c in curve if c["env_steps"] <= steps][-1]["success_rate"]
+
+
+def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
+    """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs: dict = {}
+    for path in sorted((Path(root) / "rl" / "raw").glob("*/*/seed*.json")):
+        r = json.loads(path.read_text())
+        runs.setdefault((r["job"]["task"], r["job"]["method"]), []).append(r["curve"])
+    names = {v: k for k, v in RL_METHODS.items()}
+    lines = ["# VINS+RL against RL baselines", "", f"Success % (goal reached at any step), mean ± std over seeds; {meta}.",
+             "", PAPER_CLAIM, ""]
+    header = " | ".join(f"{s:,} env steps" for s in CHECKPOINT_STEPS)
+    for task in RL_TASKS:
+        lines += [f"## {task}", "", f"| method | seeds | start | {header} |", "|---|---|---|" + "---|" * len(CHECKPOINT_STEPS)]
+        for method in RL_METHODS.values():
+            curves = runs.get((task, method))
+            if not curves:
+                continue
+            cells = []
+            for steps in [0, *CHECKPOINT_STEPS]:
+                values = [v for v in (success_at(c, steps) for c in curves) if v is not None]
+                cells.append(f"{100 * np.mean(values):.1f} ± {100 * np.std(values, ddof=1) if len(values) > 1 else 0:.1f}"
+                             if values else "-")
+            lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
+        lines.append("")
+    table = Path(out) / "rl_table.md"
+    table.parent.mkdir(parents=True, exist_ok=True)
+    table.write_text("\n".join(lines))
+    fig, axes = plt.subplots(1, len(RL_TASKS), figsize=(6 * len(RL_TASKS), 4), squeeze=False)
+    for ax, task in zip(axes[0], RL_TASKS, strict=True):
+        for method in RL_METHODS.values():
+            curves = runs.get((task, method))
+            if not curves:
+                continue
+            length = min(len(c) for c in curves)
+            x = np.array([c["env_steps"] for c in curves[0][:length]])
+            y = 100 * np.array([[p["success_rate"] for p in c[:length]] for c in curves])
+            ax.plot(x, y.mean(0), label=f"{names[method]} ({len(curves)} seeds)")
+            ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2)
+        ax.set_title(task)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("success %")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    png = Path(out) / "rl_curves.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return [table, png]
