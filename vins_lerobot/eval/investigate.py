@@ -108,21 +108,27 @@ def write_report(root: Path, out: Path, meta: dict) -> Path:
     for path in sorted((Path(root) / "investigation").glob("*/*/*/seed*.json")):
         r = json.loads(path.read_text())
         job = r["job"]
-        rows.setdefault((job["dataset"], job["kind"], job["name"]), []).append(
-            (r["summary"]["success_rate"], r["summary"]["outcomes"]))
+        rows.setdefault((job["dataset"], job["kind"], job["name"]), {})[job["seed"]] = (
+            r["summary"]["success_rate"], r["summary"]["outcomes"])
+    order = [("train", n) for n in TRAIN_VARIANTS] + [("eval", n) for n in EVAL_VARIANTS]
     lines = ["# Investigation: which VINS choices matter", "",
-             f"Validation seeds (never the reporting ones); success % at any step, mean ± std over training seeds; "
-             f"{meta}.", ""]
+             f"Validation seeds (never the reporting ones); success % at any step, mean ± std over training seeds,"
+             f" and the paired difference to the defaults run of the same seed; {meta}.", ""]
     for dataset in sorted({k[0] for k in rows}):
-        lines += [f"## {dataset}", "", "| variant | kind | success % | seeds | never moved | moved, not to goal | knocked off |",
-                  "|---|---|---|---|---|---|---|"]
-        for (d, kind, name), values in rows.items():
-            if d != dataset:
+        lines += [f"## {dataset}", "", "| variant | kind | success % | vs defaults | seeds | never moved |"
+                  " moved, not to goal | knocked off |", "|---|---|---|---|---|---|---|---|"]
+        defaults = rows.get((dataset, "train", DEFAULTS), {})
+        for kind, name in order:
+            by_seed = rows.get((dataset, kind, name))
+            if not by_seed:
                 continue
-            rates = 100 * np.array([v[0] for v in values])
-            outcome = {k: sum(v[1][k] for v in values) for k in ("never_moved_object", "moved_not_to_goal", "knocked_off_table")}
+            rates = 100 * np.array([v[0] for v in by_seed.values()])
+            paired = [100 * (v[0] - defaults[s][0]) for s, v in by_seed.items() if s in defaults]
+            outcome = {k: sum(v[1][k] for v in by_seed.values())
+                       for k in ("never_moved_object", "moved_not_to_goal", "knocked_off_table")}
             std = rates.std(ddof=1) if len(rates) > 1 else 0.0
-            lines.append(f"| {name} | {kind} | {rates.mean():.1f} ± {std:.1f} | {len(rates)} | "
+            delta = f"{np.mean(paired):+.1f}" if paired and name != DEFAULTS else ""
+            lines.append(f"| {name} | {kind} | {rates.mean():.1f} ± {std:.1f} | {delta} | {len(rates)} | "
                          f"{outcome['never_moved_object']} | {outcome['moved_not_to_goal']} | {outcome['knocked_off_table']} |")
         lines.append("")
     path = Path(out) / "investigation.md"
