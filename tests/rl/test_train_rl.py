@@ -106,7 +106,8 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
     assert again.size == 3 and again.capacity == 7 and torch.equal(again.data["terminal"][:3], block["terminal"])
 
 
-@pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage"])
+@pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
+                                  "partial_last_stage"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -115,6 +116,7 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "wrong_env": (trained_checkpoints["vins"], ["--env", "reach"], "another task"),
         "not_a_checkpoint": (tmp_path, [], "is not a policy checkpoint"),
         "partial_stage": (trained_checkpoints["vins"], ["--n-collect", "150"], "whole episodes"),
+        "partial_last_stage": (trained_checkpoints["vins"], ["--env-steps", "450"], "multiple of --n-collect"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

@@ -66,6 +66,8 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
         raise RLError(f"--n-collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
                       f" (whole episodes per stage), got {cfg.n_collect}")
+    if cfg.env_steps % cfg.n_collect:
+        raise RLError(f"--env-steps must be a multiple of --n-collect ({cfg.n_collect}), got {cfg.env_steps}")
     if cfg.eval_freq % cfg.n_collect:
         raise RLError(f"--eval-freq must be a multiple of --n-collect ({cfg.n_collect}), got {cfg.eval_freq}")
     try:
