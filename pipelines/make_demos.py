@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -82,7 +83,7 @@ def print_report(report) -> None:
 def main(argv=None) -> int:
     parser, cfg = parse_args(argv)
     # A kill becomes an exception, so the half-written dataset is removed on the way out.
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    signal.signal(signal.SIGTERM, _raise_interrupted)
     try:
         if cfg.defaults:
             return make_default_set(cfg.progress)
@@ -92,7 +93,23 @@ def main(argv=None) -> int:
     except ExpertFailedError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
+    except (KeyboardInterrupt, Interrupted) as e:
+        # The partial dataset is already removed; exit now rather than wait on library threads at shutdown.
+        print("interrupted: nothing was written at the output path", file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(e.code if isinstance(e, Interrupted) else 130)
     return 0
+
+
+class Interrupted(BaseException):
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(128 + signum)
 
 
 if __name__ == "__main__":

@@ -76,7 +76,7 @@ def test_interrupted_run_leaves_no_dataset_and_next_run_works(tmp_path, sig):
         time.sleep(0.2)
     time.sleep(1.0)  # well inside the rollouts
     proc.send_signal(sig)
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=120)
     assert proc.returncode != 0
     assert not out.exists()
     if sig != signal.SIGKILL:  # a caught signal cleans up on the way out

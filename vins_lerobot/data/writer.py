@@ -98,9 +98,13 @@ class EpisodeWriter:
         self.task_text = task_text
         self.flush_every = flush_every
         self.has_video = any(ft["dtype"] in ("video", "image") for ft in features.values())
-        self.dataset = LeRobotDataset.create(
-            repo_id, fps, features, root=self.tmp, use_videos=self.has_video, robot_type="fetch"
-        )
+        try:
+            self.dataset = LeRobotDataset.create(
+                repo_id, fps, features, root=self.tmp, use_videos=self.has_video, robot_type="fetch"
+            )
+        except BaseException:  # interrupted before the `with` block that would clean up
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise
         self._pending: list[Episode] = []
         self._parquet_writer = None
         self._episode_rows: list[dict] = []
