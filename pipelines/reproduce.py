@@ -54,7 +54,7 @@ def run_rl(a, p) -> int:
             c = result["curve"]
             print(f"[{i}/{len(todo)}] {job.task} {job.method} seed {job.seed}: {c[0]['success_rate']:.0%} ->"
                   f" {c[-1]['success_rate']:.0%} at {c[-1]['env_steps']} env steps", flush=True)
-    meta = (f"git commit {git_commit()}, {seeds} seeds, {a.rl_eval_episodes} evaluation episodes, command"
+    meta = (f"git commit {git_commit()}, {seeds} seed(s), {a.rl_eval_episodes} evaluation episodes, command"
             f" `python pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}`")
     if work != a.out:
         import shutil

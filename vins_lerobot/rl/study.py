@@ -16,9 +16,9 @@ RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
 RL_METHODS = {"VINS+RL": "vins_rl", "SAC + HER": "sac_her", "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
-PAPER_CLAIM = ("Luo et al. 2020 (Figure 3): VINS+RL reaches higher success than HER, BC+HER (Nair et al. 2018)"
-               " and GAIL-style baselines on Push and PickAndPlace with far fewer env steps, and does not collapse"
-               " below its offline start.")
+PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
+               " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
+               " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
 
 
 @dataclass(frozen=True)
