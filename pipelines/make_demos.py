@@ -82,8 +82,10 @@ def print_report(report) -> None:
 
 def main(argv=None) -> int:
     parser, cfg = parse_args(argv)
-    # A kill becomes an exception, so the half-written dataset is removed on the way out.
+    # A kill becomes an exception, so the half-written dataset is removed on the way out; Ctrl-C too,
+    # even when started from a background job (which inherits SIGINT ignored).
     signal.signal(signal.SIGTERM, _raise_interrupted)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if cfg.defaults:
             return make_default_set(cfg.progress)
