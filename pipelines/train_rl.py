@@ -39,9 +39,6 @@ def main(argv=None) -> int:
                    seed=a.seed, dataset_root=a.dataset_root)
     try:
         validate(cfg)
-        out = cfg.output_dir
-        if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
-            raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
     except RLError as e:
         p.error(str(e))
     result = train_rl(cfg, progress=not a.no_progress)

@@ -129,9 +129,7 @@ def vins_step(policy, batch: dict) -> tuple[torch.Tensor, dict]:
     c = policy.config
     s, g = batch[c.state_key], batch[c.goal_key]
     candidates = policy.candidates(s, g)  # (1, k, m)
-    k = candidates.shape[1]
-    predicted = policy.model(s[:, None].expand(1, k, s.shape[-1]), candidates)  # normalised next states
-    values = policy.value(predicted, g[:, None].expand(1, k, g.shape[-1]))
+    predicted, values = policy.predict_and_score(s, g, candidates)  # normalised next states and their V
     best = int(values[0].argmax())
     return candidates[:, best], {"value_s": float(policy.value(s, g)[0]), "predicted": predicted[0],
                                  "values": values[0].numpy(), "chosen": best}

@@ -23,7 +23,6 @@ import torch
 
 from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import FetchTask, get_task, make_env
-from vins_lerobot.policies.vins import losses
 from vins_lerobot.rl.buffer import ReplayBuffer
 
 EPISODE_STEPS = 50  # every Fetch episode is 50 steps (a time limit, never a terminal state)
@@ -88,6 +87,9 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         check_policy_matches_task(config, task)
     except EvalError as e:
         raise RLError(str(e)) from None
+    out = Path(cfg.output_dir)
+    if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
+        raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
     return task, Path(root)
 
 
@@ -108,14 +110,8 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
 
 def update(policy, optimizer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
     """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M."""
-    c = policy.config
-    s, s_next, g = batch["s"], batch["s_next"], batch["g"]
-    v_s = policy.value(s, g)
-    with torch.no_grad():
-        v_target_next = policy.value_target(s_next, g)
-    l_td = losses.td_loss(v_s, batch["r"], v_target_next, batch["terminal"], c.gamma)
-    predicted = policy.model.predicted_indices
-    l_model = losses.model_loss(policy.model(s, batch["a"])[:, predicted], s_next[:, predicted])
+    _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"])
+    l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
     optimizer.zero_grad(set_to_none=True)
     (l_td + l_model).backward()
     optimizer.step()
@@ -130,7 +126,7 @@ def collect(policy, preprocessor, postprocessor, envs, seeds: list[int]) -> dict
 
     c = policy.config
     observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
-    policy._generator.manual_seed(seeds[0])  # fresh search noise for every batch, reproducible from its seeds
+    policy.reset(seed=seeds[0])  # fresh search noise for every batch, reproducible from its seeds
     batch = preprocessor(observation_batch(observations))
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
     for t in range(EPISODE_STEPS):
@@ -235,8 +231,6 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     output_dir = Path(cfg.output_dir)
     last = output_dir / "checkpoints" / "last"
     resuming = last.is_dir()
-    if not resuming and output_dir.exists() and any(output_dir.iterdir()):
-        raise RLError(f"--output_dir {output_dir} exists and holds no VINS+RL checkpoint; pick a new folder")
     train_config = Path(cfg.policy_path) / "train_config.json"
     if resuming:
         policy, pre, post = load_policy(last / "pretrained_model")

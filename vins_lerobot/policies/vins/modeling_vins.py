@@ -86,8 +86,9 @@ class VinsPolicy(PreTrainedPolicy):
             {"params": list(self.value.parameters()), "lr": c.value_lr},
         ]
 
-    def reset(self) -> None:
-        self._generator.manual_seed(self.config.candidate_seed)
+    def reset(self, seed: int | None = None) -> None:
+        """Reseed the candidates: with `candidate_seed`, or `seed` (VINS+RL varies it per batch of episodes)."""
+        self._generator.manual_seed(self.config.candidate_seed if seed is None else seed)
 
     # Training: Algorithm 2, one minibatch.
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
@@ -102,8 +103,7 @@ class VinsPolicy(PreTrainedPolicy):
         a_exec = batch.get(EXECUTED_ACTION, batch[ACTION])
 
         l_bc = losses.bc_loss(self.bc(s, g), batch[ACTION])
-        predicted = self.model.predicted_indices  # L_model on the dims M predicts
-        l_model = losses.model_loss(self.model(s, a_exec)[:, predicted], s_next[:, predicted], mask=real_next)
+        l_model = self.model_loss(s, a_exec, s_next, mask=real_next)
 
         g_mc = batch.get(MC_RETURN)
         if c.needs_mc_return and g_mc is None:
@@ -112,10 +112,7 @@ class VinsPolicy(PreTrainedPolicy):
         if c.interpolate_states:
             s, s_next, g, r, terminal, g_mc = self.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
 
-        v_s = self.value(s, g)
-        with torch.no_grad():
-            v_target_next = self.value_target(s_next, g)
-        l_td = losses.td_loss(v_s, r, v_target_next, terminal, c.gamma)
+        v_s, l_td = self.td_loss(s, g, r, s_next, terminal)
         l_ns = None
         if c.negative_sampling:
             s_tilde, dist = self.perturb(s)
@@ -133,6 +130,18 @@ class VinsPolicy(PreTrainedPolicy):
         if l_ns is not None:
             logs["ns_loss"] = l_ns.item()
         return loss, logs
+
+    def model_loss(self, s: Tensor, a: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tensor:
+        """L_model on the dims M predicts (all by default)."""
+        predicted = self.model.predicted_indices
+        return losses.model_loss(self.model(s, a)[:, predicted], s_next[:, predicted], mask=mask)
+
+    def td_loss(self, s: Tensor, g: Tensor, r: Tensor, s_next: Tensor, terminal: Tensor) -> tuple[Tensor, Tensor]:
+        """V(s) and L_td, bootstrapped from the target network."""
+        v_s = self.value(s, g)
+        with torch.no_grad():
+            v_target_next = self.value_target(s_next, g)
+        return v_s, losses.td_loss(v_s, r, v_target_next, terminal, self.config.gamma)
 
     def interpolate(self, s, s_next, g, r, terminal, real_next, g_mc):
         """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
@@ -179,10 +188,14 @@ class VinsPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def score_candidates(self, s: Tensor, g: Tensor, candidates: Tensor) -> Tensor:
         """V(M(s, a)) for every candidate, in one batched pass: (B, k)."""
-        b, k, m = candidates.shape
-        s_rep = s[:, None].expand(b, k, s.shape[-1])
-        g_rep = g[:, None].expand(b, k, g.shape[-1])
-        return self.value(self.model(s_rep, candidates), g_rep)
+        return self.predict_and_score(s, g, candidates)[1]
+
+    @torch.no_grad()
+    def predict_and_score(self, s: Tensor, g: Tensor, candidates: Tensor) -> tuple[Tensor, Tensor]:
+        """M(s, a) for every candidate, (B, k, D), and its V, (B, k)."""
+        b, k, _ = candidates.shape
+        predicted = self.model(s[:, None].expand(b, k, s.shape[-1]), candidates)
+        return predicted, self.value(predicted, g[:, None].expand(b, k, g.shape[-1]))
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
