@@ -35,14 +35,21 @@ def parse_set(text: str) -> tuple[str, int]:
 def run_rl(a, p) -> int:
     from vins_lerobot.eval.executor import run_jobs
     from vins_lerobot.eval.study import git_commit, make_study_datasets
-    from vins_lerobot.rl.study import RL_REGIME, RL_TASKS, plan_rl, run_rl_job, write_rl_results
+    from vins_lerobot.rl.study import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_OPTIONS, plan_rl, run_rl_job,
+                                       write_rl_results)
 
     seeds = a.seeds or 3
-    if min(seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
-        p.error("--seeds, --rl-env-steps, --rl-eval-freq, --rl-eval-episodes and --rl-demos must be positive")
+    baseline_seeds = a.rl_baseline_seeds or seeds
+    if min(seeds, baseline_seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
+        p.error("--seeds, --rl-baseline-seeds, --rl-env-steps, --rl-eval-freq, --rl-eval-episodes and --rl-demos"
+                " must be positive")
+    unknown = sorted(set(a.rl_methods or []) - set(RL_METHODS.values()))
+    if unknown:
+        p.error(f"unknown --rl-methods {unknown}; choose from {sorted(RL_METHODS.values())}")
     work = a.work_dir or a.out
     make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
-    jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra))
+    jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
+                   a.rl_methods, baseline_seeds)
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
     failed = 0
@@ -54,7 +61,8 @@ def run_rl(a, p) -> int:
             c = result["curve"]
             print(f"[{i}/{len(todo)}] {job.task} {job.method} seed {job.seed}: {c[0]['success_rate']:.0%} ->"
                   f" {c[-1]['success_rate']:.0%} at {c[-1]['env_steps']} env steps", flush=True)
-    meta = (f"git commit {git_commit()}, {seeds} seed(s), {a.rl_eval_episodes} evaluation episodes, command"
+    meta = (f"git commit {git_commit()}, VINS+RL {VINS_RL_OPTIONS}, {seeds} seed(s) of VINS+RL and {baseline_seeds} of"
+            f" each baseline, {a.rl_eval_episodes} evaluation episodes, command"
             f" `python pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}`")
     if work != a.out:
         import shutil
@@ -87,6 +95,9 @@ def main(argv=None) -> int:
     p.add_argument("--rl-env-steps", type=int, default=100_000)
     p.add_argument("--rl-eval-freq", type=int, default=5000)
     p.add_argument("--rl-eval-episodes", type=int, default=50)
+    p.add_argument("--rl-methods", nargs="+", default=None, metavar="METHOD",
+                   help="a subset of vins_rl sac_her sac_her_demos (default: all three)")
+    p.add_argument("--rl-baseline-seeds", type=int, default=None, help="seeds of the SAC baselines (default: --seeds)")
     p.add_argument("--rl-set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                    help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"
                         " offline_steps")

@@ -28,6 +28,11 @@ def main(argv=None) -> int:
     p.add_argument("--eval-freq", type=int, default=5000, help="env steps between evaluations and checkpoints")
     p.add_argument("--eval-episodes", type=int, default=50)
     p.add_argument("--n-envs", type=int, default=10, help="episodes collected in lockstep")
+    p.add_argument("--gamma", type=float, default=None, help="TD discount in the RL phase (default: the checkpoint's)")
+    p.add_argument("--bootstrap-time-limit", action="store_true",
+                   help="treat the 50-step time limit as a cut, not a terminal state: bootstrap V past it (needs --gamma < 1)")
+    p.add_argument("--ns-mu", type=float, default=0.0,
+                   help="keep mu x L_ns on demonstration states during RL (default 0: the paper's TD only)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="the demonstrations (default: the checkpoint's training dataset)")
@@ -36,6 +41,7 @@ def main(argv=None) -> int:
     cfg = RLConfig(policy_path=a.policy_path, output_dir=a.output_dir, task=a.env, env_steps=a.env_steps,
                    around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,
                    batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
+                   gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu,
                    seed=a.seed, dataset_root=a.dataset_root)
     try:
         validate(cfg)

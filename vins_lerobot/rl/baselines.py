@@ -26,6 +26,8 @@ class BaselineConfig:
     seed: int = 0
     bc_steps: int = 2000  # actor pre-training steps (sac_her_demos)
     learning_starts: int = 1000
+    train_freq: int = 100  # env steps between update phases: 2 episodes, as in the HER paper's Fetch setup
+    gradient_steps: int = 50  # 0.5 updates per env step, HER's ratio and VINS+RL's (500 per 1000)
 
 
 def make_agent(task: FetchTask, cfg: BaselineConfig):
@@ -36,7 +38,8 @@ def make_agent(task: FetchTask, cfg: BaselineConfig):
     torch.set_num_threads(1)
     return SAC("MultiInputPolicy", make_env(task), replay_buffer_class=HerReplayBuffer,
                replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
-               learning_starts=cfg.learning_starts, batch_size=256, gamma=0.95, tau=0.05, learning_rate=1e-3,
+               learning_starts=cfg.learning_starts, train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
+               batch_size=256, gamma=0.95, tau=0.05, learning_rate=1e-3,
                buffer_size=cfg.env_steps + 100_000, policy_kwargs={"net_arch": [256, 256, 256]},
                seed=cfg.seed, device="cpu", verbose=0)
 

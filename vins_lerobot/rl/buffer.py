@@ -29,8 +29,9 @@ class ReplayBuffer:
             self.data[key][self.size:self.size + n] = block[key].reshape(self.data[key][:n].shape)
         self.size += n
 
-    def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
-        idx = torch.randint(self.size, (batch_size,))
+    def sample(self, batch_size: int, end: int | None = None) -> dict[str, torch.Tensor]:
+        """A uniform minibatch from the first `end` transitions (default: all of them)."""
+        idx = torch.randint(self.size if end is None else min(end, self.size), (batch_size,))
         return {k: v[idx] for k, v in self.data.items()}
 
     def save(self, path: Path) -> None:

@@ -16,6 +16,10 @@ RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
 RL_METHODS = {"VINS+RL": "vins_rl", "SAC + HER": "sac_her", "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
+# The study's VINS+RL (results/rl_variants.md): search around BC (around a = 0 starts from the weak w/o-BC
+# policy here), keep L_ns on the demonstration states and bootstrap past the time limit (gamma 0.98); with
+# TD alone and the time limit as a terminal state, success fell towards BC's level within 5,000 env steps.
+VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "gamma": 0.98, "bootstrap_time_limit": True}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
@@ -39,9 +43,13 @@ class RLJob:
 
 
 def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
-            extra: dict | None = None):
+            extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None):
+    """Every (task, method, seed) job; the slow SAC baselines first so that the two kinds share the workers."""
+    methods = list(methods or RL_METHODS.values())
+    n_seeds = {m: seeds if m == "vins_rl" or baseline_seeds is None else baseline_seeds for m in methods}
+    order = sorted(methods, key=lambda m: m == "vins_rl")
     return [RLJob(task, method, seed, str(root), env_steps, eval_freq, eval_episodes, n_demos, dict(extra or {}))
-            for task in RL_TASKS for method in RL_METHODS.values() for seed in range(seeds)]
+            for method in order for seed in range(n_seeds[method]) for task in RL_TASKS]
 
 
 def vins_checkpoint(job: RLJob) -> Path:
@@ -70,7 +78,7 @@ def run_rl_job(job: RLJob) -> dict:
         run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
         if not (run_dir / "checkpoints" / "last").is_dir():
             shutil.rmtree(run_dir, ignore_errors=True)  # killed before its first checkpoint: start over
-        cfg = RLConfig(policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
+        cfg = RLConfig(**VINS_RL_OPTIONS, policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
                        eval_freq=job.eval_freq, eval_episodes=job.eval_episodes, seed=job.seed, dataset_root=data,
                        output_dir=run_dir,
                        **{k: v for k, v in job.extra.items() if k in ("n_collect", "n_inner", "n_envs", "batch_size")})

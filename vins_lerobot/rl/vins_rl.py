@@ -49,6 +49,9 @@ class RLConfig:
     eval_freq: int = 5000  # env steps between evaluations (and checkpoints)
     eval_episodes: int = 50
     n_envs: int = 10  # episodes collected in lockstep
+    gamma: float | None = None  # TD discount in the RL phase; default: the checkpoint's
+    bootstrap_time_limit: bool = False  # the 50-step time limit is not a terminal state: bootstrap V past it
+    ns_mu: float = 0.0  # > 0 keeps mu x L_ns on demonstration states (the paper uses none in the RL phase)
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -62,6 +65,13 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     for name in ("n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes", "n_envs"):
         if getattr(cfg, name) <= 0:
             raise RLError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
+        raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
+    if cfg.ns_mu < 0:
+        raise RLError(f"--ns-mu must be >= 0, got {cfg.ns_mu}")
+    if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
+        raise RLError("--bootstrap-time-limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
+                      " has no finite value); e.g. --gamma 0.98")
     if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
         raise RLError(f"--n-collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
                       f" (whole episodes per stage), got {cfg.n_collect}")
@@ -108,19 +118,29 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
             "terminal": data[DONE].reshape(-1).bool() | pad}
 
 
-def update(policy, optimizer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-    """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M."""
+def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
+           ns_mu: float = 0.0) -> dict[str, float]:
+    """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M.
+    With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states."""
+    from vins_lerobot.policies.vins import losses
+
     _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"])
+    l_ns = policy.ns_loss(demo_batch["s"], demo_batch["g"]) if ns_mu > 0 else None
+    l_value = losses.value_loss(l_td, l_ns, ns_mu)
     l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
     optimizer.zero_grad(set_to_none=True)
-    (l_td + l_model).backward()
+    (l_value + l_model).backward()
     optimizer.step()
     policy.update()
-    return {"td_loss": l_td.item(), "model_loss": l_model.item()}
+    logs = {"td_loss": l_td.item(), "model_loss": l_model.item()}
+    if l_ns is not None:
+        logs["ns_loss"] = l_ns.item()
+    return logs
 
 
 @torch.no_grad()
-def collect(policy, preprocessor, postprocessor, envs, seeds: list[int]) -> dict[str, torch.Tensor]:
+def collect(policy, preprocessor, postprocessor, envs, seeds: list[int],
+            bootstrap_time_limit: bool = False) -> dict[str, torch.Tensor]:
     """One batch of whole episodes in lockstep with the induced policy; their transitions, normalised."""
     from vins_lerobot.eval.rollout import observation_batch
 
@@ -140,7 +160,8 @@ def collect(policy, preprocessor, postprocessor, envs, seeds: list[int]) -> dict
         out["g"].append(batch[c.goal_key])
         out["a"].append(action)
         out["r"].append(torch.tensor([float(s[1]) for s in steps]))
-        out["terminal"].append(torch.full((len(envs),), t == EPISODE_STEPS - 1))  # the time limit ends V's horizon
+        # Either the time limit ends V's horizon, or (bootstrap_time_limit) s' is an ordinary next state.
+        out["terminal"].append(torch.full((len(envs),), t == EPISODE_STEPS - 1 and not bootstrap_time_limit))
         batch = next_batch
     return {k: torch.cat(v) for k, v in out.items()}
 
@@ -220,6 +241,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     """Run (or resume) VINS+RL into cfg.output_dir; returns the learning curve and throughput."""
     from tqdm import tqdm
 
+    from lerobot.datasets.utils import load_info
     from lerobot.utils.train_utils import load_training_state
 
     from vins_lerobot.data.demos import dataset_seeds
@@ -238,6 +260,8 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         overrides = {"use_bc_prior": cfg.around_bc}
         if cfg.alpha is not None or not cfg.around_bc:
             overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
+        if cfg.gamma is not None:
+            overrides["gamma"] = cfg.gamma
         policy, pre, post = load_policy(cfg.policy_path, overrides)
         torch.manual_seed(cfg.seed)
     optimizer = make_optimizer(policy)
@@ -253,6 +277,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                               demos["a"].shape[1])
         buffer.add(**demos)
     policy.train()
+    n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
     exclude = dataset_seeds(root)
     eval_seeds = evaluation_seeds(cfg.eval_episodes, exclude)
     n_episodes = math.ceil(cfg.env_steps / EPISODE_STEPS)
@@ -273,11 +298,13 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             start = time.perf_counter()
             for i in range(0, cfg.n_collect, cfg.n_envs * EPISODE_STEPS):
                 first = (step + i) // EPISODE_STEPS
-                buffer.add(**collect(policy, pre, post, envs, collect_seeds[first:first + cfg.n_envs]))
+                buffer.add(**collect(policy, pre, post, envs, collect_seeds[first:first + cfg.n_envs],
+                                     cfg.bootstrap_time_limit))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
             for _ in range(cfg.n_inner):
-                logs = update(policy, optimizer, buffer.sample(cfg.batch_size))
+                demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if cfg.ns_mu > 0 else None
+                logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
             run_updates += cfg.n_inner

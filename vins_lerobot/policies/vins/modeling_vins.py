@@ -115,13 +115,7 @@ class VinsPolicy(PreTrainedPolicy):
         v_s, l_td = self.td_loss(s, g, r, s_next, terminal)
         l_ns = None
         if c.negative_sampling:
-            s_tilde, dist = self.perturb(s)
-            if c.ns_anchor == "mc_return":
-                anchor = g_mc.reshape(-1)
-            else:
-                with torch.no_grad():
-                    anchor = self.value_target(s, g)
-            l_ns = losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, c.ns_lambda)
+            l_ns = self.ns_loss(s, g, anchor=g_mc.reshape(-1) if c.ns_anchor == "mc_return" else None)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
 
         loss = l_bc + l_model + l_value
@@ -142,6 +136,14 @@ class VinsPolicy(PreTrainedPolicy):
         with torch.no_grad():
             v_target_next = self.value_target(s_next, g)
         return v_s, losses.td_loss(v_s, r, v_target_next, terminal, self.config.gamma)
+
+    def ns_loss(self, s: Tensor, g: Tensor, anchor: Tensor | None = None) -> Tensor:
+        """L_ns on perturbed copies of the (demonstration) states s; the anchor defaults to V_target(s)."""
+        s_tilde, dist = self.perturb(s)
+        if anchor is None:
+            with torch.no_grad():
+                anchor = self.value_target(s, g)
+        return losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, self.config.ns_lambda)
 
     def interpolate(self, s, s_next, g, r, terminal, real_next, g_mc):
         """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
