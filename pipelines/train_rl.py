@@ -33,6 +33,8 @@ def main(argv=None) -> int:
                    help="treat the 50-step time limit as a cut, not a terminal state: bootstrap V past it (needs --gamma < 1)")
     p.add_argument("--ns-mu", type=float, default=0.0,
                    help="keep mu x L_ns on demonstration states during RL (default 0: the paper's TD only)")
+    p.add_argument("--ns-anchor", choices=["target", "mc_return"], default="target",
+                   help="anchor of L_ns during RL: V_target(s) (moves with TD) or the demonstration's discounted return")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="the demonstrations (default: the checkpoint's training dataset)")
@@ -41,7 +43,7 @@ def main(argv=None) -> int:
     cfg = RLConfig(policy_path=a.policy_path, output_dir=a.output_dir, task=a.env, env_steps=a.env_steps,
                    around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,
                    batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
-                   gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu,
+                   gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu, ns_anchor=a.ns_anchor,
                    seed=a.seed, dataset_root=a.dataset_root)
     try:
         validate(cfg)

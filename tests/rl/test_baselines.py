@@ -42,3 +42,26 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     assert (tmp_path / "rl_curves.png").is_file()
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0 and "6 RL jobs, 6 already done" in again.stdout
+
+
+def test_the_plan_runs_the_slow_baselines_first_with_their_own_seed_count(tmp_path):
+    from vins_lerobot.rl.study import plan_rl
+
+    jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=1)
+    assert [(j.method, j.seed) for j in jobs[:4]] == [("sac_her", 0)] * 2 + [("sac_her_demos", 0)] * 2
+    assert sorted((j.task, j.seed) for j in jobs[4:]) == sorted((t, s) for t in ("push", "pick") for s in range(3))
+    assert {j.method for j in jobs[4:]} == {"vins_rl"}
+    only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
+    assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}
+
+
+def test_reproduce_rl_rejects_an_unknown_method_before_any_work(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    result = subprocess.run([sys.executable, str(root / "pipelines/reproduce.py"), "--rl", "--out", str(tmp_path / "o"),
+                             "--rl-methods", "ppo"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2 and "unknown --rl-methods ['ppo']" in result.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "o").exists()

@@ -64,6 +64,43 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
     assert policy.config.use_bc_prior is False and policy.config.alpha == 1.0
 
 
+def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run, trained_checkpoints, tmp_path):
+    out = tmp_path / "variant"
+    result = train_rl(trained_checkpoints["vins"], out, "--env-steps", "100", "--around-bc", "--gamma", "0.98",
+                      "--bootstrap-time-limit", "--ns-mu", "1", "--ns-anchor", "mc_return")
+    assert result.returncode == 0, result.stderr[-3000:]
+    from vins_lerobot.eval.rollout import load_policy
+
+    policy, _, _ = load_policy(out / "checkpoints/last/pretrained_model")
+    assert policy.config.use_bc_prior is True and policy.config.gamma == 0.98
+    n_demo_frames = 6 * 50
+    collected = load_file(str(out / "checkpoints/0000100/training_state/replay_buffer.safetensors"))["terminal"][n_demo_frames:]
+    assert len(collected) == 100 and not collected.any()  # no terminal state at the time limit
+    assert "ns_anchor" in (out / "checkpoints/last/training_state/rl_options.json").read_text()
+    default = load_file(str(full_run[0] / "checkpoints/0000400/training_state/replay_buffer.safetensors"))["terminal"]
+    assert int(default[n_demo_frames:].sum()) == 400 // 50  # the paper's default: every episode ends V's horizon
+
+
+def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints):
+    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.rl.vins_rl import make_optimizer, update
+
+    policy, _, _ = load_policy(trained_checkpoints["vins"])
+    d = policy.config.state_dim
+    batch = {"s": torch.randn(8, d), "s_next": torch.randn(8, d), "g": torch.randn(8, policy.config.goal_dim),
+             "a": torch.rand(8, policy.config.action_dim), "r": -torch.ones(8), "terminal": torch.zeros(8, dtype=torch.bool)}
+    optimizer = make_optimizer(policy)
+    assert "ns_loss" not in update(policy, optimizer, batch)
+    logs = update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)
+    assert logs["ns_loss"] > 0 and all(torch.isfinite(torch.tensor(v)) for v in logs.values())
+    # Anchored to the demonstration's return instead of V_target(s): a different target, so a different L_ns.
+    torch.manual_seed(0)
+    target_anchor = update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)["ns_loss"]
+    torch.manual_seed(0)
+    far_below = update(policy, optimizer, batch, demo_batch={**batch, "g_mc": torch.full((8,), -1e3)}, ns_mu=1.0)
+    assert far_below["ns_loss"] > 100 * target_anchor
+
+
 def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints):
     out, _ = full_run
     before = load_file(str(trained_checkpoints["vins"] / "model.safetensors"))
@@ -92,6 +129,16 @@ def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_
     assert all(torch.equal(full[k], v) for k, v in last_weights(out).items())
 
 
+def test_resuming_with_other_options_is_refused_and_leaves_the_run_alone(full_run, trained_checkpoints):
+    out = full_run[0]
+    before = curve(out)
+    result = train_rl(trained_checkpoints["vins"], out, "--ns-mu", "1", "--seed", "3")
+    assert result.returncode == 2, result.stderr[-2000:]
+    last = result.stderr.strip().splitlines()[-1]
+    assert "started with other options" in last and "--ns-mu 0.0 -> 1.0" in last and "--seed 0 -> 3" in last
+    assert curve(out) == before
+
+
 def test_the_buffer_appends_samples_and_round_trips(tmp_path):
     buf = ReplayBuffer(capacity=5, state_dim=2, goal_dim=1, action_dim=1)
     block = {"s": torch.arange(6.).reshape(3, 2), "s_next": torch.zeros(3, 2), "g": torch.ones(3, 1),
@@ -99,6 +146,7 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
     buf.add(**block)
     assert buf.size == 3 and torch.equal(buf.data["s"][:3], block["s"])
     assert set(buf.sample(7)["s"][:, 0].tolist()) <= {0.0, 2.0, 4.0}
+    assert set(buf.sample(20, end=2)["s"][:, 0].tolist()) == {0.0, 2.0}  # the demonstrations come first
     with pytest.raises(ValueError, match="full"):
         buf.add(**block)
     buf.save(tmp_path / "b.safetensors")
@@ -107,7 +155,8 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
-                                  "partial_last_stage"])
+                                  "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
+                                  "unknown_ns_anchor"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -117,6 +166,10 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "not_a_checkpoint": (tmp_path, [], "is not a policy checkpoint"),
         "partial_stage": (trained_checkpoints["vins"], ["--n-collect", "150"], "whole episodes"),
         "partial_last_stage": (trained_checkpoints["vins"], ["--env-steps", "450"], "multiple of --n-collect"),
+        "bootstrap_without_discount": (trained_checkpoints["vins"], ["--bootstrap-time-limit"], "needs --gamma < 1"),
+        "negative_ns_mu": (trained_checkpoints["vins"], ["--ns-mu", "-1"], "--ns-mu must be >= 0"),
+        "gamma_above_1": (trained_checkpoints["vins"], ["--gamma", "1.5"], "--gamma must be in [0, 1]"),
+        "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns-anchor", "zero"], "invalid choice: 'zero'"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

@@ -30,9 +30,9 @@ class ReplayBuffer:
         self.size += n
 
     def sample(self, batch_size: int, end: int | None = None) -> dict[str, torch.Tensor]:
-        """A uniform minibatch from the first `end` transitions (default: all of them)."""
+        """A uniform minibatch from the first `end` transitions (default: all of them), with their indices."""
         idx = torch.randint(self.size if end is None else min(end, self.size), (batch_size,))
-        return {k: v[idx] for k, v in self.data.items()}
+        return {**{k: v[idx] for k, v in self.data.items()}, "index": idx}
 
     def save(self, path: Path) -> None:
         save_file({k: v[:self.size].contiguous() for k, v in self.data.items()}, str(path))

@@ -17,9 +17,10 @@ RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from 
 RL_METHODS = {"VINS+RL": "vins_rl", "SAC + HER": "sac_her", "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 # The study's VINS+RL (results/rl_variants.md): search around BC (around a = 0 starts from the weak w/o-BC
-# policy here), keep L_ns on the demonstration states and bootstrap past the time limit (gamma 0.98); with
-# TD alone and the time limit as a terminal state, success fell towards BC's level within 5,000 env steps.
-VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "gamma": 0.98, "bootstrap_time_limit": True}
+# policy here), bootstrap past the time limit (gamma 0.98), and keep L_ns on the demonstration states anchored
+# to their discounted return: with TD alone success fell towards BC's level, and anchored to V_target the
+# NS and TD targets chased each other down (V on the demos went from -11 to -148 by 1e5 env steps on Push).
+VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "mc_return", "gamma": 0.98, "bootstrap_time_limit": True}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
@@ -127,8 +128,8 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
             cells = []
             for steps in [0, *CHECKPOINT_STEPS]:
                 values = [v for v in (success_at(c, steps) for c in curves) if v is not None]
-                cells.append(f"{100 * np.mean(values):.1f} ± {100 * np.std(values, ddof=1) if len(values) > 1 else 0:.1f}"
-                             if values else "-")
+                spread = f" ± {100 * np.std(values, ddof=1):.1f}" if len(values) > 1 else ""  # no spread from one seed
+                cells.append(f"{100 * np.mean(values):.1f}{spread}" if values else "-")
             lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
         lines.append("")
     table = Path(out) / "rl_table.md"
@@ -143,7 +144,7 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
             length = min(len(c) for c in curves)
             x = np.array([c["env_steps"] for c in curves[0][:length]])
             y = 100 * np.array([[p["success_rate"] for p in c[:length]] for c in curves])
-            ax.plot(x, y.mean(0), label=f"{names[method]} ({len(curves)} seeds)")
+            ax.plot(x, y.mean(0), label=f"{names[method]} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
             ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2)
         ax.set_title(task)
         ax.set_xlabel("env steps")

@@ -29,6 +29,10 @@ EPISODE_STEPS = 50  # every Fetch episode is 50 steps (a time limit, never a ter
 RL_SEED_STREAM = 31_337  # reset seeds of the collected episodes; demo and evaluation seeds are excluded
 BUFFER_FILE = "replay_buffer.safetensors"
 CURVE_FILE = "learning_curve.json"
+OPTIONS_FILE = "rl_options.json"
+# What a resumed run must share with the run it continues (--env-steps may grow).
+RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
+                  "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor")
 
 
 class RLError(ValueError):
@@ -52,6 +56,7 @@ class RLConfig:
     gamma: float | None = None  # TD discount in the RL phase; default: the checkpoint's
     bootstrap_time_limit: bool = False  # the 50-step time limit is not a terminal state: bootstrap V past it
     ns_mu: float = 0.0  # > 0 keeps mu x L_ns on demonstration states (the paper uses none in the RL phase)
+    ns_anchor: str = "target"  # L_ns anchored to V_target(s), or to the demonstration's return ("mc_return")
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -69,6 +74,8 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
     if cfg.ns_mu < 0:
         raise RLError(f"--ns-mu must be >= 0, got {cfg.ns_mu}")
+    if cfg.ns_anchor not in ("target", "mc_return"):
+        raise RLError(f"--ns-anchor must be 'target' or 'mc_return', got {cfg.ns_anchor!r}")
     if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--bootstrap-time-limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
                       " has no finite value); e.g. --gamma 0.98")
@@ -100,22 +107,37 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     out = Path(cfg.output_dir)
     if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
         raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
+    saved = out / "checkpoints" / "last" / "training_state" / OPTIONS_FILE
+    if saved.is_file():
+        before, now = json.loads(saved.read_text()), resume_options(cfg, task)
+        changed = [f"--{k.replace('_', '-')} {before.get(k)} -> {now[k]}" for k in RESUME_OPTIONS if before.get(k) != now[k]]
+        if changed:
+            raise RLError(f"--output_dir {out} holds a run started with other options ({', '.join(changed)});"
+                          " resume it with the same options, or pick a new folder")
     return task, Path(root)
 
 
+def resume_options(cfg: RLConfig, task: FetchTask) -> dict:
+    return {**{k: getattr(cfg, k) for k in RESUME_OPTIONS}, "task": task.name}
+
+
 def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor]:
-    """The demonstrations as (s, a, r, s', terminal, g), normalised as the policy sees them."""
+    """The demonstrations as (s, a, r, s', terminal, g), normalised as the policy sees them, and each
+    frame's discounted return G (not a buffer field: the NS anchor of `ns_anchor=mc_return`)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors
+    from vins_lerobot.training.in_memory import load_training_tensors, monte_carlo_returns, normalised_tensors
 
     c = policy.config
-    data = normalised_tensors(load_training_tensors(LeRobotDataset(f"local/{root.name}", root=root), c), preprocessor)
+    dataset = LeRobotDataset(f"local/{root.name}", root=root)
+    table = dataset.hf_dataset.with_format("torch")[:]
+    data = normalised_tensors(load_training_tensors(dataset, c), preprocessor)
     states = data[c.state_key]
     pad = data[f"{c.state_key}_is_pad"][:, 1]
     return {"s": states[:, 0], "s_next": states[:, 1], "g": data[c.goal_key][:, 0],
             "a": data.get(EXECUTED_ACTION, data[ACTION]), "r": data[REWARD].reshape(-1).float(),
-            "terminal": data[DONE].reshape(-1).bool() | pad}
+            "terminal": data[DONE].reshape(-1).bool() | pad,
+            "g_mc": monte_carlo_returns(table[REWARD], table["episode_index"], c.gamma)}
 
 
 def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
@@ -125,7 +147,7 @@ def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[s
     from vins_lerobot.policies.vins import losses
 
     _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"])
-    l_ns = policy.ns_loss(demo_batch["s"], demo_batch["g"]) if ns_mu > 0 else None
+    l_ns = policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("g_mc")) if ns_mu > 0 else None
     l_value = losses.value_loss(l_td, l_ns, ns_mu)
     l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
     optimizer.zero_grad(set_to_none=True)
@@ -206,7 +228,7 @@ def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
 
 
 def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, optimizer,
-         buffer: ReplayBuffer, curve: list[dict], train_config: Path) -> Path:
+         buffer: ReplayBuffer, curve: list[dict], train_config: Path, options: dict) -> Path:
     """checkpoints/<env steps>/ in LeRobot's layout, written beside and renamed into place; then `last`.
     Only the newest checkpoint keeps the replay buffer (tens of MB): resuming needs no other."""
     from lerobot.utils.train_utils import save_training_state, update_last_checkpoint
@@ -223,6 +245,7 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
     save_training_state(partial, env_steps, optimizer)
     buffer.save(partial / "training_state" / BUFFER_FILE)
     (partial / "training_state" / CURVE_FILE).write_text(json.dumps(curve))
+    (partial / "training_state" / OPTIONS_FILE).write_text(json.dumps(options))
     shutil.rmtree(final, ignore_errors=True)
     os.replace(partial, final)
     update_last_checkpoint(final)
@@ -276,6 +299,10 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps, demos["s"].shape[1], demos["g"].shape[1],
                               demos["a"].shape[1])
         buffer.add(**demos)
+    if cfg.ns_anchor == "mc_return":
+        demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["g_mc"]
+    else:
+        demo_returns = None
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
     exclude = dataset_seeds(root)
@@ -283,13 +310,14 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     n_episodes = math.ceil(cfg.env_steps / EPISODE_STEPS)
     collect_seeds = evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + cfg.seed)
     envs = [make_env(task) for _ in range(cfg.n_envs)]
+    options = resume_options(cfg, task)
     title = f"VINS+RL on {task.env_id} (search around {'BC' if cfg.around_bc else 'a = 0'})"
     collect_s = update_s = 0.0
     updates = run_steps = run_updates = 0
     try:
         if not curve:  # the starting point: the offline VINS policy under the RL search
             curve.append({"env_steps": 0, **evaluate_now(policy, pre, post, task, eval_seeds, envs), "updates": 0})
-            save(output_dir, 0, policy, pre, post, optimizer, buffer, curve, train_config)
+            save(output_dir, 0, policy, pre, post, optimizer, buffer, curve, train_config, options)
             write_curve(output_dir, curve, title)
             log(f"env steps 0: success {curve[-1]['success_rate']:.1%}")
         bar = tqdm(total=cfg.env_steps, initial=step, unit="env step", desc="VINS+RL", disable=not progress,
@@ -304,6 +332,8 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             start = time.perf_counter()
             for _ in range(cfg.n_inner):
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if cfg.ns_mu > 0 else None
+                if demo_returns is not None:
+                    demo_batch["g_mc"] = demo_returns[demo_batch["index"]]
                 logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
@@ -317,7 +347,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                 updates = 0
                 curve.append(row)
                 bar.set_postfix({"success": f"{row['success_rate']:.0%}", **{k: f"{v:.3g}" for k, v in logs.items()}})
-                save(output_dir, step, policy, pre, post, optimizer, buffer, curve, train_config)
+                save(output_dir, step, policy, pre, post, optimizer, buffer, curve, train_config, options)
                 write_curve(output_dir, curve, title)
         bar.close()
     finally:

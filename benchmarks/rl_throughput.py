@@ -1,0 +1,72 @@
+"""Env steps/s and updates/s of VINS+RL (`pipelines/train_rl.py`'s loop), next to bare env stepping and the
+SAC + HER baseline at the same update ratio, and the projected time of 1e5 env steps.
+
+    python benchmarks/rl_throughput.py --vins <vins pretrained_model> [--env-steps 5000]
+
+Every row runs in this process on one core, one after the other. Target (issue 6): 1e5 env steps with the
+default stages (N_inner 500 per 1,000 env steps) in under an hour.
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vins_lerobot.envs.fetch import get_task, make_env
+from vins_lerobot.rl.baselines import BaselineConfig, make_agent
+from vins_lerobot.rl.study import VINS_RL_OPTIONS
+from vins_lerobot.rl.vins_rl import RLConfig, train_rl
+
+
+def bare_rate(task, steps: int) -> float:
+    env, rng = make_env(task), np.random.default_rng(0)
+    start = time.perf_counter()
+    for i in range(steps):
+        if i % 50 == 0:
+            env.reset(seed=i)
+        env.step(rng.uniform(-1, 1, 4))
+    return steps / (time.perf_counter() - start)
+
+
+def sac_rate(task, steps: int) -> float:
+    """SAC + HER env steps/s once learning has started (its default 0.5 updates per env step)."""
+    model = make_agent(task, BaselineConfig("sac_her", env_steps=steps + 1000, learning_starts=1000))
+    model.learn(1000)  # the random-action warm-up, not timed
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--vins", type=Path, required=True, help="a vins pretrained_model")
+    p.add_argument("--env", default="push")
+    p.add_argument("--env-steps", type=int, default=5000, help="VINS+RL env steps to time (a multiple of 1,000)")
+    p.add_argument("--sac-steps", type=int, default=2000)
+    a = p.parse_args()
+    torch.set_num_threads(1)
+    task = get_task(a.env)
+    bare = bare_rate(task, 5000)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, options in (("paper (TD only, around 0)", {}), ("study (VINS_RL_OPTIONS)", VINS_RL_OPTIONS)):
+            cfg = RLConfig(policy_path=a.vins, output_dir=Path(tmp) / name.split()[0], task=a.env,
+                           env_steps=a.env_steps, eval_freq=a.env_steps, eval_episodes=10, **options)
+            start = time.perf_counter()
+            r = train_rl(cfg, progress=False, log=lambda *_: None)
+            wall = time.perf_counter() - start
+            collect, update = r["env_steps_this_run"] / r["collect_seconds"], r["updates_this_run"] / r["update_seconds"]
+            overall = a.env_steps / wall
+            print(f"VINS+RL {name}: {collect:.0f} env steps/s collecting ({collect / bare:.2f}x bare),"
+                  f" {update:.0f} updates/s; overall {overall:.0f} env steps/s with updates and 2 evaluations of"
+                  f" 10 episodes: 1e5 env steps in about {1e5 / overall / 60:.0f} min")
+    sac = sac_rate(task, a.sac_steps)
+    print(f"bare env, random actions: {bare:.0f} steps/s")
+    print(f"SAC + HER (0.5 updates per env step): {sac:.0f} env steps/s overall, {overall / sac:.1f}x fewer than"
+          f" VINS+RL's; 1e5 env steps in about {1e5 / sac / 60:.0f} min")
+
+
+if __name__ == "__main__":
+    main()
