@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from vins_lerobot.envs.fetch import TASKS
+from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 
 
 def main(argv=None) -> int:
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
                    help="treat the 50-step time limit as a cut, not a terminal state: bootstrap V past it (needs --gamma < 1)")
     p.add_argument("--ns-mu", type=float, default=0.0,
                    help="keep mu x L_ns on demonstration states during RL (default 0: the paper's TD only)")
-    p.add_argument("--ns-anchor", choices=["target", "mc_return"], default="target",
+    p.add_argument("--ns-anchor", choices=NS_ANCHORS, default="target",
                    help="anchor of L_ns during RL: V_target(s) (moves with TD) or the demonstration's discounted return")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,

@@ -23,6 +23,7 @@ import torch
 
 from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import FetchTask, get_task, make_env
+from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
 
 EPISODE_STEPS = 50  # every Fetch episode is 50 steps (a time limit, never a terminal state)
@@ -74,8 +75,8 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
     if cfg.ns_mu < 0:
         raise RLError(f"--ns-mu must be >= 0, got {cfg.ns_mu}")
-    if cfg.ns_anchor not in ("target", "mc_return"):
-        raise RLError(f"--ns-anchor must be 'target' or 'mc_return', got {cfg.ns_anchor!r}")
+    if cfg.ns_anchor not in NS_ANCHORS:
+        raise RLError(f"--ns-anchor must be one of {NS_ANCHORS}, got {cfg.ns_anchor!r}")
     if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--bootstrap-time-limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
                       " has no finite value); e.g. --gamma 0.98")
