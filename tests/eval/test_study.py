@@ -83,3 +83,12 @@ def test_cli_resumes_without_redoing_jobs_and_writes_tables(tmp_path):
     assert crashed.returncode == 1
     assert "FAILED push_3_clean bc seed 0" in crashed.stdout and "1 job(s) failed" in crashed.stderr
     assert (tmp_path / "raw/push_3_clean/vins/seed0.json").is_file()
+
+
+def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_path):
+    from vins_lerobot.eval.study import QUICK, train_policy
+
+    run_dir = tmp_path / "runs" / "vins" / "seed0"
+    with pytest.raises(FileNotFoundError, match="no LeRobot dataset at .*missing.*make_demos.py"):
+        train_policy(tmp_path / "missing", run_dir, "vins", {}, QUICK, 0)
+    assert not run_dir.exists()

@@ -44,13 +44,16 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     assert again.returncode == 0 and "6 RL jobs, 6 already done" in again.stdout
 
 
-def test_the_plan_runs_the_slow_baselines_first_with_their_own_seed_count(tmp_path):
+def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_count(tmp_path):
     from vins_lerobot.rl.study import plan_rl
 
-    jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=1)
-    assert [(j.method, j.seed) for j in jobs[:4]] == [("sac_her", 0)] * 2 + [("sac_her_demos", 0)] * 2
-    assert sorted((j.task, j.seed) for j in jobs[4:]) == sorted((t, s) for t in ("push", "pick") for s in range(3))
-    assert {j.method for j in jobs[4:]} == {"vins_rl"}
+    jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
+    seed_method = [(j.seed, j.method) for j in jobs]
+    each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("vins_rl",) * 2] * 2 + [("vins_rl",) * 2]
+    assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]
+    assert {(j.task, j.method, j.seed) for j in jobs} == (
+        {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos") for s in range(2)}
+        | {(t, "vins_rl", s) for t in ("push", "pick") for s in range(3)})
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
     assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}
 

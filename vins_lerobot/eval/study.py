@@ -116,6 +116,8 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.training.in_memory import train
 
+    if not (data / "meta" / "info.json").is_file():  # LeRobotDataset would go to the Hugging Face Hub instead
+        raise FileNotFoundError(f"no LeRobot dataset at {data}; make it with pipelines/make_demos.py or rerun the study")
     torch.set_num_threads(1)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]

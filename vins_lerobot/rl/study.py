@@ -45,12 +45,13 @@ class RLJob:
 
 def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
             extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None):
-    """Every (task, method, seed) job; the slow SAC baselines first so that the two kinds share the workers."""
+    """Every (task, method, seed) job, seed by seed (a cut-short run still compares every method) and within a
+    seed the slow SAC baselines first so that the two kinds share the workers."""
     methods = list(methods or RL_METHODS.values())
     n_seeds = {m: seeds if m == "vins_rl" or baseline_seeds is None else baseline_seeds for m in methods}
-    order = sorted(methods, key=lambda m: m == "vins_rl")
-    return [RLJob(task, method, seed, str(root), env_steps, eval_freq, eval_episodes, n_demos, dict(extra or {}))
-            for method in order for seed in range(n_seeds[method]) for task in RL_TASKS]
+    jobs = [RLJob(task, method, seed, str(root), env_steps, eval_freq, eval_episodes, n_demos, dict(extra or {}))
+            for method in methods for seed in range(n_seeds[method]) for task in RL_TASKS]
+    return sorted(jobs, key=lambda j: (j.seed, j.method == "vins_rl"))
 
 
 def vins_checkpoint(job: RLJob) -> Path:
