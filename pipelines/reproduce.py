@@ -36,7 +36,7 @@ def run_rl(a, p) -> int:
     from vins_lerobot.eval.executor import run_jobs
     from vins_lerobot.eval.study import git_commit, make_study_datasets
     from vins_lerobot.rl.study import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_OPTIONS, plan_rl, run_rl_job,
-                                       write_rl_results)
+                                       stale_results, write_rl_results)
 
     seeds = a.seeds or 3
     baseline_seeds = a.rl_baseline_seeds or seeds
@@ -47,9 +47,13 @@ def run_rl(a, p) -> int:
     if unknown:
         p.error(f"unknown --rl-methods {unknown}; choose from {sorted(RL_METHODS.values())}")
     work = a.work_dir or a.out
-    make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
                    a.rl_methods, baseline_seeds)
+    stale = stale_results(jobs)
+    if stale:
+        p.error(f"{stale[0]} (and {len(stale) - 1} more) holds VINS+RL results made with other options than"
+                f" {VINS_RL_OPTIONS}; move them away or pick another --work-dir")
+    make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
     failed = 0

@@ -17,10 +17,12 @@ RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from 
 RL_METHODS = {"VINS+RL": "vins_rl", "SAC + HER": "sac_her", "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 # The study's VINS+RL (results/rl_variants.md): search around BC (around a = 0 starts from the weak w/o-BC
-# policy here), bootstrap past the time limit (gamma 0.98), and keep L_ns on the demonstration states anchored
-# to their discounted return: with TD alone success fell towards BC's level, and anchored to V_target the
-# NS and TD targets chased each other down (V on the demos went from -11 to -148 by 1e5 env steps on Push).
-VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "mc_return", "gamma": 0.98, "bootstrap_time_limit": True}
+# policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
+# V_target, and clip the targets to [-1/(1-gamma), 0] as HER does: with TD alone success fell towards BC's
+# level; unclipped, the NS and TD targets chased each other down (V on the demos -148 by 1e5 env steps on
+# Push); anchored to the demos' return instead, success fell 17 points in the first 5,000 env steps.
+VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamma": 0.98, "bootstrap_time_limit": True,
+                   "clip_targets": True}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
@@ -94,8 +96,16 @@ def run_rl_job(job: RLJob) -> dict:
         result = run_baseline(cfg, get_task(job.task), data, seeds)
         curve, seconds = result["curve"], result["train_seconds"]
     out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
+    if job.method == "vins_rl":
+        out["options"] = VINS_RL_OPTIONS
     write_json_atomic(job.result_path, out)
     return out
+
+
+def stale_results(jobs: list[RLJob]) -> list[Path]:
+    """Finished VINS+RL results made with other options than VINS_RL_OPTIONS (they would mix two variants)."""
+    return [j.result_path for j in jobs if j.method == "vins_rl" and j.result_path.exists()
+            and json.loads(j.result_path.read_text()).get("options") != VINS_RL_OPTIONS]
 
 
 def success_at(curve: list[dict], steps: int) -> float | None:

@@ -33,7 +33,7 @@ CURVE_FILE = "learning_curve.json"
 OPTIONS_FILE = "rl_options.json"
 # What a resumed run must share with the run it continues (--env-steps may grow).
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
-                  "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor")
+                  "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets")
 
 
 class RLError(ValueError):
@@ -58,6 +58,7 @@ class RLConfig:
     bootstrap_time_limit: bool = False  # the 50-step time limit is not a terminal state: bootstrap V past it
     ns_mu: float = 0.0  # > 0 keeps mu x L_ns on demonstration states (the paper uses none in the RL phase)
     ns_anchor: str = "target"  # L_ns anchored to V_target(s), or to the demonstration's return ("mc_return")
+    clip_targets: bool = False  # clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -80,6 +81,8 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--bootstrap-time-limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
                       " has no finite value); e.g. --gamma 0.98")
+    if cfg.clip_targets and (cfg.gamma is None or cfg.gamma >= 1):
+        raise RLError("--clip-targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
         raise RLError(f"--n-collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
                       f" (whole episodes per stage), got {cfg.n_collect}")
@@ -111,7 +114,9 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     saved = out / "checkpoints" / "last" / "training_state" / OPTIONS_FILE
     if saved.is_file():
         before, now = json.loads(saved.read_text()), resume_options(cfg, task)
-        changed = [f"--{k.replace('_', '-')} {before.get(k)} -> {now[k]}" for k in RESUME_OPTIONS if before.get(k) != now[k]]
+        defaults = {k: f.default for k, f in RLConfig.__dataclass_fields__.items()}  # options newer than the run
+        changed = [f"--{k.replace('_', '-')} {before.get(k, defaults[k])} -> {now[k]}" for k in RESUME_OPTIONS
+                   if before.get(k, defaults[k]) != now[k]]
         if changed:
             raise RLError(f"--output_dir {out} holds a run started with other options ({', '.join(changed)});"
                           " resume it with the same options, or pick a new folder")
@@ -142,13 +147,15 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
 
 
 def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
-           ns_mu: float = 0.0) -> dict[str, float]:
+           ns_mu: float = 0.0, v_min: float | None = None) -> dict[str, float]:
     """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M.
-    With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states."""
+    With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states; with v_min, the TD targets
+    and L_ns anchors are clipped to [v_min, 0]."""
     from vins_lerobot.policies.vins import losses
 
-    _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"])
-    l_ns = policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("g_mc")) if ns_mu > 0 else None
+    _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"], v_min)
+    l_ns = (policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("g_mc"), v_min=v_min)
+            if ns_mu > 0 else None)
     l_value = losses.value_loss(l_td, l_ns, ns_mu)
     l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
     optimizer.zero_grad(set_to_none=True)
@@ -304,6 +311,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["g_mc"]
     else:
         demo_returns = None
+    v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
     exclude = dataset_seeds(root)
@@ -335,7 +343,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if cfg.ns_mu > 0 else None
                 if demo_returns is not None:
                     demo_batch["g_mc"] = demo_returns[demo_batch["index"]]
-                logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu)
+                logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
             run_updates += cfg.n_inner

@@ -20,17 +20,27 @@ def model_loss(m_sa: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tens
     return _masked_mean(err, mask)
 
 
-def td_loss(v_s: Tensor, r: Tensor, v_target_s_next: Tensor, terminal: Tensor, gamma: float) -> Tensor:
-    """Value, TD part: L_td = (r + gamma V_target(s') - V(s))^2, with no bootstrap from terminal s'."""
+def td_loss(v_s: Tensor, r: Tensor, v_target_s_next: Tensor, terminal: Tensor, gamma: float,
+            v_min: float | None = None) -> Tensor:
+    """Value, TD part: L_td = (r + gamma V_target(s') - V(s))^2, with no bootstrap from terminal s'.
+
+    With v_min (RL only), the target is clipped to [v_min, 0], the range every return of r in [-1, 0] lies in.
+    """
     target = r + gamma * (1.0 - terminal.float()) * v_target_s_next
+    if v_min is not None:
+        target = target.clamp(v_min, 0.0)
     return torch.mean((target.detach() - v_s) ** 2)
 
 
-def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam: float) -> Tensor:
+def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam: float,
+                           v_min: float | None = None) -> Tensor:
     """Value, negative sampling: L_ns = (anchor(s) - lambda ||s - s~|| - V(s~))^2.
 
     The paper's anchor is V_target(s); the alternative is the Monte-Carlo return G(s) of the demonstration.
+    With v_min (RL only), the anchor is clipped to [v_min, 0] first, as the TD target is.
     """
+    if v_min is not None:
+        anchor = anchor.clamp(v_min, 0.0)
     target = anchor - lam * dist
     return torch.mean((target.detach() - v_s_tilde) ** 2)
 

@@ -130,20 +130,21 @@ class VinsPolicy(PreTrainedPolicy):
         predicted = self.model.predicted_indices
         return losses.model_loss(self.model(s, a)[:, predicted], s_next[:, predicted], mask=mask)
 
-    def td_loss(self, s: Tensor, g: Tensor, r: Tensor, s_next: Tensor, terminal: Tensor) -> tuple[Tensor, Tensor]:
-        """V(s) and L_td, bootstrapped from the target network."""
+    def td_loss(self, s: Tensor, g: Tensor, r: Tensor, s_next: Tensor, terminal: Tensor,
+                v_min: float | None = None) -> tuple[Tensor, Tensor]:
+        """V(s) and L_td, bootstrapped from the target network (target clipped to [v_min, 0] if given)."""
         v_s = self.value(s, g)
         with torch.no_grad():
             v_target_next = self.value_target(s_next, g)
-        return v_s, losses.td_loss(v_s, r, v_target_next, terminal, self.config.gamma)
+        return v_s, losses.td_loss(v_s, r, v_target_next, terminal, self.config.gamma, v_min)
 
-    def ns_loss(self, s: Tensor, g: Tensor, anchor: Tensor | None = None) -> Tensor:
+    def ns_loss(self, s: Tensor, g: Tensor, anchor: Tensor | None = None, v_min: float | None = None) -> Tensor:
         """L_ns on perturbed copies of the (demonstration) states s; the anchor defaults to V_target(s)."""
         s_tilde, dist = self.perturb(s)
         if anchor is None:
             with torch.no_grad():
                 anchor = self.value_target(s, g)
-        return losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, self.config.ns_lambda)
+        return losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, self.config.ns_lambda, v_min)
 
     def interpolate(self, s, s_next, g, r, terminal, real_next, g_mc):
         """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
