@@ -40,6 +40,19 @@ def test_negative_sampling_loss_anchors_on_target_minus_lambda_distance():
     assert math.isclose(losses.negative_sampling_loss(v_tilde, v_target_s, dist, lam=5.0).item(), expected)
 
 
+def test_clipped_targets_stay_in_the_range_of_returns():
+    v_s, r, terminal = torch.zeros(3), -torch.ones(3), torch.zeros(3, dtype=torch.bool)
+    v_next = torch.tensor([-148.0, -10.0, 3.0])  # below any return of gamma 0.98, inside, above 0
+    # targets: -1 - 0.98 * 148 -> -50 ; -1 - 9.8 = -10.8 ; -1 + 2.94 = 1.94 -> 0
+    expected = (50.0 ** 2 + 10.8 ** 2 + 0.0) / 3
+    assert math.isclose(losses.td_loss(v_s, r, v_next, terminal, 0.98, v_min=-50.0).item(), expected, rel_tol=1e-6)
+    assert losses.td_loss(v_s, r, v_next, terminal, 0.98).item() > 100 * expected / 50  # unclipped: -146 counts
+    # L_ns: the anchor is clipped before lambda * distance is taken off, so a perturbed state stays below it.
+    anchor, dist = torch.tensor([-148.0, -2.0]), torch.tensor([1.0, 1.0])
+    clipped = losses.negative_sampling_loss(torch.zeros(2), anchor, dist, lam=5.0, v_min=-50.0).item()
+    assert math.isclose(clipped, (55.0 ** 2 + 7.0 ** 2) / 2)
+
+
 def test_value_loss_weights_ns_by_mu_and_drops_it_without_ns():
     l_td, l_ns = torch.tensor(2.0), torch.tensor(3.0)
     assert losses.value_loss(l_td, l_ns, mu=0.5).item() == 3.5

@@ -42,6 +42,17 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     assert (tmp_path / "rl_curves.png").is_file()
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0 and "6 RL jobs, 6 already done" in again.stdout
+    # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
+    import json
+
+    path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
+    r = json.loads(path.read_text())
+    path.write_text(json.dumps({**r, "options": {**r["options"], "ns_mu": 0.0}}))
+    before = table
+    mixed = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert mixed.returncode == 2, mixed.stderr[-2000:]
+    assert "holds VINS+RL results made with other options" in mixed.stderr.strip().splitlines()[-1]
+    assert (tmp_path / "rl_table.md").read_text() == before
 
 
 def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_count(tmp_path):

@@ -1,6 +1,7 @@
 """VINS+RL as a user runs it: a short run, its checkpoints and curve, resume after a kill, bad input."""
 
 import csv
+import json
 import signal
 import subprocess
 import sys
@@ -67,7 +68,7 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
 def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run, trained_checkpoints, tmp_path):
     out = tmp_path / "variant"
     result = train_rl(trained_checkpoints["vins"], out, "--env-steps", "100", "--around-bc", "--gamma", "0.98",
-                      "--bootstrap-time-limit", "--ns-mu", "1", "--ns-anchor", "mc_return")
+                      "--bootstrap-time-limit", "--ns-mu", "1", "--ns-anchor", "mc_return", "--clip-targets")
     assert result.returncode == 0, result.stderr[-3000:]
     from vins_lerobot.eval.rollout import load_policy
 
@@ -76,7 +77,8 @@ def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run,
     n_demo_frames = 6 * 50
     collected = load_file(str(out / "checkpoints/0000100/training_state/replay_buffer.safetensors"))["terminal"][n_demo_frames:]
     assert len(collected) == 100 and not collected.any()  # no terminal state at the time limit
-    assert "ns_anchor" in (out / "checkpoints/last/training_state/rl_options.json").read_text()
+    options = json.loads((out / "checkpoints/last/training_state/rl_options.json").read_text())
+    assert options["ns_anchor"] == "mc_return" and options["clip_targets"] is True
     default = load_file(str(full_run[0] / "checkpoints/0000400/training_state/replay_buffer.safetensors"))["terminal"]
     assert int(default[n_demo_frames:].sum()) == 400 // 50  # the paper's default: every episode ends V's horizon
 
@@ -137,6 +139,14 @@ def test_resuming_with_other_options_is_refused_and_leaves_the_run_alone(full_ru
     last = result.stderr.strip().splitlines()[-1]
     assert "started with other options" in last and "--ns-mu 0.0 -> 1.0" in last and "--seed 0 -> 3" in last
     assert curve(out) == before
+    # A run saved before an option existed resumes: the missing option counts as its default.
+    saved = out / "checkpoints/last/training_state/rl_options.json"
+    options = saved.read_text()
+    saved.write_text(json.dumps({k: v for k, v in json.loads(options).items() if k != "clip_targets"}))
+    try:
+        assert train_rl(trained_checkpoints["vins"], out).returncode == 0 and curve(out) == before
+    finally:
+        saved.write_text(options)
 
 
 def test_the_buffer_appends_samples_and_round_trips(tmp_path):
@@ -156,7 +166,7 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
 
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
-                                  "unknown_ns_anchor"])
+                                  "unknown_ns_anchor", "clip_without_discount"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -170,6 +180,7 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "negative_ns_mu": (trained_checkpoints["vins"], ["--ns-mu", "-1"], "--ns-mu must be >= 0"),
         "gamma_above_1": (trained_checkpoints["vins"], ["--gamma", "1.5"], "--gamma must be in [0, 1]"),
         "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns-anchor", "zero"], "invalid choice: 'zero'"),
+        "clip_without_discount": (trained_checkpoints["vins"], ["--clip-targets"], "--clip-targets needs --gamma < 1"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]
