@@ -3,7 +3,7 @@
     .venv/bin/python scripts/rl_first_stages.py VARIANT SEED [ENV_STEPS]   # prints one JSON line
 
 Runs train_rl from the quick study's offline vins checkpoint of SEED (results/runs/push_100_clean/vins/seedN)
-for ENV_STEPS (default 5,000) and evaluates on 100 episodes. Variants start from E (the search around BC,
+for ENV_STEPS (default 5,000), evaluating on 100 episodes every 10,000 env steps and at the end. Variants start from E (the search around BC,
 gamma 0.98, bootstrap past the time limit, mu = 1 x L_ns on demonstrations anchored to their return) and
 change one thing: which optimizer group learns, the step size, V's data, the discount, or the NS anchor.
 """
@@ -53,7 +53,7 @@ def main(variant: str, seed: int, env_steps: int = 5000) -> dict:
         vins_rl.update = update_v_on_demos_only
     checkpoint = ROOT / f"results/runs/push_100_clean/vins/seed{seed}/checkpoints/last/pretrained_model"
     cfg = vins_rl.RLConfig(**{**E, **OPTIONS[variant]}, policy_path=checkpoint, task="push", env_steps=env_steps,
-                           eval_freq=env_steps, eval_episodes=100, seed=seed,
+                           eval_freq=min(env_steps, 10_000), eval_episodes=100, seed=seed,
                            dataset_root=ROOT / "results/datasets/fetch_push_100_clean",
                            output_dir=ROOT / f"outputs/rl_first_stages/{variant}_seed{seed}_{env_steps}")
     result = vins_rl.train_rl(cfg, progress=False, log=lambda *_: None)
