@@ -51,8 +51,9 @@ def run_rl(a, p) -> int:
                    a.rl_methods, baseline_seeds)
     stale = stale_results(jobs)
     if stale:
-        p.error(f"{stale[0]} (and {len(stale) - 1} more) holds VINS+RL results made with other options than"
-                f" {VINS_RL_OPTIONS}; move them away or pick another --work-dir")
+        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
+        p.error(f"{stale[0]}{more} holds VINS+RL results made with other options than {VINS_RL_OPTIONS};"
+                " move them away or pick another --work-dir")
     make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
