@@ -108,11 +108,15 @@ def stale_results(jobs: list[RLJob]) -> list[Path]:
             and json.loads(j.result_path.read_text()).get("options") != VINS_RL_OPTIONS]
 
 
-def success_at(curve: list[dict], steps: int) -> float | None:
+METRICS = {"success_rate": "goal reached at any step, the paper's measure",
+           "final_success_rate": "goal held at the last step, what the RL return rewards"}
+
+
+def success_at(curve: list[dict], steps: int, metric: str = "success_rate") -> float | None:
     """Success at the last evaluation at or before `steps` env steps, if the run got that far."""
     if curve[-1]["env_steps"] < steps:
         return None
-    return [c for c in curve if c["env_steps"] <= steps][-1]["success_rate"]
+    return [c for c in curve if c["env_steps"] <= steps][-1][metric]
 
 
 def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
@@ -127,22 +131,24 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
         r = json.loads(path.read_text())
         runs.setdefault((r["job"]["task"], r["job"]["method"]), []).append(r["curve"])
     names = {v: k for k, v in RL_METHODS.items()}
-    lines = ["# VINS+RL against RL baselines", "", f"Success % (goal reached at any step), mean ± std over seeds; {meta}.",
-             "", PAPER_CLAIM, ""]
+    lines = ["# VINS+RL against RL baselines", "", f"Success %, mean ± std over seeds; {meta}.", "", PAPER_CLAIM, ""]
     header = " | ".join(f"{s:,} env steps" for s in CHECKPOINT_STEPS)
-    for task in RL_TASKS:
-        lines += [f"## {task}", "", f"| method | seeds | start | {header} |", "|---|---|---|" + "---|" * len(CHECKPOINT_STEPS)]
-        for method in RL_METHODS.values():
-            curves = runs.get((task, method))
-            if not curves:
-                continue
-            cells = []
-            for steps in [0, *CHECKPOINT_STEPS]:
-                values = [v for v in (success_at(c, steps) for c in curves) if v is not None]
-                spread = f" ± {100 * np.std(values, ddof=1):.1f}" if len(values) > 1 else ""  # no spread from one seed
-                cells.append(f"{100 * np.mean(values):.1f}{spread}" if values else "-")
-            lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
-        lines.append("")
+    for task in [t for t in RL_TASKS if any(k[0] == t for k in runs)]:
+        lines += [f"## {task}", ""]
+        for metric, meaning in METRICS.items():
+            lines += [f"### {meaning}", "", f"| method | seeds | start | {header} |",
+                      "|---|---|---|" + "---|" * len(CHECKPOINT_STEPS)]
+            for method in RL_METHODS.values():
+                curves = runs.get((task, method))
+                if not curves:
+                    continue
+                cells = []
+                for steps in [0, *CHECKPOINT_STEPS]:
+                    values = [v for v in (success_at(c, steps, metric) for c in curves) if v is not None]
+                    spread = f" ± {100 * np.std(values, ddof=1):.1f}" if len(values) > 1 else ""  # none from one seed
+                    cells.append(f"{100 * np.mean(values):.1f}{spread}" if values else "-")
+                lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
+            lines.append("")
     table = Path(out) / "rl_table.md"
     table.parent.mkdir(parents=True, exist_ok=True)
     table.write_text("\n".join(lines))
@@ -155,9 +161,12 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
             length = min(len(c) for c in curves)
             x = np.array([c["env_steps"] for c in curves[0][:length]])
             y = 100 * np.array([[p["success_rate"] for p in c[:length]] for c in curves])
-            ax.plot(x, y.mean(0), label=f"{names[method]} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
+            final = 100 * np.array([[p["final_success_rate"] for p in c[:length]] for c in curves])
+            label = f"{names[method]} ({len(curves)} seed{'' if len(curves) == 1 else 's'})"
+            (line,) = ax.plot(x, y.mean(0), label=label)
             ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2)
-        ax.set_title(task)
+            ax.plot(x, final.mean(0), ls="--", lw=1, color=line.get_color())
+        ax.set_title(f"{task} (solid: goal reached at any step; dashed: held at the last step)", fontsize=9)
         ax.set_xlabel("env steps")
         ax.set_ylabel("success %")
         ax.set_ylim(0, 100)
