@@ -171,7 +171,8 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
         ax.set_ylabel("success %")
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.lines:  # a task with no runs yet gets an empty panel, not a warning
+            ax.legend(fontsize=8)
     fig.tight_layout()
     png = Path(out) / "rl_curves.png"
     fig.savefig(png, dpi=110)
