@@ -119,6 +119,13 @@ def success_at(curve: list[dict], steps: int, metric: str = "success_rate") -> f
     return [c for c in curve if c["env_steps"] <= steps][-1][metric]
 
 
+def mean_std_cell(values: list[float | None]) -> str:
+    """'mean ± std' in %, over the seeds that got this far; no spread from one seed, '-' from none."""
+    values = [v for v in values if v is not None]
+    spread = f" ± {100 * np.std(values, ddof=1):.1f}" if len(values) > 1 else ""
+    return f"{100 * np.mean(values):.1f}{spread}" if values else "-"
+
+
 def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
     """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png."""
     import matplotlib
@@ -142,11 +149,8 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
                 curves = runs.get((task, method))
                 if not curves:
                     continue
-                cells = []
-                for steps in [0, *CHECKPOINT_STEPS]:
-                    values = [v for v in (success_at(c, steps, metric) for c in curves) if v is not None]
-                    spread = f" ± {100 * np.std(values, ddof=1):.1f}" if len(values) > 1 else ""  # none from one seed
-                    cells.append(f"{100 * np.mean(values):.1f}{spread}" if values else "-")
+                cells = [mean_std_cell([success_at(c, steps, metric) for c in curves])
+                         for steps in [0, *CHECKPOINT_STEPS]]
                 lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
             lines.append("")
     table = Path(out) / "rl_table.md"
