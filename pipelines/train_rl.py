@@ -38,6 +38,9 @@ def main(argv=None) -> int:
                    help="anchor of L_ns during RL: V_target(s) (moves with TD) or the demonstration's discounted return")
     p.add_argument("--clip-targets", action="store_true",
                    help="clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does (needs --gamma < 1)")
+    p.add_argument("--bc-on-successes", action="store_true",
+                   help="also fit the BC prior to the demonstrations and the agent's episodes that end at the goal"
+                        " (self-imitation, not in the paper; needs --around-bc)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="the demonstrations (default: the checkpoint's training dataset)")
@@ -47,7 +50,7 @@ def main(argv=None) -> int:
                    around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,
                    batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
                    gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu, ns_anchor=a.ns_anchor,
-                   clip_targets=a.clip_targets, seed=a.seed, dataset_root=a.dataset_root)
+                   clip_targets=a.clip_targets, bc_on_successes=a.bc_on_successes, seed=a.seed, dataset_root=a.dataset_root)
     try:
         validate(cfg)
     except RLError as e:

@@ -26,7 +26,7 @@ OPTIONS = {"E": {}, **{k: {} for k in LR_SCALE}, "Vdemo": {},
 
 
 def optimizer_scaled(scale_v: float, scale_m: float):
-    def make(policy):
+    def make(policy, train_bc=False):
         c = policy.config
         return torch.optim.Adam([{"params": list(policy.value.parameters()), "lr": c.value_lr * scale_v},
                                  {"params": list(policy.model.parameters()), "lr": c.model_lr * scale_m}])

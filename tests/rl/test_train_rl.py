@@ -92,7 +92,7 @@ def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints
     batch = {"s": torch.randn(8, d), "s_next": torch.randn(8, d), "g": torch.randn(8, policy.config.goal_dim),
              "a": torch.rand(8, policy.config.action_dim), "r": -torch.ones(8), "terminal": torch.zeros(8, dtype=torch.bool)}
     optimizer = make_optimizer(policy)
-    assert "ns_loss" not in update(policy, optimizer, batch)
+    assert "ns_loss" not in update(policy, optimizer, batch) and "bc_loss" not in update(policy, optimizer, batch)
     logs = update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)
     assert logs["ns_loss"] > 0 and all(torch.isfinite(torch.tensor(v)) for v in logs.values())
     # Anchored to the demonstration's return instead of V_target(s): a different target, so a different L_ns.
@@ -110,6 +110,22 @@ def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints)
     assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("bc."))
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("value."))
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("model."))
+
+
+def test_self_imitation_fits_bc_to_the_demos_and_the_episodes_that_end_at_the_goal(trained_checkpoints, tmp_path):
+    out = tmp_path / "self_imitation"
+    result = train_rl(trained_checkpoints["vins"], out, "--env-steps", "200", "--around-bc", "--bc-on-successes")
+    assert result.returncode == 0, result.stderr[-3000:]
+    before = load_file(str(trained_checkpoints["vins"] / "model.safetensors"))
+    after = last_weights(out)
+    assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("bc."))
+    buffer = load_file(str(out / "checkpoints/last/training_state/replay_buffer.safetensors"))
+    n_demo_frames = 6 * 50
+    assert buffer["imitate"][:n_demo_frames].all()
+    # Collected in lockstep, time-major: (batch, t, env). An episode is imitated iff its last reward is 0.
+    imitate, r = (buffer[k][n_demo_frames:].reshape(-1, 50, 2) for k in ("imitate", "r"))
+    assert torch.equal(imitate, (r[:, -1:] == 0).expand_as(imitate))
+    assert json.loads((out / "checkpoints/last/training_state/rl_options.json").read_text())["bc_on_successes"]
 
 
 def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_checkpoints, tmp_path):
@@ -162,11 +178,15 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
     buf.save(tmp_path / "b.safetensors")
     again = ReplayBuffer.load(tmp_path / "b.safetensors", extra_capacity=4)
     assert again.size == 3 and again.capacity == 7 and torch.equal(again.data["terminal"][:3], block["terminal"])
+    assert not again.data["imitate"].any()  # a block without the field is not imitated
+    again.add(**{k: v[:2] for k, v in block.items()}, imitate=torch.tensor([False, True]))
+    assert again.imitation_indices().tolist() == [4]
+    assert set(again.sample(10, among=again.imitation_indices())["s"][:, 0].tolist()) == {2.0}
 
 
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
-                                  "unknown_ns_anchor", "clip_without_discount"])
+                                  "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -181,6 +201,7 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "gamma_above_1": (trained_checkpoints["vins"], ["--gamma", "1.5"], "--gamma must be in [0, 1]"),
         "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns-anchor", "zero"], "invalid choice: 'zero'"),
         "clip_without_discount": (trained_checkpoints["vins"], ["--clip-targets"], "--clip-targets needs --gamma < 1"),
+        "self_imitation_around_zero": (trained_checkpoints["vins"], ["--bc-on-successes"], "needs --around-bc"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

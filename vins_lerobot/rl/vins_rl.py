@@ -33,7 +33,8 @@ CURVE_FILE = "learning_curve.json"
 OPTIONS_FILE = "rl_options.json"
 # What a resumed run must share with the run it continues (--env-steps may grow).
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
-                  "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets")
+                  "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
+                   "bc_on_successes")
 
 
 class RLError(ValueError):
@@ -59,6 +60,9 @@ class RLConfig:
     ns_mu: float = 0.0  # > 0 keeps mu x L_ns on demonstration states (the paper uses none in the RL phase)
     ns_anchor: str = "target"  # L_ns anchored to V_target(s), or to the demonstration's return ("mc_return")
     clip_targets: bool = False  # clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does
+    # Self-imitation (not in the paper): pi_BC also fits the demonstrations and the agent's episodes that end at
+    # the goal, so the search around BC starts from what has worked; needs around_bc.
+    bc_on_successes: bool = False
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -83,6 +87,8 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
                       " has no finite value); e.g. --gamma 0.98")
     if cfg.clip_targets and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--clip-targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
+    if cfg.bc_on_successes and not cfg.around_bc:
+        raise RLError("--bc-on-successes trains the BC prior the search starts from; it needs --around-bc")
     if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
         raise RLError(f"--n-collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
                       f" (whole episodes per stage), got {cfg.n_collect}")
@@ -142,15 +148,16 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
     pad = data[f"{c.state_key}_is_pad"][:, 1]
     return {"s": states[:, 0], "s_next": states[:, 1], "g": data[c.goal_key][:, 0],
             "a": data.get(EXECUTED_ACTION, data[ACTION]), "r": data[REWARD].reshape(-1).float(),
-            "terminal": data[DONE].reshape(-1).bool() | pad,
+            "terminal": data[DONE].reshape(-1).bool() | pad, "imitate": torch.ones(len(states), dtype=torch.bool),
             "g_mc": monte_carlo_returns(table[REWARD], table["episode_index"], c.gamma)}
 
 
 def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
-           ns_mu: float = 0.0, v_min: float | None = None) -> dict[str, float]:
+           ns_mu: float = 0.0, v_min: float | None = None,
+           bc_batch: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
     """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M.
     With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states; with v_min, the TD targets
-    and L_ns anchors are clipped to [v_min, 0]."""
+    and L_ns anchors are clipped to [v_min, 0]; with bc_batch, pi_BC takes an L_bc step on it."""
     from vins_lerobot.policies.vins import losses
 
     _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"], v_min)
@@ -158,13 +165,19 @@ def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[s
             if ns_mu > 0 else None)
     l_value = losses.value_loss(l_td, l_ns, ns_mu)
     l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
+    loss = l_value + l_model
+    l_bc = None
+    if bc_batch is not None:
+        l_bc = losses.bc_loss(policy.bc(bc_batch["s"], bc_batch["g"]), bc_batch["a"])
+        loss = loss + l_bc
     optimizer.zero_grad(set_to_none=True)
-    (l_value + l_model).backward()
+    loss.backward()
     optimizer.step()
     policy.update()
     logs = {"td_loss": l_td.item(), "model_loss": l_model.item()}
-    if l_ns is not None:
-        logs["ns_loss"] = l_ns.item()
+    for name, value in (("ns_loss", l_ns), ("bc_loss", l_bc)):
+        if value is not None:
+            logs[name] = value.item()
     return logs
 
 
@@ -193,6 +206,8 @@ def collect(policy, preprocessor, postprocessor, envs, seeds: list[int],
         # Either the time limit ends V's horizon, or (bootstrap_time_limit) s' is an ordinary next state.
         out["terminal"].append(torch.full((len(envs),), t == EPISODE_STEPS - 1 and not bootstrap_time_limit))
         batch = next_batch
+    ended_at_goal = out["r"][-1] == 0  # Fetch's reward is 0 exactly when the goal is reached
+    out["imitate"] = [ended_at_goal] * EPISODE_STEPS
     return {k: torch.cat(v) for k, v in out.items()}
 
 
@@ -262,10 +277,14 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
     return final
 
 
-def make_optimizer(policy):
+def make_optimizer(policy, train_bc: bool = False):
+    """Adam on V and M at the checkpoint's learning rates; with train_bc, on pi_BC too (at its lr)."""
     c = policy.config
-    return torch.optim.Adam([{"params": list(policy.value.parameters()), "lr": c.value_lr},
-                             {"params": list(policy.model.parameters()), "lr": c.model_lr}])
+    groups = [{"params": list(policy.value.parameters()), "lr": c.value_lr},
+              {"params": list(policy.model.parameters()), "lr": c.model_lr}]
+    if train_bc:
+        groups.append({"params": list(policy.bc.parameters()), "lr": c.lr})
+    return torch.optim.Adam(groups)
 
 
 def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
@@ -295,7 +314,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             overrides["gamma"] = cfg.gamma
         policy, pre, post = load_policy(cfg.policy_path, overrides)
         torch.manual_seed(cfg.seed)
-    optimizer = make_optimizer(policy)
+    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes)
     if resuming:
         step, optimizer, _ = load_training_state(last, optimizer, None)  # restores the RNG states too
         buffer = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(cfg.env_steps - step, 0))
@@ -339,11 +358,13 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                                      cfg.bootstrap_time_limit))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
+            imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
             for _ in range(cfg.n_inner):
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if cfg.ns_mu > 0 else None
                 if demo_returns is not None:
                     demo_batch["g_mc"] = demo_returns[demo_batch["index"]]
-                logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min)
+                bc_batch = buffer.sample(cfg.batch_size, among=imitate) if imitate is not None else None
+                logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min, bc_batch)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
             run_updates += cfg.n_inner
