@@ -17,7 +17,7 @@ import torch
 
 from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.rl.baselines import BaselineConfig, make_agent
-from vins_lerobot.rl.study import VINS_RL_OPTIONS
+from vins_lerobot.rl.study import VINS_RL_OPTIONS, VINS_RL_VARIANTS
 from vins_lerobot.rl.vins_rl import RLConfig, train_rl
 
 
@@ -51,8 +51,10 @@ def main() -> None:
     task = get_task(a.env)
     bare = bare_rate(task, 5000)
     with tempfile.TemporaryDirectory() as tmp:
-        for name, options in (("paper (TD only, around 0)", {}), ("study (VINS_RL_OPTIONS)", VINS_RL_OPTIONS)):
-            cfg = RLConfig(policy_path=a.vins, output_dir=Path(tmp) / name.split()[0], task=a.env,
+        variants = (("paper (TD only, around 0)", {}), ("study (VINS_RL_OPTIONS)", VINS_RL_OPTIONS),
+                    ("study + BC self-imitation", VINS_RL_VARIANTS["vins_rl_si"]))
+        for i, (name, options) in enumerate(variants):
+            cfg = RLConfig(policy_path=a.vins, output_dir=Path(tmp) / str(i), task=a.env,
                            env_steps=a.env_steps, eval_freq=a.env_steps, eval_episodes=10, **options)
             start = time.perf_counter()
             r = train_rl(cfg, progress=False, log=lambda *_: None)

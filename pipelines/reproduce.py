@@ -35,7 +35,7 @@ def parse_set(text: str) -> tuple[str, int]:
 def run_rl(a, p) -> int:
     from vins_lerobot.eval.executor import run_jobs
     from vins_lerobot.eval.study import git_commit, make_study_datasets
-    from vins_lerobot.rl.study import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_OPTIONS, plan_rl, run_rl_job,
+    from vins_lerobot.rl.study import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_VARIANTS, plan_rl, run_rl_job,
                                        stale_results, write_rl_results)
 
     seeds = a.seeds or 3
@@ -52,7 +52,7 @@ def run_rl(a, p) -> int:
     stale = stale_results(jobs)
     if stale:
         more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
-        p.error(f"{stale[0]}{more} holds VINS+RL results made with other options than {VINS_RL_OPTIONS};"
+        p.error(f"{stale[0]}{more} holds VINS+RL results made with other options than {VINS_RL_VARIANTS};"
                 " move them away or pick another --work-dir")
     make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
     todo = [j for j in jobs if not j.result_path.exists()]
@@ -66,7 +66,7 @@ def run_rl(a, p) -> int:
             c = result["curve"]
             print(f"[{i}/{len(todo)}] {job.task} {job.method} seed {job.seed}: {c[0]['success_rate']:.0%} ->"
                   f" {c[-1]['success_rate']:.0%} at {c[-1]['env_steps']} env steps", flush=True)
-    meta = (f"git commit {git_commit()}, VINS+RL {VINS_RL_OPTIONS}, {seeds} seed(s) of VINS+RL and {baseline_seeds} of"
+    meta = (f"git commit {git_commit()}, VINS+RL variants {VINS_RL_VARIANTS}, {seeds} seed(s) of each VINS+RL and {baseline_seeds} of"
             f" each baseline, {a.rl_eval_episodes} evaluation episodes, command"
             f" `python pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}`")
     if work != a.out:
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     p.add_argument("--rl-eval-freq", type=int, default=5000)
     p.add_argument("--rl-eval-episodes", type=int, default=50)
     p.add_argument("--rl-methods", nargs="+", default=None, metavar="METHOD",
-                   help="a subset of vins_rl sac_her sac_her_demos (default: all three)")
+                   help="a subset of vins_rl vins_rl_si sac_her sac_her_demos (default: all four)")
     p.add_argument("--rl-baseline-seeds", type=int, default=None, help="seeds of the SAC baselines (default: --seeds)")
     p.add_argument("--rl-set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                    help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"

@@ -14,7 +14,8 @@ from vins_lerobot.eval.study import QUICK, dataset_path, train_policy, write_jso
 
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
-RL_METHODS = {"VINS+RL": "vins_rl", "SAC + HER": "sac_her", "SAC + HER + demos + BC": "sac_her_demos"}
+RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_si", "SAC + HER": "sac_her",
+              "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 # The study's VINS+RL (results/rl_variants.md): search around BC (around a = 0 starts from the weak w/o-BC
 # policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
@@ -23,6 +24,8 @@ CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 # Push); anchored to the demos' return instead, success fell 17 points in the first 5,000 env steps.
 VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamma": 0.98, "bootstrap_time_limit": True,
                    "clip_targets": True}
+# The same, plus an extension beyond the paper: pi_BC also learns from the agent's episodes that end at the goal.
+VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_si": {**VINS_RL_OPTIONS, "bc_on_successes": True}}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
@@ -50,10 +53,10 @@ def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episode
     """Every (task, method, seed) job, seed by seed (a cut-short run still compares every method) and within a
     seed the slow SAC baselines first so that the two kinds share the workers."""
     methods = list(methods or RL_METHODS.values())
-    n_seeds = {m: seeds if m == "vins_rl" or baseline_seeds is None else baseline_seeds for m in methods}
+    n_seeds = {m: seeds if m in VINS_RL_VARIANTS or baseline_seeds is None else baseline_seeds for m in methods}
     jobs = [RLJob(task, method, seed, str(root), env_steps, eval_freq, eval_episodes, n_demos, dict(extra or {}))
             for method in methods for seed in range(n_seeds[method]) for task in RL_TASKS]
-    return sorted(jobs, key=lambda j: (j.seed, j.method == "vins_rl"))
+    return sorted(jobs, key=lambda j: (j.seed, j.method in VINS_RL_VARIANTS))
 
 
 def vins_checkpoint(job: RLJob) -> Path:
@@ -78,11 +81,11 @@ def run_rl_job(job: RLJob) -> dict:
 
     n, regime = job.n_demos, RL_REGIME
     data = dataset_path(Path(job.root), job.task, n, regime)
-    if job.method == "vins_rl":
+    if job.method in VINS_RL_VARIANTS:
         run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
         if not (run_dir / "checkpoints" / "last").is_dir():
             shutil.rmtree(run_dir, ignore_errors=True)  # killed before its first checkpoint: start over
-        cfg = RLConfig(**VINS_RL_OPTIONS, policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
+        cfg = RLConfig(**VINS_RL_VARIANTS[job.method], policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
                        eval_freq=job.eval_freq, eval_episodes=job.eval_episodes, seed=job.seed, dataset_root=data,
                        output_dir=run_dir,
                        **{k: v for k, v in job.extra.items() if k in ("n_collect", "n_inner", "n_envs", "batch_size")})
@@ -96,16 +99,16 @@ def run_rl_job(job: RLJob) -> dict:
         result = run_baseline(cfg, get_task(job.task), data, seeds)
         curve, seconds = result["curve"], result["train_seconds"]
     out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
-    if job.method == "vins_rl":
-        out["options"] = VINS_RL_OPTIONS
+    if job.method in VINS_RL_VARIANTS:
+        out["options"] = VINS_RL_VARIANTS[job.method]
     write_json_atomic(job.result_path, out)
     return out
 
 
 def stale_results(jobs: list[RLJob]) -> list[Path]:
-    """Finished VINS+RL results made with other options than VINS_RL_OPTIONS (they would mix two variants)."""
-    return [j.result_path for j in jobs if j.method == "vins_rl" and j.result_path.exists()
-            and json.loads(j.result_path.read_text()).get("options") != VINS_RL_OPTIONS]
+    """Finished VINS+RL results made with other options than their method's (they would mix two variants)."""
+    return [j.result_path for j in jobs if j.method in VINS_RL_VARIANTS and j.result_path.exists()
+            and json.loads(j.result_path.read_text()).get("options") != VINS_RL_VARIANTS[j.method]]
 
 
 METRICS = {"success_rate": "goal reached at any step, the paper's measure",
