@@ -160,6 +160,7 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
     table.parent.mkdir(parents=True, exist_ok=True)
     table.write_text("\n".join(lines))
     fig, axes = plt.subplots(1, len(RL_TASKS), figsize=(6 * len(RL_TASKS), 4), squeeze=False)
+    colors = {method: f"C{i}" for i, method in enumerate(RL_METHODS.values())}  # one colour per method on every panel
     for ax, task in zip(axes[0], RL_TASKS, strict=True):
         for method in RL_METHODS.values():
             curves = runs.get((task, method))
@@ -170,9 +171,9 @@ def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
             y = 100 * np.array([[p["success_rate"] for p in c[:length]] for c in curves])
             final = 100 * np.array([[p["final_success_rate"] for p in c[:length]] for c in curves])
             label = f"{names[method]} ({len(curves)} seed{'' if len(curves) == 1 else 's'})"
-            (line,) = ax.plot(x, y.mean(0), label=label)
-            ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2)
-            ax.plot(x, final.mean(0), ls="--", lw=1, color=line.get_color())
+            ax.plot(x, y.mean(0), label=label, color=colors[method])
+            ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), alpha=0.2, color=colors[method])
+            ax.plot(x, final.mean(0), ls="--", lw=1, color=colors[method])
         ax.set_title(f"{task} (solid: goal reached at any step; dashed: held at the last step)", fontsize=9)
         ax.set_xlabel("env steps")
         ax.set_ylabel("success %")
