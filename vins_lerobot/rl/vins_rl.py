@@ -34,7 +34,7 @@ OPTIONS_FILE = "rl_options.json"
 # What a resumed run must share with the run it continues (--env-steps may grow).
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                   "bc_on_successes")
+                  "bc_on_successes")
 
 
 class RLError(ValueError):
