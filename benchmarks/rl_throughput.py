@@ -53,6 +53,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         variants = (("paper (TD only, around 0)", {}), ("study (VINS_RL_OPTIONS)", VINS_RL_OPTIONS),
                     ("study + BC self-imitation", VINS_RL_VARIANTS["vins_rl_si"]))
+        overall_rates = {}
         for i, (name, options) in enumerate(variants):
             cfg = RLConfig(policy_path=a.vins, output_dir=Path(tmp) / str(i), task=a.env,
                            env_steps=a.env_steps, eval_freq=a.env_steps, eval_episodes=10, **options)
@@ -60,14 +61,15 @@ def main() -> None:
             r = train_rl(cfg, progress=False, log=lambda *_: None)
             wall = time.perf_counter() - start
             collect, update = r["env_steps_this_run"] / r["collect_seconds"], r["updates_this_run"] / r["update_seconds"]
-            overall = a.env_steps / wall
+            overall = overall_rates[name] = a.env_steps / wall
             print(f"VINS+RL {name}: {collect:.0f} env steps/s collecting ({collect / bare:.2f}x bare),"
                   f" {update:.0f} updates/s; overall {overall:.0f} env steps/s with updates and 2 evaluations of"
                   f" 10 episodes: 1e5 env steps in about {1e5 / overall / 60:.0f} min")
     sac = sac_rate(task, a.sac_steps)
     print(f"bare env, random actions: {bare:.0f} steps/s")
-    print(f"SAC + HER (0.5 updates per env step): {sac:.0f} env steps/s overall, {overall / sac:.1f}x fewer than"
-          f" VINS+RL's; 1e5 env steps in about {1e5 / sac / 60:.0f} min")
+    study = overall_rates["study (VINS_RL_OPTIONS)"]
+    print(f"SAC + HER (0.5 updates per env step): {sac:.0f} env steps/s overall, {study / sac:.1f}x fewer than"
+          f" the study's VINS+RL; 1e5 env steps in about {1e5 / sac / 60:.0f} min")
 
 
 if __name__ == "__main__":
