@@ -1,5 +1,7 @@
 """The stable-baselines3 baselines run on our tasks and evaluation, with and without the demonstrations."""
 
+import tempfile
+
 import numpy as np
 
 from vins_lerobot.envs.fetch import get_task
@@ -15,12 +17,15 @@ def test_demos_preload_as_whole_her_episodes_and_bc_fits_them(push_demos):
     assert bc_pretrain(model, push_demos.out, steps=300) < 0.5 * first
 
 
-def test_both_baselines_learn_and_are_evaluated_on_the_given_seeds(push_demos):
+def test_both_baselines_learn_and_are_evaluated_on_the_given_seeds(push_demos, tmp_path, monkeypatch):
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's default logger would make folders
     for kind in ("sac_her", "sac_her_demos"):
         cfg = BaselineConfig(kind, env_steps=200, eval_freq=100, eval_episodes=2, bc_steps=20, learning_starts=50)
         result = run_baseline(cfg, get_task("push"), push_demos.out, [101, 102])
         assert [c["env_steps"] for c in result["curve"]] == [0, 100, 200]
         assert all(0.0 <= c["success_rate"] <= 1.0 and np.isfinite(c["mean_return"]) for c in result["curve"])
+    assert not list(tmp_path.glob("SB3-*"))  # learn() left no log folders behind
 
 
 def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path):

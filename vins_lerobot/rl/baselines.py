@@ -33,15 +33,19 @@ class BaselineConfig:
 def make_agent(task: FetchTask, cfg: BaselineConfig):
     """SAC + HER ('future', 4 sampled goals) with the usual Fetch settings of the RL zoo."""
     from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.her import HerReplayBuffer
 
     torch.set_num_threads(1)
-    return SAC("MultiInputPolicy", make_env(task), replay_buffer_class=HerReplayBuffer,
+    model = SAC("MultiInputPolicy", make_env(task), replay_buffer_class=HerReplayBuffer,
                replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
                learning_starts=cfg.learning_starts, train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
                batch_size=256, gamma=0.95, tau=0.05, learning_rate=1e-3,
                buffer_size=cfg.env_steps + 100_000, policy_kwargs={"net_arch": [256, 256, 256]},
                seed=cfg.seed, device="cpu", verbose=0)
+    # SB3's default logger makes an empty /tmp/SB3-<time> folder on every learn() call; ours writes nowhere
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def demo_episodes(root: Path):
