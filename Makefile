@@ -5,7 +5,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test benchmark system-deps clean-venv
 
+# A new venv takes about 9 GB (PyPI's torch for lerobot's range is a CUDA build): say so before pip runs out.
+NEED_GB := 10
+
 $(STAMP): pyproject.toml
+	@test -x $(PY) || { free=$$(df -Pk . | awk 'NR==2 {print int($$4 / 1048576)}'); test $$free -ge $(NEED_GB) || \
+	  { echo "make: installing .venv needs about $(NEED_GB) GB free here, $$free GB is: free some disk space and rerun" >&2; exit 1; }; }
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
