@@ -101,6 +101,28 @@ def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints
     torch.manual_seed(0)
     far_below = update(policy, optimizer, batch, demo_batch={**batch, "g_mc": torch.full((8,), -1e3)}, ns_mu=1.0)
     assert far_below["ns_loss"] > 100 * target_anchor
+    assert update(policy, optimizer, batch, bc_batch={**batch, "a_label": batch["a"]})["bc_loss"] >= 0
+
+
+def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_actions(trained_checkpoints, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+    from vins_lerobot.data.features import ACTION, EXECUTED_ACTION
+    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.rl.vins_rl import demo_transitions
+
+    noisy = make_demos(DemoConfig(task="push", n=2, seed=3, noise=0.3, out=tmp_path / "noisy"), progress=False).out
+    policy, preprocessor, _ = load_policy(trained_checkpoints["vins"])
+    demos = demo_transitions(policy, preprocessor, noisy)
+    frames = LeRobotDataset("local/noisy", root=noisy).hf_dataset.with_format("torch")[:]
+    assert torch.allclose(demos["a_label"], frames[ACTION]) and torch.allclose(demos["a"], frames[EXECUTED_ACTION])
+    assert not torch.allclose(demos["a_label"], demos["a"])  # the noise M must see, and pi_BC must not learn
+    buffer = ReplayBuffer(len(demos["s"]) + 3, policy.config.state_dim, policy.config.goal_dim, policy.config.action_dim)
+    buffer.add(**demos)
+    own = {k: v[:3] for k, v in demos.items() if k not in ("a_label", "g_mc")}
+    buffer.add(**own)  # an agent's episode: it imitates what it executed
+    assert torch.equal(buffer.data["a_label"][-3:], own["a"])
 
 
 def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints):

@@ -7,18 +7,21 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file, save_file
 
-FIELDS = ("s", "s_next", "g", "a", "r", "terminal", "imitate")
+FIELDS = ("s", "s_next", "g", "a", "a_label", "r", "terminal", "imitate")
 
 
 class ReplayBuffer:
     """Transitions (s, a, r, s', terminal) with the goal g; appended in blocks, sampled uniformly.
-    `imitate` marks the transitions the BC prior may learn from (the demonstrations, the agent's successes)."""
+    `imitate` marks the transitions the BC prior may learn from (the demonstrations, the agent's successes),
+    `a_label` the action it learns there: the expert's label on a demonstration, where `a` (what M needs) is
+    the executed, possibly noisy one; the executed action on the agent's own episodes."""
 
     def __init__(self, capacity: int, state_dim: int, goal_dim: int, action_dim: int):
         self.capacity, self.size = capacity, 0
         self.data = {
             "s": torch.zeros(capacity, state_dim), "s_next": torch.zeros(capacity, state_dim),
             "g": torch.zeros(capacity, goal_dim), "a": torch.zeros(capacity, action_dim),
+            "a_label": torch.zeros(capacity, action_dim),
             "r": torch.zeros(capacity), "terminal": torch.zeros(capacity, dtype=torch.bool),
             "imitate": torch.zeros(capacity, dtype=torch.bool),
         }
@@ -26,6 +29,7 @@ class ReplayBuffer:
     def add(self, **block: torch.Tensor) -> None:
         n = len(block["s"])
         block.setdefault("imitate", torch.zeros(n, dtype=torch.bool))  # buffers saved before the field existed
+        block.setdefault("a_label", block["a"])  # the agent's own episodes, and buffers saved before the field
         if self.size + n > self.capacity:
             raise ValueError(f"replay buffer full: {self.size} + {n} > capacity {self.capacity}")
         for key in FIELDS:
