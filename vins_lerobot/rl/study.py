@@ -129,8 +129,8 @@ def mean_std_cell(values: list[float | None]) -> str:
     return f"{100 * np.mean(values):.1f}{spread}" if values else "-"
 
 
-def write_rl_results(root: Path, out: Path, meta: dict) -> list[Path]:
-    """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png."""
+def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
+    """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png; `meta` says how they were made."""
     import matplotlib
 
     matplotlib.use("Agg")
