@@ -38,11 +38,11 @@ def make_agent(task: FetchTask, cfg: BaselineConfig):
 
     torch.set_num_threads(1)
     model = SAC("MultiInputPolicy", make_env(task), replay_buffer_class=HerReplayBuffer,
-               replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
-               learning_starts=cfg.learning_starts, train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
-               batch_size=256, gamma=0.95, tau=0.05, learning_rate=1e-3,
-               buffer_size=cfg.env_steps + 100_000, policy_kwargs={"net_arch": [256, 256, 256]},
-               seed=cfg.seed, device="cpu", verbose=0)
+                replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+                learning_starts=cfg.learning_starts, train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
+                batch_size=256, gamma=0.95, tau=0.05, learning_rate=1e-3,
+                buffer_size=cfg.env_steps + 100_000, policy_kwargs={"net_arch": [256, 256, 256]},
+                seed=cfg.seed, device="cpu", verbose=0)
     # SB3's default logger makes an empty /tmp/SB3-<time> folder on every learn() call; ours writes nowhere
     model.set_logger(Logger(folder=None, output_formats=[]))
     return model
