@@ -130,7 +130,8 @@ def mean_std_cell(values: list[float | None]) -> str:
 
 
 def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
-    """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png; `meta` says how they were made."""
+    """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png; `meta` says how
+    they were made."""
     import matplotlib
 
     matplotlib.use("Agg")
