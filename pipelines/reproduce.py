@@ -4,6 +4,7 @@
     python pipelines/reproduce.py --full              # the paper's protocol: 10 seeds x 2000 trials
     python pipelines/reproduce.py --ray-address auto  # spread the jobs over a Ray cluster
     python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
+    python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
 
 Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported and the run exits 1.
 """
@@ -81,6 +82,50 @@ def run_rl(a, p) -> int:
     return 0
 
 
+def run_curves(a, p) -> int:
+    from vins_lerobot.eval.curves import CURVE_DATASETS, CURVE_METHODS, DEFAULT_CURVE_METHODS, plan_curves, run_curve_job, write_curves
+    from vins_lerobot.eval.executor import run_jobs
+    from vins_lerobot.eval.study import git_commit, make_study_datasets
+
+    methods = a.curve_methods or DEFAULT_CURVE_METHODS
+    unknown = sorted(set(methods) - set(CURVE_METHODS))
+    if unknown:
+        p.error(f"unknown --curve-methods {unknown}; choose from {sorted(CURVE_METHODS)}")
+    seeds, steps, freq, episodes = a.seeds or 2, a.steps or 50_000, a.curve_eval_freq, a.trials or 100
+    if min(seeds, steps, freq, episodes) <= 0:
+        p.error("--seeds, --steps, --curve-eval-freq and --trials must be positive")
+    datasets = a.datasets or CURVE_DATASETS
+    work = (a.work_dir or a.out) / "curves"
+    make_study_datasets(work, datasets, a.regimes)
+    jobs = plan_curves(work, methods, seeds, datasets, a.regimes, steps=steps, eval_freq=freq, episodes=episodes)
+    todo = [j for j in jobs if not j.result_path.exists()]
+    print(f"{len(jobs)} learning-curve jobs, {len(jobs) - len(todo)} already done", flush=True)
+    failed = 0
+    for i, (job, result, error) in enumerate(run_jobs(run_curve_job, todo, a.workers, a.ray_address), 1):
+        if error is not None:
+            failed += 1
+            print(f"[{i}/{len(todo)}] FAILED {job.dataset} {job.method} seed {job.seed}: {error!r}", flush=True)
+        else:
+            rates = ", ".join(f"{r['success_rate']:.0%}" for r in result["curve"])
+            print(f"[{i}/{len(todo)}] {job.dataset} {job.method} seed {job.seed}: validation success {rates}", flush=True)
+    header = (f"# Learning curves\n\nWritten by `python pipelines/reproduce.py"
+              f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()}: {steps} training"
+              f" steps, evaluated every {freq} steps on {episodes} validation episodes (the validation seed stream,"
+              f" not the evaluation one); V's bias on 20 held-out expert episodes per point. Methods: "
+              + "; ".join(f"`{m}` = {CURVE_METHODS[m][0]} {CURVE_METHODS[m][1] or '(defaults)'}" for m in methods) + ".")
+    out = a.out / "curves"
+    if work != out:
+        import shutil
+
+        shutil.copytree(work / "raw", out / "raw", dirs_exist_ok=True)
+    for path in write_curves(out, out, header):
+        print(f"wrote {path}")
+    if failed:
+        print(f"{failed} learning-curve job(s) failed; rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv=None) -> int:
     from vins_lerobot.eval.study import FULL, PAPER_DATASETS, QUICK, REGIMES
 
@@ -106,7 +151,13 @@ def main(argv=None) -> int:
     p.add_argument("--rl-set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                    help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"
                         " offline_steps")
+    p.add_argument("--curves", action="store_true", help="learning curves (validation success, V's bias) instead")
+    p.add_argument("--curve-methods", nargs="+", default=None, metavar="METHOD",
+                   help="default: bc vins vins_paper_literal (see vins_lerobot/eval/curves.py for the others)")
+    p.add_argument("--curve-eval-freq", type=int, default=5000, help="training steps between curve points")
     a = p.parse_args(argv)
+    if a.curves:
+        return run_curves(a, p)
     if a.rl:
         return run_rl(a, p)
     profile = FULL if a.full else QUICK

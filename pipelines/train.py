@@ -21,7 +21,8 @@ DEFAULTS = {
     "save_freq": "5000",
     "log_freq": "200",
     "num_workers": "0",
-    "eval_freq": "0",
+    "eval_freq": "0",  # > 0: a learning curve on the validation seeds every N steps
+    "eval.n_episodes": "100",
     "wandb.enable": "false",
 }
 
@@ -43,6 +44,9 @@ def with_defaults(argv: list[str]) -> list[str]:
         extra = []
     else:
         extra = [f"--{k}={v}" for k, v in DEFAULTS.items() if _value(argv, k) is None]
+    if not resume and _value(argv, "eval.batch_size") is None:  # our evaluator steps 10 envs at a time anyway
+        n = _value(argv, "eval.n_episodes")
+        extra.append(f"--eval.batch_size={min(10, int(n)) if n and n.isdigit() and int(n) > 0 else 10}")
     root = _value(argv, "dataset.root")
     if root and _value(argv, "dataset.repo_id") is None:
         extra.append(f"--dataset.repo_id=local/{Path(root).name}")

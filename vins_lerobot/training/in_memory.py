@@ -126,14 +126,46 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     return out
 
 
+def check_learning_curve_flags(cfg: TrainPipelineConfig) -> None:
+    """--eval_freq N evaluates every N steps on the validation seeds (0: never); bad values fail before any work."""
+    if cfg.eval_freq < 0:
+        raise TrainingError(f"--eval_freq must be >= 0 steps (0: no learning curve), got {cfg.eval_freq}")
+    if cfg.eval_freq > 0 and cfg.eval.n_episodes < 1:
+        raise TrainingError(f"--eval.n_episodes must be >= 1 to evaluate every {cfg.eval_freq} steps,"
+                            f" got {cfg.eval.n_episodes}")
+
+
+def _value_mean_out_of_bounds(policy_cfg, logs: dict, slack: float = 1.0) -> bool:
+    v = logs.get("value_mean")
+    return v is not None and hasattr(policy_cfg, "v_min") and not policy_cfg.v_min - slack <= v <= slack
+
+
+def report_value_range(policy, data: dict, raw: dict) -> None:
+    """V's range on the training states against [v_min, 0], logged at the end; a warning when outside."""
+    from vins_lerobot.training.learning_curve import value_report
+
+    c = policy.config
+    mc = monte_carlo_returns(raw[REWARD], raw["episode_index"], c.gamma).to(data[c.state_key].device)
+    report = value_report(policy, data[c.state_key][:, 0], data[c.goal_key][:, 0], mc)
+    logging.info("%s", report.line().replace("held-out expert", "the training"))
+    warning = report.out_of_bounds()
+    if warning:
+        logging.warning("%s", warning)
+
+
 def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
-    """Train `cfg.policy` on `cfg.dataset` into `cfg.output_dir` (LeRobot's checkpoint layout)."""
+    """Train `cfg.policy` on `cfg.dataset` into `cfg.output_dir` (LeRobot's checkpoint layout).
+
+    With `cfg.eval_freq` > 0, the policy is also evaluated every `eval_freq` steps on `cfg.eval.n_episodes`
+    validation episodes, into `learning_curve.csv` / `.png` (see `learning_curve.py`).
+    """
     from tqdm import tqdm
 
     cfg.validate()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
     root = check_dataset_root(cfg)
+    check_learning_curve_flags(cfg)
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
@@ -148,9 +180,17 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
         step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
 
     device = torch.device(cfg.policy.device or "cpu")
-    data = {k: v.to(device) for k, v in normalised_tensors(load_training_tensors(dataset, cfg.policy), preprocessor).items()}
+    raw = load_training_tensors(dataset, cfg.policy)
+    data = {k: v.to(device) for k, v in normalised_tensors(raw, preprocessor).items()}
     n_frames = len(next(iter(data.values())))
     logging.info("training %s on %d frames of %s, in memory; output %s", cfg.policy.type, n_frames, root, cfg.output_dir)
+    curve = None
+    if cfg.eval_freq > 0:
+        from vins_lerobot.training.learning_curve import LearningCurve
+
+        curve = LearningCurve(cfg.output_dir, root, cfg.policy, preprocessor, cfg.eval.n_episodes)
+        curve.resume(step)
+    warned_bounds = False
 
     policy.train()
     bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.policy.type}", unit="step", disable=not progress,
@@ -179,6 +219,16 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
             bar.update(1)
             if cfg.log_freq > 0 and step % cfg.log_freq == 0:
                 bar.set_postfix({k: f"{v:.3g}" for k, v in {"loss": loss.item(), **logs}.items()}, refresh=False)
+                if not warned_bounds and _value_mean_out_of_bounds(cfg.policy, logs):
+                    warned_bounds = True
+                    logging.warning("step %d: V's mean on the batch is %.1f, outside [%g, 0], the range every return"
+                                    " lies in: the value function is diverging (clip_targets=%s)", step,
+                                    logs["value_mean"], cfg.policy.v_min, cfg.policy.clip_targets)
+            if curve is not None and step % cfg.eval_freq == 0:
+                row = curve.record(step, policy, preprocessor, postprocessor, logs)
+                logging.info("step %d: validation success %.1f%% (at the end %.1f%%)%s", step, 100 * row["success_rate"],
+                             100 * row["final_success_rate"],
+                             f", V - return {row['value_bias']:+.2f}" if "value_bias" in row else "")
             if cfg.save_checkpoint and (step % cfg.save_freq == 0 or step == cfg.steps):
                 checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
                 save_checkpoint(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
@@ -186,7 +236,11 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
                 last_saved = checkpoint_dir
     finally:
         bar.close()
+        if curve is not None:
+            curve.close()
     elapsed = time.perf_counter() - start
     logging.info("done: %d steps in %.1f s; last losses %s", step, elapsed, logs)
     policy.eval()
+    if hasattr(policy, "value"):
+        report_value_range(policy, data, raw)
     return TrainResult(Path(cfg.output_dir), policy, preprocessor, postprocessor, step, elapsed, logs)

@@ -44,6 +44,13 @@ class VinsConfig(FetchPolicyConfig):
     value_lr: float = 1e-3  # Adam learning rate of V
     gamma: float = 1.0  # discount; the paper uses none
     tau: float = 0.01  # target update V_target <- V_target + tau (V - V_target), after every step
+    # Every return of r in [-1, 0] over at most `horizon` steps lies in [v_min, 0] (v_min = -horizon with
+    # gamma = 1). The paper's losses leave V unbounded: L_ns's target V_target(s) - lambda d feeds back into
+    # V_target, and on noisy Push 100 V sank to -86 by 20,000 steps, below every possible return. Clipping the
+    # TD target and the L_ns anchor to [v_min, 0] bounds V by design; `clip_targets=false` is the paper-literal
+    # behaviour.
+    clip_targets: bool = True
+    horizon: int = 50  # the most steps an episode lasts: the env's time limit (50 for every Fetch task)
     # Negative sampling.
     negative_sampling: bool = True  # false: the "w/o NS" ablation (TD only)
     perturb_state_names: list[str] = field(default_factory=lambda: list(DEFAULT_PERTURB_STATE_NAMES))  # dims of s~ != s
@@ -68,6 +75,17 @@ class VinsConfig(FetchPolicyConfig):
     candidate_seed: int = 0  # seeds the candidates at every reset(), so rollouts are reproducible
 
     @property
+    def v_min(self) -> float:
+        """The lowest return possible: -sum_{t < horizon} gamma^t."""
+        g = self.gamma
+        return -float(self.horizon) if g == 1 else -(1 - g ** self.horizon) / (1 - g)
+
+    @property
+    def value_clip(self) -> float | None:
+        """The floor TD targets and L_ns anchors are clipped to, or None (`clip_targets=false`)."""
+        return self.v_min if self.clip_targets else None
+
+    @property
     def needs_mc_return(self) -> bool:
         return self.negative_sampling and self.ns_anchor == "mc_return"
 
@@ -85,6 +103,8 @@ class VinsConfig(FetchPolicyConfig):
             raise ValueError(f"ns_anchor must be one of {NS_ANCHORS}, got {self.ns_anchor!r}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1 step, got {self.horizon}")
         if not 0 <= self.gamma <= 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
 

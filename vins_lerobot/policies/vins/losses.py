@@ -24,7 +24,7 @@ def td_loss(v_s: Tensor, r: Tensor, v_target_s_next: Tensor, terminal: Tensor, g
             v_min: float | None = None) -> Tensor:
     """Value, TD part: L_td = (r + gamma V_target(s') - V(s))^2, with no bootstrap from terminal s'.
 
-    With v_min (RL only), the target is clipped to [v_min, 0], the range every return of r in [-1, 0] lies in.
+    With v_min, the target is clipped to [v_min, 0], the range every return of r in [-1, 0] lies in.
     """
     target = r + gamma * (1.0 - terminal.float()) * v_target_s_next
     if v_min is not None:
@@ -37,7 +37,7 @@ def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam:
     """Value, negative sampling: L_ns = (anchor(s) - lambda ||s - s~|| - V(s~))^2.
 
     The paper's anchor is V_target(s); the alternative is the Monte-Carlo return G(s) of the demonstration.
-    With v_min (RL only), the anchor is clipped to [v_min, 0] first, as the TD target is.
+    With v_min, the anchor is clipped to [v_min, 0] first, as the TD target is.
     """
     if v_min is not None:
         anchor = anchor.clamp(v_min, 0.0)

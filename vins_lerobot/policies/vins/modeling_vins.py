@@ -112,10 +112,11 @@ class VinsPolicy(PreTrainedPolicy):
         if c.interpolate_states:
             s, s_next, g, r, terminal, g_mc = self.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
 
-        v_s, l_td = self.td_loss(s, g, r, s_next, terminal)
+        v_s, l_td = self.td_loss(s, g, r, s_next, terminal, c.value_clip)
         l_ns = None
         if c.negative_sampling:
-            l_ns = self.ns_loss(s, g, anchor=g_mc.reshape(-1) if c.ns_anchor == "mc_return" else None)
+            l_ns = self.ns_loss(s, g, anchor=g_mc.reshape(-1) if c.ns_anchor == "mc_return" else None,
+                                v_min=c.value_clip)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
 
         loss = l_bc + l_model + l_value

@@ -1,0 +1,197 @@
+"""Learning curves of the study's methods: validation success and V's bias against training steps.
+
+A job is one (dataset, method, training seed): train with a learning curve every `eval_freq` steps
+(`pipelines/train.py --eval_freq`), then write `raw/<dataset>/<method>/seed<k>.json` atomically; finished
+jobs are skipped on a rerun. `write_curves` turns every raw result into `learning_curves.md` (success at
+each step, mean over seeds) and `learning_curves.png`.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vins_lerobot.eval.study import REGIMES, TASK_TITLES, dataset_path, write_json_atomic
+
+CURVE_DATASETS = [("push", 100), ("pick", 100)]
+# method -> (policy type, config fields). "vins" is the default; the others say what they change.
+CURVE_METHODS = {
+    "bc": ("bc", {}),
+    "vins": ("vins", {}),
+    "vins_paper_literal": ("vins", {"clip_targets": False, "tau": 0.01}),  # no clipping, the paper's anchor
+    "vins_clip_tau_0.01": ("vins", {"clip_targets": True, "tau": 0.01}),
+    "vins_clip_tau_0.001": ("vins", {"clip_targets": True, "tau": 0.001}),
+    "vins_clip_mc_anchor": ("vins", {"clip_targets": True, "tau": 0.01, "ns_anchor": "mc_return"}),
+    "vins_clip_mc_anchor_tau_0.001": ("vins", {"clip_targets": True, "tau": 0.001, "ns_anchor": "mc_return"}),
+}
+DEFAULT_CURVE_METHODS = ["bc", "vins", "vins_paper_literal"]
+
+
+@dataclass(frozen=True)
+class CurveJob:
+    task: str
+    n_demos: int
+    regime: str
+    method: str
+    seed: int
+    root: str
+    steps: int = 50_000
+    eval_freq: int = 5_000
+    episodes: int = 100  # validation episodes per point
+    batch_size: int = 256
+    extra: dict = field(hash=False, compare=False, default_factory=dict)
+
+    @property
+    def dataset(self) -> str:
+        return f"{self.task}_{self.n_demos}_{self.regime}"
+
+    @property
+    def result_path(self) -> Path:
+        return Path(self.root) / "raw" / self.dataset / self.method / f"seed{self.seed}.json"
+
+
+def plan_curves(root: Path, methods: list[str], seeds: int, datasets=CURVE_DATASETS, regimes=tuple(REGIMES),
+                **sizes) -> list[CurveJob]:
+    """Seed 0 of every (dataset, method) before any seed 1, so a partial run covers every setting."""
+    return [CurveJob(task, n, regime, method, seed, str(root), **sizes)
+            for seed in range(seeds) for task, n in datasets for regime in regimes for method in methods]
+
+
+def run_curve_job(job: CurveJob) -> dict:
+    import os
+
+    import torch
+    from lerobot.configs.default import DatasetConfig, EvalConfig
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+    from vins_lerobot.training.in_memory import train
+    from vins_lerobot.training.learning_curve import read_curve
+
+    torch.set_num_threads(1)
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
+    if not (data / "meta" / "info.json").is_file():
+        raise FileNotFoundError(f"no LeRobot dataset at {data}; rerun the curves, which make it first")
+    policy_type, fields = CURVE_METHODS[job.method]
+    config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
+    run_dir = Path(job.root) / "runs" / job.dataset / job.method / f"seed{job.seed}"
+    shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
+    cfg = TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)),
+        policy=config_class(**{**fields, **job.extra}), output_dir=run_dir, steps=job.steps,
+        batch_size=job.batch_size, save_freq=job.steps, num_workers=0, eval_freq=job.eval_freq,
+        eval=EvalConfig(n_episodes=job.episodes, batch_size=min(10, job.episodes)), seed=job.seed,
+    )
+    trained = train(cfg, progress=False)
+    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "train_seconds": trained.seconds,
+              "config": {**fields, **job.extra}, "curve": read_curve(run_dir / "learning_curve.csv")}
+    write_json_atomic(job.result_path, result)
+    return result
+
+
+def load_curve_results(root: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted((Path(root) / "raw").glob("*/*/seed*.json"))]
+
+
+def _title(dataset: str) -> str:
+    task, n, regime = dataset.split("_")
+    return f"{TASK_TITLES.get(task, task)} {n}, {regime}"
+
+
+def collect_curves(results: list[dict]) -> dict:
+    """(dataset, method) -> {step: {measure: [per-seed values]}}."""
+    table: dict = {}
+    for r in sorted(results, key=lambda r: r["job"]["seed"]):
+        job = r["job"]
+        per_step = table.setdefault((f"{job['task']}_{job['n_demos']}_{job['regime']}", job["method"]), {})
+        for row in r["curve"]:
+            cell = per_step.setdefault(int(row["step"]), {})
+            for measure in ("success_rate", "final_success_rate", "value_bias", "value_min"):
+                if measure in row:
+                    cell.setdefault(measure, []).append(row[measure])
+    return table
+
+
+def _cell(values: list[float] | None, scale: float = 100.0) -> str:
+    if not values:
+        return ""
+    v = scale * np.asarray(values)
+    return f"{v.mean():.0f}" if len(v) == 1 else f"{v.mean():.0f} ± {v.std(ddof=1):.0f}"
+
+
+def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
+    """learning_curves.md (a table per dataset: success and V's bias at each evaluated step) and .png."""
+    from vins_lerobot.training.learning_curve import plot_curves
+
+    table = collect_curves(load_curve_results(root))
+    datasets = sorted({d for d, _ in table})
+    methods = [m for m in CURVE_METHODS if any(m == mm for _, mm in table)]
+    lines = [header, ""]
+    for dataset in datasets:
+        here = [m for m in methods if (dataset, m) in table]
+        steps = sorted({s for m in here for s in table[(dataset, m)]})
+        n_seeds = {m: max(len(c["success_rate"]) for c in table[(dataset, m)].values()) for m in here}
+        lines += [f"## {_title(dataset)}", "",
+                  "Validation success % (goal reached at any step / held at the last step), mean ± std over seeds;"
+                  " V - return: V's mean bias on held-out expert states, in steps.", "",
+                  "| step | " + " | ".join(f"{m} ({n_seeds[m]} seed{'s' * (n_seeds[m] > 1)})" for m in here) + " |",
+                  "|---|" + "---|" * len(here)]
+        for step in steps:
+            cells = []
+            for m in here:
+                c = table[(dataset, m)].get(step, {})
+                text = f"{_cell(c.get('success_rate'))} / {_cell(c.get('final_success_rate'))}" if c else ""
+                if c.get("value_bias"):
+                    text += f", V - return {_cell(c['value_bias'], 1.0)}"
+                cells.append(text)
+            lines.append(f"| {step} | " + " | ".join(cells) + " |")
+        lines.append("")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = out_dir / "learning_curves.md"
+    partial = md.with_name(".learning_curves.md.partial")
+    partial.write_text("\n".join(lines))
+    partial.replace(md)
+    png = out_dir / "learning_curves.png"
+    _plot_grid(table, datasets, methods, png)
+    return md, png
+
+
+def _plot_grid(table: dict, datasets: list[str], methods: list[str], out: Path) -> None:
+    """One row per dataset: success (solid any step, dashed at the end) and V's bias, mean over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(datasets), 2, figsize=(11, 3.2 * len(datasets)), squeeze=False)
+    for row, dataset in enumerate(datasets):
+        ax_s, ax_v = axes[row]
+        for i, m in enumerate(methods):
+            cells = table.get((dataset, m))
+            if not cells:
+                continue
+            steps = sorted(cells)
+            colour = f"C{i % 10}"
+            ax_s.plot(steps, [100 * np.mean(cells[s]["success_rate"]) for s in steps], color=colour, marker="o", ms=3,
+                      label=m)
+            ax_s.plot(steps, [100 * np.mean(cells[s]["final_success_rate"]) for s in steps], color=colour, ls="--", lw=1)
+            vs = [s for s in steps if cells[s].get("value_bias")]
+            if vs:
+                ax_v.plot(vs, [np.mean(cells[s]["value_bias"]) for s in vs], color=colour, marker="o", ms=3, label=m)
+        ax_s.set(title=f"{_title(dataset)}: validation success %", ylim=(0, 100), xlabel="training steps")
+        ax_v.set(title=f"{_title(dataset)}: V - return on held-out expert states (steps)", xlabel="training steps")
+        ax_v.axhline(0, color="k", lw=0.8)
+        for ax in (ax_s, ax_v):
+            ax.grid(alpha=0.3)
+        ax_s.legend(fontsize=7)
+    fig.tight_layout()
+    partial = out.with_name(f".{out.stem}.partial.png")
+    fig.savefig(partial, dpi=100)
+    plt.close(fig)
+    partial.replace(out)

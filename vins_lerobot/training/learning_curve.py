@@ -1,0 +1,203 @@
+"""Learning curves during training: every `--eval_freq` steps, the current policy is rolled out on the
+validation seed stream and, for vins, V is compared with the Monte-Carlo return on held-out expert episodes.
+
+The held-out episodes are fresh rollouts of the dataset's own scripted expert (same task, same action noise)
+on validation seeds, so no second dataset is needed and none of them was trained on. Evaluating leaves the
+training RNG streams untouched: a run with a learning curve ends with the same weights as one without.
+"""
+
+from __future__ import annotations
+
+import csv
+import random
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lerobot.datasets.utils import load_info
+
+from vins_lerobot.data.demos import PROVENANCE_KEY, dataset_seeds
+from vins_lerobot.data.features import OBS_GOAL, OBS_STATE, REWARD
+from vins_lerobot.data.rollout import rollout
+from vins_lerobot.envs.fetch import get_task, make_env
+from vins_lerobot.eval.evaluate import BATCH_ENVS, VALIDATION_SEED_STREAM, evaluation_seeds
+from vins_lerobot.eval.rollout import run_episodes
+from vins_lerobot.experts import make_expert
+
+CURVE_CSV = "learning_curve.csv"
+CURVE_PNG = "learning_curve.png"
+HELDOUT_EPISODES = 20  # expert episodes V is checked on; about 1,000 frames
+
+
+@dataclass
+class ValueReport:
+    """V on held-out expert states against their Monte-Carlo return G, and against V's bounds [v_min, 0]."""
+
+    mean_v: float
+    mean_return: float
+    bias: float  # mean(V - G), in steps
+    min_v: float
+    max_v: float
+    v_min: float  # the lowest return possible
+
+    def out_of_bounds(self, slack: float = 1.0) -> str | None:
+        """A plain-words warning when V leaves the range every return lies in (by more than `slack` steps)."""
+        if self.min_v < self.v_min - slack or self.max_v > slack:
+            return (f"V is outside [{self.v_min:g}, 0], the range every return lies in (V from {self.min_v:.1f} to"
+                    f" {self.max_v:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
+                    " the value function is diverging; train with --policy.clip_targets=true (the default)")
+        return None
+
+    def line(self) -> str:
+        return (f"V on held-out expert states: mean {self.mean_v:.2f} (return {self.mean_return:.2f}, bias"
+                f" {self.bias:+.2f} steps), range [{self.min_v:.2f}, {self.max_v:.2f}] (every return lies in [{self.v_min:g}, 0])")
+
+
+@torch.no_grad()
+def value_report(policy, s: torch.Tensor, g: torch.Tensor, mc_return: torch.Tensor) -> ValueReport:
+    """V(s, g) on normalised states against their returns."""
+    v = policy.value(s, g)
+    return ValueReport(float(v.mean()), float(mc_return.mean()), float((v - mc_return).mean()), float(v.min()),
+                       float(v.max()), policy.config.v_min)
+
+
+def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[int]) -> dict[str, torch.Tensor]:
+    """Successful rollouts of the dataset's expert (its task and noise) on validation seeds: the raw state,
+    goal, reward and episode index of every frame."""
+    record = load_info(Path(dataset_root)).get(PROVENANCE_KEY, {})
+    task = get_task(record.get("env_id", ""))
+    noise = float(record.get("config", {}).get("noise", 0.0))
+    env, expert = make_env(task), make_expert(task.name)
+    columns: dict[str, list] = {OBS_STATE: [], OBS_GOAL: [], REWARD: [], "episode_index": []}
+    # Seeds past the first 10,000 of the validation stream: the policy's own validation episodes use the first.
+    seeds = evaluation_seeds(10_000 + 4 * n_episodes, exclude, VALIDATION_SEED_STREAM)[10_000:]
+    try:
+        for seed in seeds:
+            episode = rollout(env, expert, seed, noise, np.random.default_rng([seed, 1]))
+            if not episode.success:
+                continue  # the demonstrations keep successes only
+            for key in (OBS_STATE, OBS_GOAL, REWARD):
+                columns[key].append(episode.frames[key])
+            columns["episode_index"].append(np.full(episode.length, len(columns["episode_index"])))
+            if len(columns["episode_index"]) == n_episodes:
+                break
+    finally:
+        env.close()
+    return {k: torch.as_tensor(np.concatenate(v)) for k, v in columns.items()}
+
+
+class LearningCurve:
+    """Rows of (step, validation success, V's bias against the return, the training losses)."""
+
+    def __init__(self, output_dir: Path, dataset_root: Path, policy_cfg, preprocessor, n_episodes: int):
+        from vins_lerobot.training.in_memory import monte_carlo_returns
+
+        self.path = Path(output_dir) / CURVE_CSV
+        self.title = f"{policy_cfg.type} on {Path(dataset_root).name}"
+        exclude = dataset_seeds(Path(dataset_root))
+        self.task = get_task(load_info(Path(dataset_root)).get(PROVENANCE_KEY, {}).get("env_id", ""))
+        self.seeds = evaluation_seeds(n_episodes, exclude, VALIDATION_SEED_STREAM)
+        self.heldout = None
+        if policy_cfg.type == "vins":
+            raw = heldout_expert_episodes(dataset_root, HELDOUT_EPISODES, exclude)
+            normalised = preprocessor({OBS_STATE: raw[OBS_STATE], OBS_GOAL: raw[OBS_GOAL]})
+            self.heldout = (normalised[policy_cfg.state_key], normalised[policy_cfg.goal_key],
+                            monte_carlo_returns(raw[REWARD], raw["episode_index"], policy_cfg.gamma))
+        self.rows: list[dict] = []
+        self._envs = None
+
+    def resume(self, step: int) -> None:
+        """Keep the rows of an interrupted run up to `step` (the checkpoint it resumes from)."""
+        if self.path.is_file():
+            with self.path.open() as f:
+                self.rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f) if float(r["step"]) <= step]
+
+    def value(self, policy) -> ValueReport | None:
+        return None if self.heldout is None else value_report(policy, *self.heldout)
+
+    def record(self, step: int, policy, preprocessor, postprocessor, logs: dict) -> dict:
+        """Evaluate the current policy (in eval mode, RNG streams restored after) and append a row."""
+        states = (torch.get_rng_state(), np.random.get_state(), random.getstate())
+        was_training = policy.training
+        policy.eval()
+        try:
+            if self._envs is None:
+                self._envs = [make_env(self.task) for _ in range(BATCH_ENVS)]
+            records = []
+            for i in range(0, len(self.seeds), BATCH_ENVS):
+                batch = self.seeds[i:i + BATCH_ENVS]
+                records += run_episodes(policy, preprocessor, postprocessor, self.task, batch, envs=self._envs)
+            row = {"step": step, "success_rate": float(np.mean([r.success for r in records])),
+                   "final_success_rate": float(np.mean([r.final_success for r in records]))}
+            report = self.value(policy)
+            if report is not None:
+                row.update(value_mean=report.mean_v, value_bias=report.bias, value_min=report.min_v,
+                           value_max=report.max_v)
+            row.update({k: float(v) for k, v in logs.items()})
+        finally:
+            policy.train(was_training)
+            torch.set_rng_state(states[0])
+            np.random.set_state(states[1])
+            random.setstate(states[2])
+        self.rows = [r for r in self.rows if r["step"] < step] + [row]
+        self.write()
+        return row
+
+    def close(self) -> None:
+        for env in self._envs or []:
+            env.close()
+        self._envs = None
+
+    def write(self) -> None:
+        """learning_curve.csv and .png, each written beside and renamed into place."""
+        fields = list(dict.fromkeys(k for r in self.rows for k in r))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        partial = self.path.with_name(f".{CURVE_CSV}.partial")
+        with partial.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        partial.replace(self.path)
+        plot_curves({self.title: self.rows}, self.path.with_name(CURVE_PNG), v_min=None)
+
+
+def read_curve(path: Path) -> list[dict]:
+    with Path(path).open() as f:
+        return [{k: float(v) for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
+
+
+def plot_curves(curves: dict[str, list[dict]], out: Path, v_min: float | None = None, title: str | None = None) -> None:
+    """Success (any step: solid; held at the last step: dashed) and V's bias against training steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_s, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
+    for i, (label, rows) in enumerate(curves.items()):
+        colour = f"C{i % 10}"
+        steps = [r["step"] for r in rows]
+        ax_s.plot(steps, [100 * r["success_rate"] for r in rows], color=colour, marker="o", ms=3, label=label)
+        ax_s.plot(steps, [100 * r["final_success_rate"] for r in rows], color=colour, ls="--", lw=1)
+        biased = [r for r in rows if "value_bias" in r]
+        if biased:
+            ax_v.plot([r["step"] for r in biased], [r["value_bias"] for r in biased], color=colour, marker="o", ms=3,
+                      label=label)
+    ax_s.set(xlabel="training steps", ylabel="validation success % (solid: any step, dashed: at the end)",
+             ylim=(0, 100))
+    ax_v.set(xlabel="training steps", ylabel="V - return on held-out expert states (steps)")
+    ax_v.axhline(0, color="k", lw=0.8)
+    if v_min is not None:
+        ax_v.axhline(v_min, color="r", lw=0.8, ls=":")
+    for ax in (ax_s, ax_v):
+        ax.grid(alpha=0.3)
+    if len(curves) > 1 or title is None:
+        ax_s.legend(fontsize=7)
+    fig.suptitle(title or next(iter(curves)))
+    fig.tight_layout()
+    partial = Path(out).with_name(f".{Path(out).stem}.partial.png")
+    fig.savefig(partial, dpi=110)
+    plt.close(fig)
+    partial.replace(out)
