@@ -22,11 +22,9 @@ CURVE_DATASETS = [("push", 100), ("pick", 100)]
 CURVE_METHODS = {
     "bc": ("bc", {}),
     "vins": ("vins", {}),
-    "vins_paper_literal": ("vins", {"clip_targets": False, "tau": 0.01}),  # no clipping, the paper's anchor
-    "vins_clip_tau_0.01": ("vins", {"clip_targets": True, "tau": 0.01}),
-    "vins_clip_tau_0.001": ("vins", {"clip_targets": True, "tau": 0.001}),
-    "vins_clip_mc_anchor": ("vins", {"clip_targets": True, "tau": 0.01, "ns_anchor": "mc_return"}),
-    "vins_clip_mc_anchor_tau_0.001": ("vins", {"clip_targets": True, "tau": 0.001, "ns_anchor": "mc_return"}),
+    "vins_paper_literal": ("vins", {"clip_targets": False, "ns_anchor": "target"}),  # the paper's V, unclipped
+    "vins_target_anchor_clipped": ("vins", {"ns_anchor": "target"}),
+    "vins_target_anchor_clipped_tau_0.001": ("vins", {"ns_anchor": "target", "tau": 0.001}),
 }
 DEFAULT_CURVE_METHODS = ["bc", "vins", "vins_paper_literal"]
 

@@ -14,7 +14,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from vins_lerobot.data.features import DONE, REWARD
 from vins_lerobot.eval.rollout import load_policy
-from vins_lerobot.training.in_memory import load_training_tensors, monte_carlo_returns, normalised_tensors
+from vins_lerobot.training.in_memory import frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors
+from vins_lerobot.training.learning_curve import value_report
 
 
 def dim_groups(state_names: list[str]) -> "OrderedDict[str, list[int]]":
@@ -42,7 +43,8 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
     torch.manual_seed(seed)
 
     v = policy.value(s, g)
-    mc = monte_carlo_returns(raw[REWARD].float(), raw["episode_index"], c.gamma)
+    mc = monte_carlo_returns(frame_rewards(raw).float(), raw["episode_index"], c.gamma)
+    bounds = value_report(policy, s, g, mc)
     s_tilde, dist = policy.perturb(s)
     ns_target = policy.value_target(s, g) - c.ns_lambda * dist
     v_tilde = policy.value(s_tilde, g)
@@ -66,7 +68,9 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
         "dataset": str(dataset_root),
         "frames": len(s),
         "value_vs_mc_return": {"mae": float((v - mc).abs().mean()), "bias": float((v - mc).mean()),
-                               "mean_v": float(v.mean()), "mean_mc_return": float(mc.mean())},
+                               "mean_v": float(v.mean()), "mean_mc_return": float(mc.mean()),
+                               "min_v": bounds.min_v, "max_v": bounds.max_v, "v_min": bounds.v_min,
+                               "out_of_bounds": bounds.out_of_bounds()},
         "value_on_perturbed_vs_ns_target": {"mae": float((v_tilde - ns_target).abs().mean()),
                                             "bias": float((v_tilde - ns_target).mean()),
                                             "mean_drop": float((v - v_tilde).mean()),
@@ -85,6 +89,8 @@ def format_report(r: dict) -> str:
         f"held-out expert transitions: {r['frames']} frames of {r['dataset']}",
         f"V vs Monte-Carlo return: MAE {v['mae']:.2f} steps, bias {v['bias']:+.2f} (mean V {v['mean_v']:.2f},"
         f" mean return {v['mean_mc_return']:.2f})",
+        f"V's range: [{v['min_v']:.2f}, {v['max_v']:.2f}]; every return lies in [{v['v_min']:g}, 0]",
+        *([f"WARNING: {v['out_of_bounds']}"] if v["out_of_bounds"] else []),
         f"V on perturbed states vs the NS target: MAE {ns['mae']:.2f}, bias {ns['bias']:+.2f};"
         f" V drops {ns['mean_drop']:.2f} for lambda*distance {ns['mean_lambda_distance']:.2f}",
         "model one-step RMSE per dim group (normalised / raw units):",

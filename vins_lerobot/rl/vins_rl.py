@@ -147,7 +147,7 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
     states = data[c.state_key]
     pad = data[f"{c.state_key}_is_pad"][:, 1]
     return {"s": states[:, 0], "s_next": states[:, 1], "g": data[c.goal_key][:, 0],
-            "a": data.get(EXECUTED_ACTION, data[ACTION]), "a_label": data[ACTION], "r": data[REWARD].reshape(-1).float(),
+            "a": data.get(EXECUTED_ACTION, data[ACTION]), "a_label": data[ACTION], "r": table[REWARD].reshape(-1).float(),
             "terminal": data[DONE].reshape(-1).bool() | pad, "imitate": torch.ones(len(states), dtype=torch.bool),
             "g_mc": monte_carlo_returns(table[REWARD], table["episode_index"], c.gamma)}
 

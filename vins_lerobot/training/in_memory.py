@@ -30,7 +30,7 @@ from lerobot.utils.train_utils import (
     update_last_checkpoint,
 )
 
-from vins_lerobot.data.features import EXECUTED_ACTION, MC_RETURN, REWARD
+from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
 OBS_PREFIX = "observation."
 
@@ -91,13 +91,10 @@ def monte_carlo_returns(reward: torch.Tensor, episode_index: torch.Tensor, gamma
 
 
 def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torch.Tensor]:
-    """Every frame of the dataset as the batch LeRobot's DataLoader would give for this policy config,
-    plus the Monte-Carlo return of each frame when the policy asks for it (`needs_mc_return`)."""
+    """Every frame of the dataset as the batch LeRobot's DataLoader would give for this policy config."""
     table = dataset.hf_dataset.with_format("torch")[:]
     episode_index = table["episode_index"]
     tensors: dict[str, torch.Tensor] = {}
-    if getattr(policy_cfg, "needs_mc_return", False):
-        tensors[MC_RETURN] = monte_carlo_returns(table[REWARD], episode_index, policy_cfg.gamma)
     for key in dataset.meta.features:
         if key not in table:
             continue  # video features are not in the parquet table
@@ -116,13 +113,17 @@ def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torc
     return tensors
 
 
+def frame_rewards(tensors: dict[str, torch.Tensor]) -> torch.Tensor:
+    """r_t of every frame, (N,), whether or not the rewards are stacked along reward_delta_indices."""
+    return tensors[REWARD].reshape(len(tensors["episode_index"]), -1)[:, 0]
+
+
 def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[str, torch.Tensor]:
     """Run the policy's own preprocessor once over the whole dataset; keep columns it does not know."""
     processed = preprocessor(dict(tensors))
     out = {k: v for k, v in processed.items() if isinstance(v, torch.Tensor)}
-    for key in (EXECUTED_ACTION, MC_RETURN):  # not LeRobot batch keys: the preprocessor drops them
-        if key in tensors:
-            out[key] = tensors[key]
+    if EXECUTED_ACTION in tensors:  # not a LeRobot batch key: the preprocessor drops it
+        out[EXECUTED_ACTION] = tensors[EXECUTED_ACTION]
     return out
 
 
@@ -145,7 +146,7 @@ def report_value_range(policy, data: dict, raw: dict) -> None:
     from vins_lerobot.training.learning_curve import value_report
 
     c = policy.config
-    mc = monte_carlo_returns(raw[REWARD], raw["episode_index"], c.gamma).to(data[c.state_key].device)
+    mc = monte_carlo_returns(frame_rewards(raw), raw["episode_index"], c.gamma).to(data[c.state_key].device)
     report = value_report(policy, data[c.state_key][:, 0], data[c.goal_key][:, 0], mc)
     logging.info("%s", report.line().replace("held-out expert", "the training"))
     warning = report.out_of_bounds()

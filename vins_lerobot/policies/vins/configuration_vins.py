@@ -29,8 +29,10 @@ class VinsConfig(FetchPolicyConfig):
     - the dynamics model M(s, a), predicting the normalised state change (l2-norm loss);
     - the value V(s, g) and its target network, trained with TD (gamma, reward -1 per step until the
       goal, no bootstrap past the episode's end) plus mu x negative sampling: a perturbed state
-      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth V_target(s) - lambda ||s - s~||
-      (or G(s) - lambda ||s - s~|| with `ns_anchor=mc_return`).
+      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth G(s) - lambda ||s - s~||, G the
+      demonstration's Monte-Carlo return (the paper's V_target(s) - lambda ||s - s~|| with `ns_anchor=target`);
+      TD targets and anchors are clipped to [v_min, 0], the range of every return (`clip_targets`).
+      The paper-literal value function is `ns_anchor=target clip_targets=false`.
 
     All distances and perturbations are in normalised units (the dataset's std). The goal is kept fixed
     under perturbation and carried unchanged through M. `select_action` is the induced policy: k
@@ -57,9 +59,11 @@ class VinsConfig(FetchPolicyConfig):
     perturb_sigma: float = 0.5  # std of the gaussian perturbation, normalised units
     ns_lambda: float = 5.0  # lambda: value lost per normalised unit of distance (value in steps)
     ns_mu: float = 1.0  # mu: weight of L_ns in the value loss
-    # The value s~ is pulled towards: "target" = V_target(s) (the paper), "mc_return" = the demonstration's
-    # Monte-Carlo return G(s), which cannot drift through bootstrapping (pipelines/train.py supplies G).
-    ns_anchor: str = "target"
+    # The value s~ is pulled towards: "mc_return" = the demonstration's Monte-Carlo return G(s) (the default),
+    # "target" = V_target(s), as the paper writes it. The paper's anchor has no absolute level: L_ns's spillover
+    # lowers V(s), V_target follows, and only the episodes' last frames (1 in 50 with TD at gamma = 1) pull back,
+    # so V drifted below every return on noisy demos. G(s) is known exactly on demonstration states and does not move.
+    ns_anchor: str = "mc_return"
     # Augmentation the paper mentions: also train V on s_b = s + b (s' - s), b ~ U[0, 1], between consecutive
     # demonstration states, with the interpolated TD target (1 - b) r + gamma V_target(s').
     interpolate_states: bool = False
@@ -92,6 +96,11 @@ class VinsConfig(FetchPolicyConfig):
     @property
     def observation_delta_indices(self) -> list:
         return [0, 1]  # (s, s') pairs for TD and the model
+
+    @property
+    def reward_delta_indices(self) -> list | None:
+        # The Monte-Carlo anchor sums the rest of the episode's rewards: LeRobot's loader stacks them (padded).
+        return list(range(self.horizon)) if self.needs_mc_return else None
 
     def __post_init__(self):
         super().__post_init__()

@@ -45,6 +45,13 @@ def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam:
     return torch.mean((target.detach() - v_s_tilde) ** 2)
 
 
+def monte_carlo_return(rewards: Tensor, pad: Tensor, gamma: float) -> Tensor:
+    """G(s_t) = sum_k gamma^k r_{t+k} over the rest of s_t's episode: rewards (B, H) from r_t on, pad (B, H)
+    True past the episode's end (LeRobot's `*_is_pad`). The L_ns anchor that cannot drift through bootstrapping."""
+    discounts = gamma ** torch.arange(rewards.shape[1], device=rewards.device, dtype=rewards.dtype)
+    return (rewards * discounts * (~pad.bool())).sum(dim=1)
+
+
 def value_loss(l_td: Tensor, l_ns: Tensor | None, mu: float) -> Tensor:
     """Total value loss: L_td + mu L_ns (L_td alone without negative sampling, the "w/o NS" ablation)."""
     return l_td if l_ns is None else l_td + mu * l_ns

@@ -9,7 +9,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
-from vins_lerobot.data.features import DONE, EXECUTED_ACTION, MC_RETURN, REWARD
+from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.policies.bc.modeling_bc import BCActor
 from vins_lerobot.policies.common import MAKE_DEMOS_HINT, check_policy_config, current, mlp
 from vins_lerobot.policies.vins import losses
@@ -98,24 +98,29 @@ class VinsPolicy(PreTrainedPolicy):
         pad = batch.get(f"{c.state_key}_is_pad")
         real_next = ~pad[:, 1] if pad is not None else torch.ones_like(s[:, 0], dtype=torch.bool)
         terminal = batch[DONE].reshape(-1).bool() | ~real_next
-        r = batch[REWARD].reshape(-1).float()
+        rewards = batch[REWARD].reshape(len(s), -1).float()  # (B, 1), or (B, horizon) from r_t on for G(s)
+        r = rewards[:, 0]
         # What the env executed drives s'; stock lerobot-train drops that column, then the label is used.
         a_exec = batch.get(EXECUTED_ACTION, batch[ACTION])
 
         l_bc = losses.bc_loss(self.bc(s, g), batch[ACTION])
         l_model = self.model_loss(s, a_exec, s_next, mask=real_next)
 
-        g_mc = batch.get(MC_RETURN)
-        if c.needs_mc_return and g_mc is None:
-            raise ValueError(f"ns_anchor=mc_return needs the batch key {MC_RETURN!r}, the Monte-Carlo return that "
-                             "pipelines/train.py computes; stock lerobot-train does not: use pipelines/train.py")
+        g_mc = None
+        if c.needs_mc_return:
+            pad_r = batch.get(f"{REWARD}_is_pad")
+            if pad_r is None or rewards.shape[1] != c.horizon:
+                raise ValueError(f"ns_anchor=mc_return needs the next {c.horizon} rewards of each frame with"
+                                 f" {REWARD}_is_pad (reward_delta_indices), as LeRobot's loader and"
+                                 " pipelines/train.py stack them")
+            g_mc = losses.monte_carlo_return(rewards, pad_r.reshape(len(s), -1), c.gamma)
         if c.interpolate_states:
             s, s_next, g, r, terminal, g_mc = self.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
 
         v_s, l_td = self.td_loss(s, g, r, s_next, terminal, c.value_clip)
         l_ns = None
         if c.negative_sampling:
-            l_ns = self.ns_loss(s, g, anchor=g_mc.reshape(-1) if c.ns_anchor == "mc_return" else None,
+            l_ns = self.ns_loss(s, g, anchor=g_mc if c.ns_anchor == "mc_return" else None,
                                 v_min=c.value_clip)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
 
