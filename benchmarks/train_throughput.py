@@ -2,10 +2,12 @@
 
     python benchmarks/train_throughput.py [--dataset datasets/fetch_push_200] [--steps 600] [--batch 256]
 
-Rows: pipelines/train.py's in-memory loop for vins; a bare PyTorch loop with the same networks and losses
-on in-memory tensors; stock lerobot-train (timed as the difference of a long and a short run, so its
-start-up cancels). Targets (issue 3): pipelines/train.py >= 0.8x the bare loop and >= 30x stock
-lerobot-train; vins select_action <= 2 ms a call at the default k on one thread.
+Rows: pipelines/train.py's in-memory loop for vins (its bounded value function: clipped targets, the
+Monte-Carlo anchor) and for the paper-literal value function (`ns_anchor=target clip_targets=false`); a bare
+PyTorch loop with the same networks and losses on in-memory tensors; stock lerobot-train (timed as the
+difference of a long and a short run, so its start-up cancels). Targets: pipelines/train.py >= 0.8x the bare
+loop and >= 30x stock lerobot-train; bounding V costs <= 5% (bounded / paper-literal >= 0.95); vins
+select_action <= 2 ms a call at the default k on one thread.
 """
 
 import argparse
@@ -32,9 +34,12 @@ from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E4
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
 
 
-def pipeline_rate(root: Path, steps: int, batch: int, out: Path) -> float:
+PAPER_LITERAL = {"ns_anchor": "target", "clip_targets": False}
+
+
+def pipeline_rate(root: Path, steps: int, batch: int, out: Path, **fields) -> float:
     cfg = TrainPipelineConfig(dataset=DatasetConfig(repo_id=f"local/{root.name}", root=str(root)),
-                              policy=VinsConfig(), output_dir=out, steps=steps, batch_size=batch,
+                              policy=VinsConfig(**fields), output_dir=out, steps=steps, batch_size=batch,
                               save_freq=steps, num_workers=0, eval_freq=0, seed=0)
     result = train(cfg, progress=False)
     return result.steps / result.seconds
@@ -98,14 +103,16 @@ def main() -> None:
     if not (a.dataset / "meta/info.json").exists():
         sys.exit(f"error: no dataset at {a.dataset}; run `make demo` (or pipelines/make_demos.py) first")
     with tempfile.TemporaryDirectory() as tmp:
-        pipeline = bare = 0.0
-        for r in range(a.repeats):  # interleaved, so machine load hits both alike
+        pipeline = paper = bare = 0.0
+        for r in range(a.repeats):  # interleaved, so machine load hits every row alike
             pipeline = max(pipeline, pipeline_rate(a.dataset, a.steps, a.batch, Path(tmp) / f"pipeline{r}"))
+            paper = max(paper, pipeline_rate(a.dataset, a.steps, a.batch, Path(tmp) / f"paper{r}", **PAPER_LITERAL))
             bare = max(bare, bare_rate(a.dataset, a.steps, a.batch))
         stock = stock_rate(a.dataset, a.batch, Path(tmp))
     latency = select_action_latency_ms(a.dataset)
     print(f"vins training on {a.dataset.name}, batch {a.batch}, one thread:")
     print(f"  pipelines/train.py   {pipeline:8.1f} steps/s")
+    print(f"  paper-literal V      {paper:8.1f} steps/s   bounded/paper  = {pipeline / paper:5.2f}  (target >= 0.95)")
     print(f"  bare PyTorch loop    {bare:8.1f} steps/s   pipeline/bare  = {pipeline / bare:5.2f}  (target >= 0.8)")
     print(f"  stock lerobot-train  {stock:8.2f} steps/s   pipeline/stock = {pipeline / stock:5.1f}  (target >= 30)")
     print(f"vins select_action at k={VinsConfig().n_candidates}: {latency:.2f} ms a call (target <= 2 ms)")

@@ -109,10 +109,8 @@ def run_curves(a, p) -> int:
             rates = ", ".join(f"{r['success_rate']:.0%}" for r in result["curve"])
             print(f"[{i}/{len(todo)}] {job.dataset} {job.method} seed {job.seed}: validation success {rates}", flush=True)
     header = (f"# Learning curves\n\nWritten by `python pipelines/reproduce.py"
-              f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()}: {steps} training"
-              f" steps, evaluated every {freq} steps on {episodes} validation episodes (the validation seed stream,"
-              f" not the evaluation one); V's bias on 20 held-out expert episodes per point. Methods: "
-              + "; ".join(f"`{m}` = {CURVE_METHODS[m][0]} {CURVE_METHODS[m][1] or '(defaults)'}" for m in methods) + ".")
+              f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()} from every result"
+              f" under {work / 'raw'}.")
     out = a.out / "curves"
     if work != out:
         import shutil

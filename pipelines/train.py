@@ -6,6 +6,11 @@ Same flags as `lerobot-train` (LeRobot's TrainPipelineConfig and parser); the de
 set for small state-only datasets on a CPU: --batch_size=256 --steps=20000 --save_freq=5000
 --log_freq=200 --num_workers=0 --eval_freq=0 --wandb.enable=false. --dataset.repo_id defaults to
 local/<root folder name>. `--resume=true --output_dir=X` picks up X/checkpoints/last.
+
+    --eval_freq=5000 --eval.n_episodes=100   # a learning curve: X/learning_curve.csv and .png
+
+evaluates the policy every N steps on the validation seed stream (never the evaluation one) and, for vins,
+compares V with the Monte-Carlo return on 20 held-out expert episodes; training is unchanged by it.
 """
 
 
@@ -46,7 +51,7 @@ def with_defaults(argv: list[str]) -> list[str]:
         extra = [f"--{k}={v}" for k, v in DEFAULTS.items() if _value(argv, k) is None]
     if not resume and _value(argv, "eval.batch_size") is None:  # our evaluator steps 10 envs at a time anyway
         n = _value(argv, "eval.n_episodes")
-        extra.append(f"--eval.batch_size={min(10, int(n)) if n and n.isdigit() and int(n) > 0 else 10}")
+        extra.append(f"--eval.batch_size={min(10, int(n)) if n and n.lstrip('-').isdigit() else 10}")
     root = _value(argv, "dataset.root")
     if root and _value(argv, "dataset.repo_id") is None:
         extra.append(f"--dataset.repo_id=local/{Path(root).name}")

@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from vins_lerobot.data.features import MC_RETURN
-from vins_lerobot.training.in_memory import load_training_tensors, monte_carlo_returns, normalised_tensors, train
+from vins_lerobot.training.in_memory import (frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors,
+                                             train)
 
 
 def value_gap(result, dataset_root):
@@ -24,7 +24,10 @@ def value_gap(result, dataset_root):
 
 
 def test_negative_sampling_lowers_value_off_the_demonstrations(push_demos, train_config, tmp_path):
-    with_ns = train(train_config("vins", push_demos.out, tmp_path / "ns", steps=1500, ns_lambda=5.0), progress=False)
+    # The paper's anchor V_target(s) makes the drop relative to V(s) itself (the default's G(s) is tested below).
+    with_ns = train(train_config("vins", push_demos.out, tmp_path / "ns", steps=1500, ns_lambda=5.0, ns_anchor="target",
+                                 mc_value_weight=0.0),
+                    progress=False)
     gap, expected = value_gap(with_ns, push_demos.out)
     assert 0.6 * expected < gap < 1.4 * expected, (gap, expected)
 
@@ -38,36 +41,43 @@ def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambd
                                                                                            tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    cfg = train_config("vins", push_demos.out, tmp_path / "mc", steps=1500, ns_lambda=5.0, ns_anchor="mc_return")
+    cfg = train_config("vins", push_demos.out, tmp_path / "mc", steps=1500, ns_lambda=5.0, ns_anchor="mc_return",
+                       mc_value_weight=0.0)
     result = train(cfg, progress=False)
     policy = result.policy
     tensors = load_training_tensors(LeRobotDataset("local/fetch_push_6", root=push_demos.out), policy.config)
     data = normalised_tensors(tensors, result.preprocessor)
     s, g = data[policy.config.state_key][:, 0], data[policy.config.goal_key][:, 0]
+    g_mc = monte_carlo_returns(frame_rewards(tensors), tensors["episode_index"], 1.0)
     torch.manual_seed(0)
     with torch.no_grad():
         s_tilde, dist = policy.perturb(s)
-        residual = policy.value(s_tilde, g) - (data[MC_RETURN] - policy.config.ns_lambda * dist)
+        residual = policy.value(s_tilde, g) - (g_mc - policy.config.ns_lambda * dist)
     # An absolute target, unlike V_target's: V(s~) lands on G(s) - lambda ||s - s~|| on average.
     assert abs(residual.mean().item()) < 0.25 * (policy.config.ns_lambda * dist).mean().item(), residual.mean()
 
 
-def test_the_trainer_supplies_the_monte_carlo_return_only_when_asked(push_demos, train_config, tmp_path):
+def test_the_trainer_stacks_the_rest_of_each_episode_s_rewards_for_the_monte_carlo_anchor(push_demos, train_config,
+                                                                                           tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from vins_lerobot.policies.vins.losses import monte_carlo_return
 
     ds = LeRobotDataset("local/fetch_push_6", root=push_demos.out)
     cfg = train_config("vins", push_demos.out, tmp_path, ns_anchor="mc_return").policy
+    assert cfg.reward_delta_indices == list(range(cfg.horizon))
     tensors = load_training_tensors(ds, cfg)
     table = ds.hf_dataset.with_format("torch")[:]
     expected = monte_carlo_returns(table["next.reward"], table["episode_index"], cfg.gamma)
-    assert torch.equal(tensors[MC_RETURN], expected)
-    last = torch.nonzero(table["episode_index"][1:] != table["episode_index"][:-1]).flatten()
-    assert torch.equal(tensors[MC_RETURN][last], table["next.reward"].reshape(-1)[last])  # G = r at an episode end
-    assert MC_RETURN not in load_training_tensors(ds, train_config("vins", push_demos.out, tmp_path).policy)
+    stacked = tensors["next.reward"].reshape(len(expected), -1)
+    assert stacked.shape[1] == cfg.horizon
+    assert torch.equal(monte_carlo_return(stacked, tensors["next.reward_is_pad"], cfg.gamma), expected)
+    target = train_config("vins", push_demos.out, tmp_path, ns_anchor="target", mc_value_weight=0.0).policy
+    assert target.reward_delta_indices is None  # the paper's losses need r_t only
+    assert load_training_tensors(ds, target)["next.reward"].reshape(len(expected), -1).shape[1] == 1
 
 
-def test_the_monte_carlo_anchor_refuses_a_batch_without_returns(push_demos, train_config, tmp_path):
-    # Stock lerobot-train's batches have no Monte-Carlo return: say so instead of a KeyError.
+def test_the_monte_carlo_anchor_refuses_a_batch_without_the_episode_s_rewards(push_demos, train_config, tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.policies.factory import make_policy
 
@@ -75,8 +85,8 @@ def test_the_monte_carlo_anchor_refuses_a_batch_without_returns(push_demos, trai
     cfg = train_config("vins", push_demos.out, tmp_path, ns_anchor="mc_return").policy
     policy = make_policy(cfg, ds_meta=ds.meta)
     tensors = load_training_tensors(ds, cfg)
-    batch = {k: v[:8] for k, v in tensors.items() if k != MC_RETURN}
-    with pytest.raises(ValueError, match="pipelines/train.py"):
+    batch = {k: v[:8] for k, v in tensors.items() if k != "next.reward_is_pad"}
+    with pytest.raises(ValueError, match="reward_delta_indices"):
         policy.forward(batch)
 
 

@@ -15,8 +15,6 @@ EXECUTED_ACTION = "executed_action"
 REWARD = "next.reward"
 DONE = "next.done"
 SUCCESS = "next.success"
-# Not stored: the Monte-Carlo return of a frame, computed from REWARD by the in-memory trainer.
-MC_RETURN = "mc_return"
 
 DEFAULT_VIDEO_SIZE = 128  # pixels, square
 

@@ -22,9 +22,11 @@ CURVE_DATASETS = [("push", 100), ("pick", 100)]
 CURVE_METHODS = {
     "bc": ("bc", {}),
     "vins": ("vins", {}),
-    "vins_paper_literal": ("vins", {"clip_targets": False, "ns_anchor": "target"}),  # the paper's V, unclipped
-    "vins_target_anchor_clipped": ("vins", {"ns_anchor": "target"}),
-    "vins_target_anchor_clipped_tau_0.001": ("vins", {"ns_anchor": "target", "tau": 0.001}),
+    # the paper's value function, unclipped and without the return regression
+    "vins_paper_literal": ("vins", {"clip_targets": False, "ns_anchor": "target", "mc_value_weight": 0.0}),
+    "vins_target_anchor_clipped": ("vins", {"ns_anchor": "target", "mc_value_weight": 0.0}),
+    "vins_target_anchor_clipped_tau_0.001": ("vins", {"ns_anchor": "target", "mc_value_weight": 0.0, "tau": 0.001}),
+    "vins_mc_anchor_clipped": ("vins", {"ns_anchor": "mc_return", "mc_value_weight": 0.0}),
 }
 DEFAULT_CURVE_METHODS = ["bc", "vins", "vins_paper_literal"]
 
@@ -87,8 +89,11 @@ def run_curve_job(job: CurveJob) -> dict:
         eval=EvalConfig(n_episodes=job.episodes, batch_size=min(10, job.episodes)), seed=job.seed,
     )
     trained = train(cfg, progress=False)
+    value_fields = ("ns_anchor", "clip_targets", "mc_value_weight", "tau", "ns_lambda", "ns_mu", "negative_sampling")
+    resolved = {k: getattr(trained.policy.config, k) for k in value_fields if hasattr(trained.policy.config, k)}
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "train_seconds": trained.seconds,
-              "config": {**fields, **job.extra}, "curve": read_curve(run_dir / "learning_curve.csv")}
+              "config": {**fields, **job.extra}, "resolved_config": resolved,  # what the defaults were at the time
+              "curve": read_curve(run_dir / "learning_curve.csv")}
     write_json_atomic(job.result_path, result)
     return result
 
@@ -127,10 +132,18 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
     """learning_curves.md (a table per dataset: success and V's bias at each evaluated step) and .png."""
     from vins_lerobot.training.learning_curve import plot_curves
 
-    table = collect_curves(load_curve_results(root))
+    results = load_curve_results(root)
+    table = collect_curves(results)
     datasets = sorted({d for d, _ in table})
     methods = [m for m in CURVE_METHODS if any(m == mm for _, mm in table)]
-    lines = [header, ""]
+    configs = {m: CURVE_METHODS[m] for m in methods}
+    sizes = sorted({(r["job"]["steps"], r["job"]["eval_freq"], r["job"]["episodes"]) for r in results})
+    lines = [header, "",
+             "; ".join(f"{steps} training steps, evaluated every {freq} steps on {eps} validation episodes"
+                       for steps, freq, eps in sizes) + " (the validation seed stream, never the evaluation one);"
+             " V's bias on 20 held-out expert episodes (fresh rollouts of the dataset's expert) per point.", "",
+             "Methods: " + "; ".join(f"`{m}` = {configs[m][0]} {configs[m][1] or '(defaults)'}" for m in methods) + ".",
+             ""]
     for dataset in datasets:
         here = [m for m in methods if (dataset, m) in table]
         steps = sorted({s for m in here for s in table[(dataset, m)]})

@@ -41,14 +41,19 @@ class ValueReport:
     min_v: float
     max_v: float
     v_min: float  # the lowest return possible
+    clipped: bool = True  # whether the policy's targets were clipped to [v_min, 0]
 
-    def out_of_bounds(self, slack: float = 1.0) -> str | None:
-        """A plain-words warning when V leaves the range every return lies in (by more than `slack` steps)."""
-        if self.min_v < self.v_min - slack or self.max_v > slack:
-            return (f"V is outside [{self.v_min:g}, 0], the range every return lies in (V from {self.min_v:.1f} to"
-                    f" {self.max_v:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
-                    " the value function is diverging; train with --policy.clip_targets=true (the default)")
-        return None
+    def out_of_bounds(self) -> str | None:
+        """A plain-words warning when V leaves the range every return lies in by more than fitting noise
+        (5% of the range, at least one step)."""
+        slack = max(1.0, 0.05 * abs(self.v_min))
+        if self.min_v >= self.v_min - slack and self.max_v <= slack:
+            return None
+        fix = ("train with --policy.clip_targets=true --policy.ns_anchor=mc_return (the defaults)" if not self.clipped
+               else "check the dataset's next.reward (-1 per step, 0 at the goal) and lower --policy.value_lr")
+        return (f"V is outside [{self.v_min:g}, 0], the range every return lies in (V from {self.min_v:.1f} to"
+                f" {self.max_v:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
+                f" the value function is diverging; {fix}")
 
     def line(self) -> str:
         return (f"V on held-out expert states: mean {self.mean_v:.2f} (return {self.mean_return:.2f}, bias"
@@ -59,8 +64,9 @@ class ValueReport:
 def value_report(policy, s: torch.Tensor, g: torch.Tensor, mc_return: torch.Tensor) -> ValueReport:
     """V(s, g) on normalised states against their returns."""
     v = policy.value(s, g)
+    c = policy.config
     return ValueReport(float(v.mean()), float(mc_return.mean()), float((v - mc_return).mean()), float(v.min()),
-                       float(v.max()), policy.config.v_min)
+                       float(v.max()), c.v_min, c.clip_targets)
 
 
 def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[int]) -> dict[str, torch.Tensor]:

@@ -29,10 +29,12 @@ class VinsConfig(FetchPolicyConfig):
     - the dynamics model M(s, a), predicting the normalised state change (l2-norm loss);
     - the value V(s, g) and its target network, trained with TD (gamma, reward -1 per step until the
       goal, no bootstrap past the episode's end) plus mu x negative sampling: a perturbed state
-      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth G(s) - lambda ||s - s~||, G the
-      demonstration's Monte-Carlo return (the paper's V_target(s) - lambda ||s - s~|| with `ns_anchor=target`);
-      TD targets and anchors are clipped to [v_min, 0], the range of every return (`clip_targets`).
-      The paper-literal value function is `ns_anchor=target clip_targets=false`.
+      s~ = s + sigma * N(0, I) on `perturb_state_names` is worth V_target(s) - lambda ||s - s~||
+      (or G(s) - lambda ||s - s~|| with `ns_anchor=mc_return`, G the demonstration's Monte-Carlo return).
+      Two departures from the paper bound V by design (both on by default): TD targets and anchors are
+      clipped to [v_min, 0], the range of every return (`clip_targets`), and V(s) is also regressed on G(s)
+      on demonstration states (`mc_value_weight`). The paper-literal value function is
+      `clip_targets=false mc_value_weight=0`.
 
     All distances and perturbations are in normalised units (the dataset's std). The goal is kept fixed
     under perturbation and carried unchanged through M. `select_action` is the induced policy: k
@@ -59,11 +61,15 @@ class VinsConfig(FetchPolicyConfig):
     perturb_sigma: float = 0.5  # std of the gaussian perturbation, normalised units
     ns_lambda: float = 5.0  # lambda: value lost per normalised unit of distance (value in steps)
     ns_mu: float = 1.0  # mu: weight of L_ns in the value loss
-    # The value s~ is pulled towards: "mc_return" = the demonstration's Monte-Carlo return G(s) (the default),
-    # "target" = V_target(s), as the paper writes it. The paper's anchor has no absolute level: L_ns's spillover
-    # lowers V(s), V_target follows, and only the episodes' last frames (1 in 50 with TD at gamma = 1) pull back,
-    # so V drifted below every return on noisy demos. G(s) is known exactly on demonstration states and does not move.
-    ns_anchor: str = "mc_return"
+    # The value s~ is pulled towards: "target" = V_target(s) (the paper), "mc_return" = the demonstration's
+    # Monte-Carlo return G(s) (an absolute anchor; V's drop off the data then shrinks as V(s) sinks below G).
+    ns_anchor: str = "target"
+    # V's level. The paper's losses give V none of its own: L_ns's spillover lowers V(s), V_target (its anchor)
+    # follows, and with gamma = 1 only the episodes' last frames pull back; on noisy Push 100 V sank below every
+    # return. Regressing V(s) on the demonstration's return G(s) (known exactly on demonstration states),
+    # L_mc = (G(s) - V(s))^2 with this weight, holds the level while L_ns keeps its drop relative to V_target.
+    # Not in the paper: 0 and clip_targets=false are the paper-literal value function.
+    mc_value_weight: float = 1.0
     # Augmentation the paper mentions: also train V on s_b = s + b (s' - s), b ~ U[0, 1], between consecutive
     # demonstration states, with the interpolated TD target (1 - b) r + gamma V_target(s').
     interpolate_states: bool = False
@@ -91,7 +97,7 @@ class VinsConfig(FetchPolicyConfig):
 
     @property
     def needs_mc_return(self) -> bool:
-        return self.negative_sampling and self.ns_anchor == "mc_return"
+        return (self.negative_sampling and self.ns_anchor == "mc_return") or self.mc_value_weight > 0
 
     @property
     def observation_delta_indices(self) -> list:
@@ -106,8 +112,8 @@ class VinsConfig(FetchPolicyConfig):
         super().__post_init__()
         if self.n_candidates < 1:
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
-        if self.alpha < 0 or self.perturb_sigma < 0 or self.ns_lambda < 0 or self.ns_mu < 0:
-            raise ValueError("alpha, perturb_sigma, ns_lambda and ns_mu must be >= 0")
+        if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight) < 0:
+            raise ValueError("alpha, perturb_sigma, ns_lambda, ns_mu and mc_value_weight must be >= 0")
         if self.ns_anchor not in NS_ANCHORS:
             raise ValueError(f"ns_anchor must be one of {NS_ANCHORS}, got {self.ns_anchor!r}")
         if not 0 < self.tau <= 1:

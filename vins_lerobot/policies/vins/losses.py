@@ -52,6 +52,11 @@ def monte_carlo_return(rewards: Tensor, pad: Tensor, gamma: float) -> Tensor:
     return (rewards * discounts * (~pad.bool())).sum(dim=1)
 
 
+def monte_carlo_value_loss(v_s: Tensor, g_mc: Tensor) -> Tensor:
+    """Monte-Carlo regression on demonstration states: L_mc = (G(s) - V(s))^2 (not in the paper; an option)."""
+    return torch.mean((g_mc.detach() - v_s) ** 2)
+
+
 def value_loss(l_td: Tensor, l_ns: Tensor | None, mu: float) -> Tensor:
     """Total value loss: L_td + mu L_ns (L_td alone without negative sampling, the "w/o NS" ablation)."""
     return l_td if l_ns is None else l_td + mu * l_ns

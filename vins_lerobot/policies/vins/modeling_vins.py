@@ -123,12 +123,17 @@ class VinsPolicy(PreTrainedPolicy):
             l_ns = self.ns_loss(s, g, anchor=g_mc if c.ns_anchor == "mc_return" else None,
                                 v_min=c.value_clip)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
+        if c.mc_value_weight > 0:
+            l_mc = losses.monte_carlo_value_loss(v_s, g_mc)
+            l_value = l_value + c.mc_value_weight * l_mc
 
         loss = l_bc + l_model + l_value
         logs = {"bc_loss": l_bc.item(), "model_loss": l_model.item(), "td_loss": l_td.item(),
                 "value_mean": v_s.mean().item()}
         if l_ns is not None:
             logs["ns_loss"] = l_ns.item()
+        if c.mc_value_weight > 0:
+            logs["mc_loss"] = l_mc.item()
         return loss, logs
 
     def model_loss(self, s: Tensor, a: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tensor:

@@ -1,0 +1,95 @@
+"""Learning curves during training, and a value function that stays in the range of returns."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from vins_lerobot.training.in_memory import frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors, train
+from vins_lerobot.training.learning_curve import value_report
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def noisy_push(tmp_path_factory):
+    """Noisy demonstrations (sigma 0.2 on the executed actions): the regime where the paper's V drifted."""
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    root = tmp_path_factory.mktemp("noisy") / "fetch_push_10_noisy"
+    return make_demos(DemoConfig(task="push", n=10, seed=5, noise=0.2, out=root), progress=False).out
+
+
+def value_on_demonstrations(result, root):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    c = result.policy.config
+    raw = load_training_tensors(LeRobotDataset(f"local/{root.name}", root=root), c)
+    data = normalised_tensors(raw, result.preprocessor)
+    returns = monte_carlo_returns(frame_rewards(raw), raw["episode_index"], c.gamma)
+    return value_report(result.policy, data[c.state_key][:, 0], data[c.goal_key][:, 0], returns)
+
+
+def test_the_default_value_function_stays_in_the_range_of_returns_where_the_paper_s_drifts(noisy_push, train_config,
+                                                                                            tmp_path):
+    # 3,000 steps on 10 noisy episodes is long enough for the paper's target-network anchor to sink below -50.
+    paper = train(train_config("vins", noisy_push, tmp_path / "paper", steps=3000, ns_anchor="target",
+                               clip_targets=False, mc_value_weight=0.0), progress=False)
+    drifted = value_on_demonstrations(paper, noisy_push)
+    assert drifted.bias < -10 and drifted.min_v < drifted.v_min and drifted.out_of_bounds(), drifted
+
+    default = train(train_config("vins", noisy_push, tmp_path / "default", steps=3000), progress=False)
+    report = value_on_demonstrations(default, noisy_push)
+    assert report.v_min - 1 <= report.min_v and report.max_v <= 1, report  # inside [-50, 0], up to fitting noise
+    assert abs(report.bias) < 5, report  # within 5 steps of the Monte-Carlo return on average
+    assert report.out_of_bounds() is None
+
+
+def test_a_learning_curve_records_validation_success_and_v_s_bias_without_changing_training(push_demos, train_config,
+                                                                                          tmp_path):
+    from lerobot.configs.default import EvalConfig
+
+    with_curve = train_config("vins", push_demos.out, tmp_path / "curve", steps=40)
+    with_curve.eval_freq, with_curve.eval = 20, EvalConfig(n_episodes=3, batch_size=3)
+    curved = train(with_curve, progress=False)
+    plain = train(train_config("vins", push_demos.out, tmp_path / "plain", steps=40), progress=False)
+    a, b = curved.policy.state_dict(), plain.policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)  # evaluating leaves the training RNG streams untouched
+
+    with (tmp_path / "curve" / "learning_curve.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(float(r["step"])) for r in rows] == [20, 40]
+    for r in rows:
+        assert 0 <= float(r["success_rate"]) <= 1 and 0 <= float(r["final_success_rate"]) <= 1
+        assert float(r["value_min"]) <= float(r["value_mean"]) <= float(r["value_max"])
+        assert "value_bias" in r and "td_loss" in r
+    assert (tmp_path / "curve" / "learning_curve.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("flags, message", [(["--eval_freq=-5"], "--eval_freq must be >= 0"),
+                                            (["--eval_freq=10", "--eval.n_episodes=0"], "--eval.n_episodes must be >= 1")])
+def test_a_learning_curve_that_cannot_be_evaluated_is_one_clear_error(flags, message, push_demos, tmp_path):
+    out = tmp_path / "o"
+    result = subprocess.run([sys.executable, str(ROOT / "pipelines/train.py"), "--policy.type=bc",
+                             f"--dataset.root={push_demos.out}", f"--output_dir={out}", *flags],
+                            capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert result.returncode == 2 and message in result.stderr, result.stderr[-2000:]
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_resumed_run_continues_its_learning_curve(push_demos, tmp_path):
+    out = tmp_path / "o"
+    base = [sys.executable, str(ROOT / "pipelines/train.py")]
+    first = subprocess.run(base + ["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={out}",
+                                   "--steps=20", "--save_freq=10", "--eval_freq=10", "--eval.n_episodes=2"],
+                           capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    resumed = subprocess.run(base + ["--resume=true", f"--output_dir={out}", "--steps=30"],
+                             capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    with (out / "learning_curve.csv").open() as f:
+        assert [int(float(r["step"])) for r in csv.DictReader(f)] == [10, 20, 30]
