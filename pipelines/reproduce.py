@@ -33,8 +33,20 @@ def parse_set(text: str) -> tuple[str, int]:
     return key, int(value)
 
 
-def run_rl(a, p) -> int:
+def run_all(fn, todo: list, a, name, summary) -> int:
+    """Run the jobs (local pool or Ray), a line each as they finish; returns how many failed."""
     from vins_lerobot.eval.executor import run_jobs
+
+
+    failed = 0
+    for i, (job, result, error) in enumerate(run_jobs(fn, todo, a.workers, a.ray_address), 1):
+        failed += error is not None
+        text = f"FAILED {name(job)}: {error!r}" if error is not None else f"{name(job)}: {summary(result)}"
+        print(f"[{i}/{len(todo)}] {text}", flush=True)
+    return failed
+
+
+def run_rl(a, p) -> int:
     from vins_lerobot.eval.study import git_commit, make_study_datasets
     from vins_lerobot.rl.study import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_VARIANTS, plan_rl, run_rl_job,
                                        stale_results, write_rl_results)
@@ -58,15 +70,9 @@ def run_rl(a, p) -> int:
     make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
-    failed = 0
-    for i, (job, result, error) in enumerate(run_jobs(run_rl_job, todo, a.workers, a.ray_address), 1):
-        if error is not None:
-            failed += 1
-            print(f"[{i}/{len(todo)}] FAILED {job.task} {job.method} seed {job.seed}: {error!r}", flush=True)
-        else:
-            c = result["curve"]
-            print(f"[{i}/{len(todo)}] {job.task} {job.method} seed {job.seed}: {c[0]['success_rate']:.0%} ->"
-                  f" {c[-1]['success_rate']:.0%} at {c[-1]['env_steps']} env steps", flush=True)
+    failed = run_all(run_rl_job, todo, a, lambda j: f"{j.task} {j.method} seed {j.seed}",
+                     lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
+                               f" {r['curve'][-1]['env_steps']} env steps")
     meta = (f"git commit {git_commit()}, VINS+RL variants {VINS_RL_VARIANTS}, {seeds} seed(s) of each VINS+RL and {baseline_seeds} of"
             f" each baseline, {a.rl_eval_episodes} evaluation episodes, command"
             f" `python pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}`")
@@ -84,7 +90,6 @@ def run_rl(a, p) -> int:
 
 def run_curves(a, p) -> int:
     from vins_lerobot.eval.curves import CURVE_DATASETS, CURVE_METHODS, DEFAULT_CURVE_METHODS, plan_curves, run_curve_job, write_curves
-    from vins_lerobot.eval.executor import run_jobs
     from vins_lerobot.eval.study import git_commit, make_study_datasets
 
     methods = a.curve_methods or DEFAULT_CURVE_METHODS
@@ -100,14 +105,8 @@ def run_curves(a, p) -> int:
     jobs = plan_curves(work, methods, seeds, datasets, a.regimes, steps=steps, eval_freq=freq, episodes=episodes)
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} learning-curve jobs, {len(jobs) - len(todo)} already done", flush=True)
-    failed = 0
-    for i, (job, result, error) in enumerate(run_jobs(run_curve_job, todo, a.workers, a.ray_address), 1):
-        if error is not None:
-            failed += 1
-            print(f"[{i}/{len(todo)}] FAILED {job.dataset} {job.method} seed {job.seed}: {error!r}", flush=True)
-        else:
-            rates = ", ".join(f"{r['success_rate']:.0%}" for r in result["curve"])
-            print(f"[{i}/{len(todo)}] {job.dataset} {job.method} seed {job.seed}: validation success {rates}", flush=True)
+    failed = run_all(run_curve_job, todo, a, lambda j: f"{j.dataset} {j.method} seed {j.seed}",
+                     lambda r: "validation success " + ", ".join(f"{row['success_rate']:.0%}" for row in r["curve"]))
     header = (f"# Learning curves\n\nWritten by `python pipelines/reproduce.py"
               f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()} from every result"
               f" under {work / 'raw'}.")
@@ -168,7 +167,6 @@ def main(argv=None) -> int:
 
 
 def run_study(a, profile, datasets) -> int:
-    from vins_lerobot.eval.executor import run_jobs
     from vins_lerobot.eval.study import git_commit, make_study_datasets, plan, run_job
     from vins_lerobot.eval.tables import write_tables
 
@@ -181,14 +179,8 @@ def run_study(a, profile, datasets) -> int:
     jobs = plan(work, datasets, a.regimes, profile)
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} jobs, {len(jobs) - len(todo)} already done; profile {asdict(profile)}", flush=True)
-    failed = []
-    for i, (job, result, error) in enumerate(run_jobs(run_job, todo, a.workers, a.ray_address), 1):
-        if error is not None:
-            failed.append((job, error))
-            print(f"[{i}/{len(todo)}] FAILED {job.dataset} {job.variant} seed {job.seed}: {error!r}", flush=True)
-        else:
-            rates = ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in result["methods"].items())
-            print(f"[{i}/{len(todo)}] {job.dataset} {job.variant} seed {job.seed}: {rates}", flush=True)
+    failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
+                     lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
     meta = {"git_commit": git_commit(), "profile": asdict(profile),
             "command": "python pipelines/reproduce.py " + " ".join(shlex.quote(x) for x in sys.argv[1:]),
             "seconds": round(time.time() - start)}
@@ -199,7 +191,7 @@ def run_study(a, profile, datasets) -> int:
     for path in write_tables(a.out, meta):
         print(f"wrote {path}")
     if failed:
-        print(f"{len(failed)} job(s) failed; rerun the same command to retry them", file=sys.stderr)
+        print(f"{failed} job(s) failed; rerun the same command to retry them", file=sys.stderr)
         return 1
     return 0
 
