@@ -144,6 +144,7 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
              " V's bias on 20 held-out expert episodes (fresh rollouts of the dataset's expert) per point.", "",
              "Methods: " + "; ".join(f"`{m}` = {configs[m][0]} {configs[m][1] or '(defaults)'}" for m in methods) + ".",
              ""]
+    lines += summary_lines(table, datasets, methods)
     for dataset in datasets:
         here = [m for m in methods if (dataset, m) in table]
         steps = sorted({s for m in here for s in table[(dataset, m)]})
@@ -171,6 +172,32 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
     png = out_dir / "learning_curves.png"
     _plot_grid(table, datasets, methods, png)
     return md, png
+
+
+SUMMARY_STEPS = (5_000, 10_000, 20_000, 50_000)
+FLAT_FROM = 20_000  # the stopping rule's length: the summary checks the curves are flat from here on
+
+
+def summary_lines(table: dict, datasets: list[str], methods: list[str]) -> list[str]:
+    """Success at a few lengths, the mean of every point from FLAT_FROM on, and V's worst bias, per setting."""
+    lines = ["## Summary", "",
+             f"Validation success % at any step, mean over seeds, at {', '.join(f'{s:,}' for s in SUMMARY_STEPS)} steps;"
+             f" the mean of every point from {FLAT_FROM:,} steps on (the stopping rule's length: a curve is flat when"
+             " it matches the value at that length); the largest |V - return| over all points, in steps.", "",
+             "| setting | method | " + " | ".join(f"{s // 1000}k" for s in SUMMARY_STEPS)
+             + f" | mean from {FLAT_FROM // 1000}k | largest abs V - return |", "|---|---|" + "---|" * (len(SUMMARY_STEPS) + 2)]
+    for dataset in datasets:
+        for m in methods:
+            cells = table.get((dataset, m))
+            if not cells:
+                continue
+            at = [f"{100 * np.mean(cells[s]['success_rate']):.0f}" if s in cells else "" for s in SUMMARY_STEPS]
+            late = [np.mean(c["success_rate"]) for s, c in cells.items() if s >= FLAT_FROM]
+            biases = [abs(b) for c in cells.values() for b in c.get("value_bias", [])]
+            worst = f"{max(biases):.1f}" if biases and m != "bc" else ""
+            mean_late = f"{100 * np.mean(late):.0f}" if late else ""
+            lines.append(f"| {_title(dataset)} | {m} | " + " | ".join(at) + f" | {mean_late} | {worst} |")
+    return lines + [""]
 
 
 def _plot_grid(table: dict, datasets: list[str], methods: list[str], out: Path) -> None:
