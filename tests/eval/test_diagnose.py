@@ -37,7 +37,8 @@ def test_diagnose_reports_every_number(trained_checkpoints, tmp_path):
     cli = subprocess.run([sys.executable, str(ROOT / "pipelines/diagnose.py"), f"--policy.path={trained_checkpoints['vins']}",
                           f"--dataset.root={held_out}"], capture_output=True, text=True, timeout=300)
     assert cli.returncode == 0, cli.stderr[-2000:]
-    assert "ranking accuracy" in cli.stdout
+    assert "ranking accuracy" in cli.stdout and "V's range" in cli.stdout and "every return lies in [-50, 0]" in cli.stdout
+    assert report["value_vs_mc_return"]["v_min"] == -50.0
     bad = subprocess.run([sys.executable, str(ROOT / "pipelines/diagnose.py"), f"--policy.path={trained_checkpoints['vins']}",
                           f"--dataset.root={tmp_path / 'nope'}"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "not a LeRobot dataset" in bad.stderr

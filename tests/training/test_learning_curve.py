@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vins_lerobot.training.in_memory import frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors, train
-from vins_lerobot.training.learning_curve import value_report
+from vins_lerobot.training.learning_curve import ValueReport, value_report
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -46,6 +46,16 @@ def test_the_default_value_function_stays_in_the_range_of_returns_where_the_pape
     assert report.v_min - 1 <= report.min_v and report.max_v <= 1, report  # inside [-50, 0], up to fitting noise
     assert abs(report.bias) < 5, report  # within 5 steps of the Monte-Carlo return on average
     assert report.out_of_bounds() is None
+
+
+def test_the_bounds_warning_names_the_problem_and_ignores_a_few_extreme_states():
+    healthy = ValueReport(mean_v=-12.4, mean_return=-11.3, bias=-1.1, min_v=-54.8, max_v=4.6, v_min=-50.0, q01=-48.9,
+                          q99=1.9, clipped=True)
+    assert healthy.out_of_bounds() is None
+    diverged = ValueReport(mean_v=-72.5, mean_return=-11.3, bias=-61.2, min_v=-140.0, max_v=-20.0, v_min=-50.0,
+                           q01=-130.0, q99=-25.0, clipped=False)
+    warning = diverged.out_of_bounds()
+    assert "outside [-50, 0]" in warning and "diverging" in warning and "clip_targets=true" in warning
 
 
 def test_a_learning_curve_records_validation_success_and_v_s_bias_without_changing_training(push_demos, train_config,

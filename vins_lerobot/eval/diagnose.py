@@ -69,7 +69,8 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
         "frames": len(s),
         "value_vs_mc_return": {"mae": float((v - mc).abs().mean()), "bias": float((v - mc).mean()),
                                "mean_v": float(v.mean()), "mean_mc_return": float(mc.mean()),
-                               "min_v": bounds.min_v, "max_v": bounds.max_v, "v_min": bounds.v_min,
+                               "min_v": bounds.min_v, "max_v": bounds.max_v, "q01_v": bounds.q01, "q99_v": bounds.q99,
+                               "v_min": bounds.v_min,
                                "out_of_bounds": bounds.out_of_bounds()},
         "value_on_perturbed_vs_ns_target": {"mae": float((v_tilde - ns_target).abs().mean()),
                                             "bias": float((v_tilde - ns_target).mean()),
@@ -89,7 +90,8 @@ def format_report(r: dict) -> str:
         f"held-out expert transitions: {r['frames']} frames of {r['dataset']}",
         f"V vs Monte-Carlo return: MAE {v['mae']:.2f} steps, bias {v['bias']:+.2f} (mean V {v['mean_v']:.2f},"
         f" mean return {v['mean_mc_return']:.2f})",
-        f"V's range: [{v['min_v']:.2f}, {v['max_v']:.2f}]; every return lies in [{v['v_min']:g}, 0]",
+        f"V's range: [{v['min_v']:.2f}, {v['max_v']:.2f}] (1st-99th percentiles [{v['q01_v']:.2f}, {v['q99_v']:.2f}]);"
+        f" every return lies in [{v['v_min']:g}, 0]",
         *([f"WARNING: {v['out_of_bounds']}"] if v["out_of_bounds"] else []),
         f"V on perturbed states vs the NS target: MAE {ns['mae']:.2f}, bias {ns['bias']:+.2f};"
         f" V drops {ns['mean_drop']:.2f} for lambda*distance {ns['mean_lambda_distance']:.2f}",

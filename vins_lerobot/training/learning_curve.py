@@ -41,18 +41,20 @@ class ValueReport:
     min_v: float
     max_v: float
     v_min: float  # the lowest return possible
+    q01: float  # V's 1st and 99th percentiles: a few extreme states are fitting noise, not divergence
+    q99: float
     clipped: bool = True  # whether the policy's targets were clipped to [v_min, 0]
 
     def out_of_bounds(self) -> str | None:
-        """A plain-words warning when V leaves the range every return lies in by more than fitting noise
-        (5% of the range, at least one step)."""
+        """A plain-words warning when V's mean or 1st / 99th percentile leaves the range every return lies in
+        by more than fitting noise (5% of the range, at least one step)."""
         slack = max(1.0, 0.05 * abs(self.v_min))
-        if self.min_v >= self.v_min - slack and self.max_v <= slack:
+        if self.q01 >= self.v_min - slack and self.q99 <= slack and self.v_min <= self.mean_v <= 0:
             return None
         fix = ("train with --policy.clip_targets=true --policy.ns_anchor=mc_return (the defaults)" if not self.clipped
                else "check the dataset's next.reward (-1 per step, 0 at the goal) and lower --policy.value_lr")
-        return (f"V is outside [{self.v_min:g}, 0], the range every return lies in (V from {self.min_v:.1f} to"
-                f" {self.max_v:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
+        return (f"V is outside [{self.v_min:g}, 0], the range every return lies in (V's 1st-99th percentiles"
+                f" {self.q01:.1f} to {self.q99:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
                 f" the value function is diverging; {fix}")
 
     def line(self) -> str:
@@ -65,8 +67,9 @@ def value_report(policy, s: torch.Tensor, g: torch.Tensor, mc_return: torch.Tens
     """V(s, g) on normalised states against their returns."""
     v = policy.value(s, g)
     c = policy.config
+    q01, q99 = torch.quantile(v.float(), torch.tensor([0.01, 0.99])).tolist()
     return ValueReport(float(v.mean()), float(mc_return.mean()), float((v - mc_return).mean()), float(v.min()),
-                       float(v.max()), c.v_min, c.clip_targets)
+                       float(v.max()), c.v_min, q01, q99, c.clip_targets)
 
 
 def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[int]) -> dict[str, torch.Tensor]:
