@@ -4,13 +4,15 @@
 
 Same flags as `lerobot-train` (LeRobot's TrainPipelineConfig and parser); the defaults that differ are
 set for small state-only datasets on a CPU: --batch_size=256 --steps=20000 --save_freq=5000
---log_freq=200 --num_workers=0 --eval_freq=0 --wandb.enable=false. --dataset.repo_id defaults to
-local/<root folder name>. `--resume=true --output_dir=X` picks up X/checkpoints/last.
+--log_freq=200 --num_workers=0 --eval_freq=5000 --eval.n_episodes=100 --wandb.enable=false.
+--dataset.repo_id defaults to local/<root folder name>. `--resume=true --output_dir=X` picks up
+X/checkpoints/last.
 
-    --eval_freq=5000 --eval.n_episodes=100   # a learning curve: X/learning_curve.csv and .png
-
-evaluates the policy every N steps on the validation seed stream (never the evaluation one) and, for vins,
-compares V with the Monte-Carlo return on 20 held-out expert episodes; training is unchanged by it.
+The stopping rule, the same for every policy: train 20,000 steps, evaluate every --eval_freq steps on
+--eval.n_episodes episodes of the validation seed stream (never the evaluation one), and keep the checkpoint
+with the highest success as X/checkpoints/best (ties: the earliest). The evaluations are the learning curve,
+X/learning_curve.csv and .png (for vins also V against the Monte-Carlo return on 20 held-out expert
+episodes); training itself is unchanged by them. --eval_freq=0 turns both off.
 """
 
 
@@ -26,7 +28,7 @@ DEFAULTS = {
     "save_freq": "5000",
     "log_freq": "200",
     "num_workers": "0",
-    "eval_freq": "0",  # > 0: a learning curve on the validation seeds every N steps
+    "eval_freq": "5000",  # the stopping rule: validation every 5,000 steps, checkpoints/best the highest
     "eval.n_episodes": "100",
     "wandb.enable": "false",
 }
@@ -83,6 +85,9 @@ def main() -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1
     print(f"checkpoints: {result.output_dir.resolve() / 'checkpoints'}")
+    if result.best_step is not None:
+        print(f"best on validation (the stopping rule): {result.output_dir.resolve() / 'checkpoints' / 'best'}"
+              f" (step {result.best_step})")
     return 0
 
 

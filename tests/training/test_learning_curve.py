@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from vins_lerobot.training.in_memory import frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors, train
+from vins_lerobot.training.in_memory import (best_curve_step, frame_rewards, load_training_tensors, monte_carlo_returns,
+                                             normalised_tensors, train)
 from vins_lerobot.training.learning_curve import ValueReport, value_report
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,6 +78,16 @@ def test_a_learning_curve_records_validation_success_and_v_s_bias_without_changi
         assert float(r["value_min"]) <= float(r["value_mean"]) <= float(r["value_max"])
         assert "value_bias" in r and "td_loss" in r
     assert (tmp_path / "curve" / "learning_curve.png").stat().st_size > 0
+    # The stopping rule: checkpoints/best is the evaluated step with the highest validation success.
+    best = (tmp_path / "curve" / "checkpoints" / "best").resolve()
+    assert curved.best_step == best_curve_step([{k: float(v) for k, v in r.items()} for r in rows])
+    assert best.name == f"{curved.best_step:06d}" and (best / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_the_stopping_rule_keeps_the_highest_validation_success_and_the_earliest_on_a_tie():
+    rows = [{"step": 5000.0, "success_rate": 0.6}, {"step": 10000.0, "success_rate": 0.8},
+            {"step": 15000.0, "success_rate": 0.8}, {"step": 20000.0, "success_rate": 0.7}]
+    assert best_curve_step(rows) == 10000 and best_curve_step([]) is None
 
 
 @pytest.mark.parametrize("flags, message", [(["--eval_freq=-5"], "--eval_freq must be >= 0"),

@@ -33,6 +33,7 @@ from lerobot.utils.train_utils import (
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
 OBS_PREFIX = "observation."
+BEST_CHECKPOINT_LINK = "best"  # checkpoints/best: the checkpoint with the highest validation success so far
 
 
 @dataclass
@@ -44,6 +45,7 @@ class TrainResult:
     steps: int
     seconds: float  # wall time of the update loop
     last_logs: dict
+    best_step: int | None = None  # the checkpoint checkpoints/best points to (None: no learning curve)
 
 
 class TrainingError(RuntimeError):
@@ -141,6 +143,23 @@ def _value_mean_out_of_bounds(policy_cfg, logs: dict, slack: float = 1.0) -> boo
     return v is not None and hasattr(policy_cfg, "v_min") and not policy_cfg.v_min - slack <= v <= slack
 
 
+def update_best_checkpoint(checkpoint_dir: Path) -> None:
+    """Point checkpoints/best at `checkpoint_dir`, replacing the link in one rename."""
+    link = checkpoint_dir.parent / BEST_CHECKPOINT_LINK
+    partial = checkpoint_dir.parent / f".{BEST_CHECKPOINT_LINK}.partial"
+    if partial.is_symlink():
+        partial.unlink()
+    partial.symlink_to(checkpoint_dir.name)
+    os.replace(partial, link)
+
+
+def best_curve_step(rows: list[dict]) -> int | None:
+    """The stopping rule: the evaluated step with the highest validation success (the earliest on a tie)."""
+    if not rows:
+        return None
+    return int(max(rows, key=lambda r: (r["success_rate"], -r["step"]))["step"])
+
+
 def report_value_range(policy, data: dict, raw: dict) -> None:
     """V's range on the training states against [v_min, 0], logged at the end; a warning when outside."""
     from vins_lerobot.training.learning_curve import value_report
@@ -225,23 +244,32 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
                     logging.warning("step %d: V's mean on the batch is %.1f, outside [%g, 0], the range every return"
                                     " lies in: the value function is diverging (clip_targets=%s)", step,
                                     logs["value_mean"], cfg.policy.v_min, cfg.policy.clip_targets)
-            if curve is not None and step % cfg.eval_freq == 0:
+            evaluated = curve is not None and step % cfg.eval_freq == 0
+            if evaluated:
                 row = curve.record(step, policy, preprocessor, postprocessor, logs)
                 logging.info("step %d: validation success %.1f%% (at the end %.1f%%)%s", step, 100 * row["success_rate"],
                              100 * row["final_success_rate"],
                              f", V - return {row['value_bias']:+.2f}" if "value_bias" in row else "")
-            if cfg.save_checkpoint and (step % cfg.save_freq == 0 or step == cfg.steps):
+            # Every evaluated step is also a checkpoint, so the best one can be kept.
+            if cfg.save_checkpoint and (step % cfg.save_freq == 0 or step == cfg.steps or evaluated):
                 checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
                 save_checkpoint(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
                 update_last_checkpoint(checkpoint_dir)
                 last_saved = checkpoint_dir
+                if evaluated and best_curve_step(curve.rows) == step:
+                    update_best_checkpoint(checkpoint_dir)
     finally:
         bar.close()
         if curve is not None:
             curve.close()
-    elapsed = time.perf_counter() - start
+    elapsed = time.perf_counter() - start - (curve.seconds if curve is not None else 0.0)  # updates only
     logging.info("done: %d steps in %.1f s; last losses %s", step, elapsed, logs)
     policy.eval()
     if hasattr(policy, "value"):
         report_value_range(policy, data, raw)
-    return TrainResult(Path(cfg.output_dir), policy, preprocessor, postprocessor, step, elapsed, logs)
+    best_step = best_curve_step(curve.rows) if curve is not None else None
+    if best_step is not None:
+        row = next(r for r in curve.rows if r["step"] == best_step)
+        logging.info("best validation checkpoint: step %d (success %.1f%%), checkpoints/%s", best_step,
+                     100 * row["success_rate"], BEST_CHECKPOINT_LINK)
+    return TrainResult(Path(cfg.output_dir), policy, preprocessor, postprocessor, step, elapsed, logs, best_step)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import random
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.eval.evaluate import BATCH_ENVS, VALIDATION_SEED_STREAM, evaluation_seeds
 from vins_lerobot.eval.rollout import run_episodes
 from vins_lerobot.experts import make_expert
+from vins_lerobot.training.in_memory import monte_carlo_returns
 
 CURVE_CSV = "learning_curve.csv"
 CURVE_PNG = "learning_curve.png"
@@ -101,8 +103,6 @@ class LearningCurve:
     """Rows of (step, validation success, V's bias against the return, the training losses)."""
 
     def __init__(self, output_dir: Path, dataset_root: Path, policy_cfg, preprocessor, n_episodes: int):
-        from vins_lerobot.training.in_memory import monte_carlo_returns
-
         self.path = Path(output_dir) / CURVE_CSV
         self.title = f"{policy_cfg.type} on {Path(dataset_root).name}"
         exclude = dataset_seeds(Path(dataset_root))
@@ -115,19 +115,20 @@ class LearningCurve:
             self.heldout = (normalised[policy_cfg.state_key], normalised[policy_cfg.goal_key],
                             monte_carlo_returns(raw[REWARD], raw["episode_index"], policy_cfg.gamma))
         self.rows: list[dict] = []
+        self.seconds = 0.0  # wall time spent evaluating
         self._envs = None
 
     def resume(self, step: int) -> None:
         """Keep the rows of an interrupted run up to `step` (the checkpoint it resumes from)."""
         if self.path.is_file():
-            with self.path.open() as f:
-                self.rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f) if float(r["step"]) <= step]
+            self.rows = [r for r in read_curve(self.path) if r["step"] <= step]
 
     def value(self, policy) -> ValueReport | None:
         return None if self.heldout is None else value_report(policy, *self.heldout)
 
     def record(self, step: int, policy, preprocessor, postprocessor, logs: dict) -> dict:
         """Evaluate the current policy (in eval mode, RNG streams restored after) and append a row."""
+        start = time.perf_counter()
         states = (torch.get_rng_state(), np.random.get_state(), random.getstate())
         was_training = policy.training
         policy.eval()
@@ -150,6 +151,7 @@ class LearningCurve:
             torch.set_rng_state(states[0])
             np.random.set_state(states[1])
             random.setstate(states[2])
+            self.seconds += time.perf_counter() - start
         self.rows = [r for r in self.rows if r["step"] < step] + [row]
         self.write()
         return row
