@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.eval.study import REGIMES, TASK_TITLES, dataset_path, write_json_atomic
+from vins_lerobot.eval.study import REGIMES, TASK_TITLES, dataset_path, git_commit, write_json_atomic
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
 # method -> (policy type, config fields). "vins" is the default; the others say what they change.
@@ -93,6 +94,7 @@ def run_curve_job(job: CurveJob) -> dict:
     resolved = {k: getattr(trained.policy.config, k) for k in value_fields if hasattr(trained.policy.config, k)}
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "train_seconds": trained.seconds,
               "config": {**fields, **job.extra}, "resolved_config": resolved,  # what the defaults were at the time
+              "git_commit": git_commit(),
               "curve": read_curve(run_dir / "learning_curve.csv")}
     write_json_atomic(job.result_path, result)
     return result
@@ -142,6 +144,8 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
              "; ".join(f"{steps} training steps, evaluated every {freq} steps on {eps} validation episodes"
                        for steps, freq, eps in sizes) + " (the validation seed stream, never the evaluation one);"
              " V's bias on 20 held-out expert episodes (fresh rollouts of the dataset's expert) per point.", "",
+             "Commits the jobs ran at: " + ", ".join(f"{c} ({n} jobs)" for c, n in sorted(
+                 Counter(r.get("git_commit", "not recorded") for r in results).items())) + ".", "",
              "Methods: " + "; ".join(f"`{m}` = {configs[m][0]} {configs[m][1] or '(defaults)'}" for m in methods) + ".",
              ""]
     lines += summary_lines(table, datasets, methods)
