@@ -3,7 +3,7 @@
     python benchmarks/eval_throughput.py --bc <bc pretrained_model> --vins <vins pretrained_model> [--episodes 40]
 
 All rows run in this process on one core, side by side, with the evaluator's batch of envs.
-Targets (issue 4): BC >= 0.7x and VINS >= 0.5x the bare env rate.
+Targets: BC >= 0.7x and VINS >= 0.5x the bare env rate.
 """
 
 import argparse

@@ -1,6 +1,6 @@
 """Frames/s of the bare expert rollout loop against make_demos writing the dataset, side by side.
 
-Target (issue 2): writing costs at most 25% on top of simulation, i.e. ratio >= 0.8.
+Target: writing costs at most 25% on top of simulation, i.e. ratio >= 0.8.
 Usage: python benchmarks/make_demos.py [--env push] [--n 200] [--repeats 2]
 """
 

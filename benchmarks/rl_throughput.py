@@ -3,7 +3,7 @@ SAC + HER baseline at the same update ratio, and the projected time of 1e5 env s
 
     python benchmarks/rl_throughput.py --vins <vins pretrained_model> [--env-steps 5000]
 
-Every row runs in this process on one core, one after the other. Target (issue 6): 1e5 env steps with the
+Every row runs in this process on one core, one after the other. Target: 1e5 env steps with the
 default stages (N_inner 500 per 1,000 env steps) in under an hour.
 """
 

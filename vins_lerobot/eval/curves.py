@@ -186,8 +186,9 @@ def summary_lines(table: dict, datasets: list[str], methods: list[str]) -> list[
     """Success at a few lengths, the mean of every point from FLAT_FROM on, and V's worst bias, per setting."""
     lines = ["## Summary", "",
              f"Validation success % at any step, mean over seeds, at {', '.join(f'{s:,}' for s in SUMMARY_STEPS)} steps;"
-             f" the mean of every point from {FLAT_FROM:,} steps on (the stopping rule's length: a curve is flat when"
-             " it matches the value at that length); the largest |V - return| over all points, in steps.", "",
+             f" the mean of every point from {FLAT_FROM:,} steps on (the stopping rule's budget: a curve that still"
+             " climbs past it would show here above the 20k value); the largest |V - return| over all points, in"
+             " steps.", "",
              "| setting | method | " + " | ".join(f"{s // 1000}k" for s in SUMMARY_STEPS)
              + f" | mean from {FLAT_FROM // 1000}k | largest abs V - return |", "|---|---|" + "---|" * (len(SUMMARY_STEPS) + 2)]
     for dataset in datasets:
