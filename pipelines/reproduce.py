@@ -150,7 +150,7 @@ def main(argv=None) -> int:
                         " offline_steps")
     p.add_argument("--curves", action="store_true", help="learning curves (validation success, V's bias) instead")
     p.add_argument("--curve-methods", nargs="+", default=None, metavar="METHOD",
-                   help="default: bc vins vins_paper_literal (see vins_lerobot/eval/curves.py for the others)")
+                   help="default: bc vins (vins_lerobot/eval/curves.py lists the others)")
     p.add_argument("--curve-eval-freq", type=int, default=5000, help="training steps between curve points")
     a = p.parse_args(argv)
     if a.curves:

@@ -29,7 +29,7 @@ CURVE_METHODS = {
     "vins_target_anchor_clipped_tau_0.001": ("vins", {"ns_anchor": "target", "mc_value_weight": 0.0, "tau": 0.001}),
     "vins_mc_anchor_clipped": ("vins", {"ns_anchor": "mc_return", "mc_value_weight": 0.0}),
 }
-DEFAULT_CURVE_METHODS = ["bc", "vins", "vins_paper_literal"]
+DEFAULT_CURVE_METHODS = ["bc", "vins"]
 
 
 @dataclass(frozen=True)
