@@ -50,9 +50,8 @@ class VinsConfig(FetchPolicyConfig):
     tau: float = 0.01  # target update V_target <- V_target + tau (V - V_target), after every step
     # Every return of r in [-1, 0] over at most `horizon` steps lies in [v_min, 0] (v_min = -horizon with
     # gamma = 1). The paper's losses leave V unbounded: L_ns's target V_target(s) - lambda d feeds back into
-    # V_target, and on noisy Push 100 V sank to -86 by 20,000 steps, below every possible return. Clipping the
-    # TD target and the L_ns anchor to [v_min, 0] bounds V by design; `clip_targets=false` is the paper-literal
-    # behaviour.
+    # V_target, and on noisy Push 100 V sank 86 steps below the return by 30,000 steps. Clipping the TD target
+    # and the L_ns anchor to [v_min, 0] bounds V by design; `clip_targets=false` is the paper-literal behaviour.
     clip_targets: bool = True
     horizon: int = 50  # the most steps an episode lasts: the env's time limit (50 for every Fetch task)
     # Negative sampling.
@@ -105,7 +104,7 @@ class VinsConfig(FetchPolicyConfig):
 
     @property
     def reward_delta_indices(self) -> list | None:
-        # The Monte-Carlo anchor sums the rest of the episode's rewards: LeRobot's loader stacks them (padded).
+        # G(s) sums the rest of the episode's rewards, which LeRobot's loader stacks (padded).
         return list(range(self.horizon)) if self.needs_mc_return else None
 
     def __post_init__(self):
