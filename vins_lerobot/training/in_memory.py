@@ -167,7 +167,7 @@ def report_value_range(policy, data: dict, raw: dict) -> None:
     c = policy.config
     mc = monte_carlo_returns(frame_rewards(raw), raw["episode_index"], c.gamma).to(data[c.state_key].device)
     report = value_report(policy, data[c.state_key][:, 0], data[c.goal_key][:, 0], mc)
-    logging.info("%s", report.line().replace("held-out expert", "the training"))
+    logging.info("%s", report.line("the training states"))
     warning = report.out_of_bounds()
     if warning:
         logging.warning("%s", warning)

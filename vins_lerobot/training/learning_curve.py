@@ -59,8 +59,8 @@ class ValueReport:
                 f" {self.q01:.1f} to {self.q99:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
                 f" the value function is diverging; {fix}")
 
-    def line(self) -> str:
-        return (f"V on held-out expert states: mean {self.mean_v:.2f} (return {self.mean_return:.2f}, bias"
+    def line(self, where: str = "held-out expert states") -> str:
+        return (f"V on {where}: mean {self.mean_v:.2f} (return {self.mean_return:.2f}, bias"
                 f" {self.bias:+.2f} steps), range [{self.min_v:.2f}, {self.max_v:.2f}] (every return lies in [{self.v_min:g}, 0])")
 
 
@@ -171,7 +171,7 @@ class LearningCurve:
             writer.writeheader()
             writer.writerows(self.rows)
         partial.replace(self.path)
-        plot_curves({self.title: self.rows}, self.path.with_name(CURVE_PNG), v_min=None)
+        plot_curves({self.title: self.rows}, self.path.with_name(CURVE_PNG))
 
 
 def read_curve(path: Path) -> list[dict]:
@@ -179,7 +179,7 @@ def read_curve(path: Path) -> list[dict]:
         return [{k: float(v) for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
 
 
-def plot_curves(curves: dict[str, list[dict]], out: Path, v_min: float | None = None, title: str | None = None) -> None:
+def plot_curves(curves: dict[str, list[dict]], out: Path, title: str | None = None) -> None:
     """Success (any step: solid; held at the last step: dashed) and V's bias against training steps."""
     import matplotlib
 
@@ -200,8 +200,6 @@ def plot_curves(curves: dict[str, list[dict]], out: Path, v_min: float | None = 
              ylim=(0, 100))
     ax_v.set(xlabel="training steps", ylabel="V - return on held-out expert states (steps)")
     ax_v.axhline(0, color="k", lw=0.8)
-    if v_min is not None:
-        ax_v.axhline(v_min, color="r", lw=0.8, ls=":")
     for ax in (ax_s, ax_v):
         ax.grid(alpha=0.3)
     if len(curves) > 1 or title is None:
