@@ -2,8 +2,8 @@
 
     python benchmarks/train_throughput.py [--dataset datasets/fetch_push_200] [--steps 600] [--batch 256]
 
-Rows: pipelines/train.py's in-memory loop for vins (its bounded value function: clipped targets, the
-Monte-Carlo anchor) and for the paper-literal value function (`ns_anchor=target clip_targets=false`); a bare
+Rows: pipelines/train.py's in-memory loop for vins (its bounded value function: clipped targets and the
+regression on the return) and for the paper-literal value function (`clip_targets=false mc_value_weight=0`); a bare
 PyTorch loop with the same networks and losses on in-memory tensors; stock lerobot-train (timed as the
 difference of a long and a short run, so its start-up cancels). Targets: pipelines/train.py >= 0.8x the bare
 loop and >= 30x stock lerobot-train; bounding V costs <= 5% (bounded / paper-literal >= 0.95); vins
@@ -34,7 +34,7 @@ from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E4
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
 
 
-PAPER_LITERAL = {"ns_anchor": "target", "clip_targets": False}
+PAPER_LITERAL = {"ns_anchor": "target", "clip_targets": False, "mc_value_weight": 0.0}
 
 
 def pipeline_rate(root: Path, steps: int, batch: int, out: Path, **fields) -> float:
