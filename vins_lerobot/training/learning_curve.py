@@ -108,12 +108,9 @@ class LearningCurve:
         exclude = dataset_seeds(Path(dataset_root))
         self.task = get_task(load_info(Path(dataset_root)).get(PROVENANCE_KEY, {}).get("env_id", ""))
         self.seeds = evaluation_seeds(n_episodes, exclude, VALIDATION_SEED_STREAM)
-        self.heldout = None
-        if policy_cfg.type == "vins":
-            raw = heldout_expert_episodes(dataset_root, HELDOUT_EPISODES, exclude)
-            normalised = preprocessor({OBS_STATE: raw[OBS_STATE], OBS_GOAL: raw[OBS_GOAL]})
-            self.heldout = (normalised[policy_cfg.state_key], normalised[policy_cfg.goal_key],
-                            monte_carlo_returns(raw[REWARD], raw["episode_index"], policy_cfg.gamma))
+        # Held-out expert episodes for V's bias: rolled out at the first evaluation, not at start-up.
+        self._heldout_args = (dataset_root, exclude, policy_cfg, preprocessor) if policy_cfg.type == "vins" else None
+        self._heldout = None
         self.rows: list[dict] = []
         self.seconds = 0.0  # wall time spent evaluating
         self._envs = None
@@ -124,7 +121,15 @@ class LearningCurve:
             self.rows = [r for r in read_curve(self.path) if r["step"] <= step]
 
     def value(self, policy) -> ValueReport | None:
-        return None if self.heldout is None else value_report(policy, *self.heldout)
+        if self._heldout_args is None:
+            return None
+        if self._heldout is None:
+            root, exclude, cfg, preprocessor = self._heldout_args
+            raw = heldout_expert_episodes(root, HELDOUT_EPISODES, exclude)
+            normalised = preprocessor({OBS_STATE: raw[OBS_STATE], OBS_GOAL: raw[OBS_GOAL]})
+            self._heldout = (normalised[cfg.state_key], normalised[cfg.goal_key],
+                             monte_carlo_returns(raw[REWARD], raw["episode_index"], cfg.gamma))
+        return value_report(policy, *self._heldout)
 
     def record(self, step: int, policy, preprocessor, postprocessor, logs: dict) -> dict:
         """Evaluate the current policy (in eval mode, RNG streams restored after) and append a row."""
