@@ -1,6 +1,9 @@
 """Roll a trained policy out in MuJoCo and report its success rate.
 
     python pipelines/evaluate.py --policy.path=outputs/vins_push/checkpoints/last/pretrained_model --env push --n-episodes 2000
+    python pipelines/evaluate.py --policy.path=... --perturb gripper:0.1      # driven 10 cm off course at step 10
+    python pipelines/evaluate.py --policy.path=... --perturb object:0.06      # the block moved 6 cm at step 10
+    python pipelines/evaluate.py --expert --env push --perturb object:0.06    # the scripted expert, same episodes
 """
 
 import argparse
@@ -22,6 +25,7 @@ def parse_override(text: str) -> tuple[str, object]:
 
 
 def main(argv=None) -> int:
+    from vins_lerobot.eval.perturb import DEFAULT_DURATION, DEFAULT_STEP, parse_perturbation
     from vins_lerobot.eval.evaluate import (
         EVAL_SEED_STREAM,
         VALIDATION_SEED_STREAM,
@@ -31,7 +35,13 @@ def main(argv=None) -> int:
     )
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a pretrained_model folder")
+    p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
+    p.add_argument("--expert", action="store_true", help="roll out the task's scripted expert instead (reference)")
+    p.add_argument("--perturb", default=None, metavar="KIND:METRES",
+                   help="disturb every episode mid-course: gripper:M (pushed M metres off course over"
+                        " --perturb-duration steps) or object:M (the object moved M metres); 0 = none")
+    p.add_argument("--perturb-step", type=int, default=DEFAULT_STEP, help="the env step the perturbation starts at")
+    p.add_argument("--perturb-duration", type=int, default=DEFAULT_DURATION, help="steps of the gripper push")
     p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
     p.add_argument("--n-episodes", type=int, default=500)
     p.add_argument("--oracle-model", action="store_true", help="vins: score candidates with the true simulator")
@@ -45,18 +55,31 @@ def main(argv=None) -> int:
                    help="use the validation seed stream (for tuning; the default stream is for reporting)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if (a.policy_path is None) == (not a.expert):
+        p.error("pass either --policy.path (a pretrained_model folder) or --expert")
+    try:
+        perturbation = parse_perturbation(a.perturb, a.perturb_step, a.perturb_duration) if a.perturb else None
+    except ValueError as e:
+        p.error(str(e))
     request = EvalRequest(policy_path=a.policy_path, task=a.env, n_episodes=a.n_episodes, oracle=a.oracle_model,
                           overrides=dict(a.overrides), dataset_root=a.dataset_root, workers=a.workers, out_dir=a.out,
-                          seed_stream=VALIDATION_SEED_STREAM if a.validation else EVAL_SEED_STREAM)
+                          seed_stream=VALIDATION_SEED_STREAM if a.validation else EVAL_SEED_STREAM,
+                          perturbation=perturbation, expert=a.expert)
     try:
         from vins_lerobot.eval.evaluate import resolve
 
         task, _, _ = resolve(request)
         if request.out_dir is None:
-            request.out_dir = a.policy_path.parent / f"eval_{task.name}{'_oracle' if a.oracle_model else ''}"
+            name = f"eval_{task.name}{'_oracle' if a.oracle_model else ''}"
+            if perturbation is not None:
+                name += f"_{perturbation.kind}_{perturbation.magnitude:g}m_step{perturbation.step}"
+            base = Path("outputs") / "expert" if a.expert else a.policy_path.parent
+            request.out_dir = base / name
         summary = evaluate(request, progress=not a.no_progress)
     except (EvalError, ValueError) as e:
         p.error(str(e))
+    if perturbation is not None:
+        print(f"perturbation: {perturbation.label()}")
     lo, hi = summary["success_ci95"]
     flo, fhi = summary["final_success_ci95"]
     print(f"{summary['env_id']}, {summary['n_episodes']} episodes: success {summary['success_rate']:.1%}"

@@ -10,9 +10,9 @@ from pathlib import Path
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.eval.executor import run_jobs
-    from vins_lerobot.eval.investigate import plan_probes, run_probe, write_report
-    from vins_lerobot.eval.study import QUICK, git_commit
+    from vins_lerobot.study.executor import run_jobs
+    from vins_lerobot.study.investigate import plan_probes, run_probe, write_report
+    from vins_lerobot.study.offline import QUICK, git_commit
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--work-dir", type=Path, default=Path("results"), help="the study's folder (its datasets and runs)")

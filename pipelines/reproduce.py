@@ -35,7 +35,7 @@ def parse_set(text: str) -> tuple[str, int]:
 
 def run_all(fn, todo: list, a, name, summary) -> int:
     """Run the jobs (local pool or Ray), a line each as they finish; returns how many failed."""
-    from vins_lerobot.eval.executor import run_jobs
+    from vins_lerobot.study.executor import run_jobs
 
 
     failed = 0
@@ -47,8 +47,8 @@ def run_all(fn, todo: list, a, name, summary) -> int:
 
 
 def run_rl(a, p) -> int:
-    from vins_lerobot.eval.study import git_commit, make_study_datasets
-    from vins_lerobot.rl.study import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_VARIANTS, plan_rl, run_rl_job,
+    from vins_lerobot.study.offline import git_commit, make_study_datasets
+    from vins_lerobot.study.rl import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_VARIANTS, plan_rl, run_rl_job,
                                        stale_results, write_rl_results)
 
     seeds = a.seeds or 3
@@ -89,8 +89,8 @@ def run_rl(a, p) -> int:
 
 
 def run_curves(a, p) -> int:
-    from vins_lerobot.eval.curves import CURVE_DATASETS, CURVE_METHODS, DEFAULT_CURVE_METHODS, plan_curves, run_curve_job, write_curves
-    from vins_lerobot.eval.study import git_commit, make_study_datasets
+    from vins_lerobot.study.curves import CURVE_DATASETS, CURVE_METHODS, DEFAULT_CURVE_METHODS, plan_curves, run_curve_job, write_curves
+    from vins_lerobot.study.offline import git_commit, make_study_datasets
 
     methods = a.curve_methods or DEFAULT_CURVE_METHODS
     unknown = sorted(set(methods) - set(CURVE_METHODS))
@@ -124,7 +124,7 @@ def run_curves(a, p) -> int:
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.eval.study import FULL, PAPER_DATASETS, QUICK, REGIMES
+    from vins_lerobot.study.offline import FULL, PAPER_DATASETS, QUICK, REGIMES
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--full", action="store_true", help="10 seeds x 2000 trials, 20000 training steps")
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
                         " offline_steps")
     p.add_argument("--curves", action="store_true", help="learning curves (validation success, V's bias) instead")
     p.add_argument("--curve-methods", nargs="+", default=None, metavar="METHOD",
-                   help="default: bc vins (vins_lerobot/eval/curves.py lists the others)")
+                   help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
     p.add_argument("--curve-eval-freq", type=int, default=5000, help="training steps between curve points")
     a = p.parse_args(argv)
     if a.curves:
@@ -167,8 +167,8 @@ def main(argv=None) -> int:
 
 
 def run_study(a, profile, datasets) -> int:
-    from vins_lerobot.eval.study import git_commit, make_study_datasets, plan, run_job
-    from vins_lerobot.eval.tables import write_tables
+    from vins_lerobot.study.offline import git_commit, make_study_datasets, plan, run_job
+    from vins_lerobot.study.tables import write_tables
 
     work = a.work_dir or a.out
     work.mkdir(parents=True, exist_ok=True)

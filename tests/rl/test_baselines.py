@@ -63,7 +63,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
 
 
 def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_count(tmp_path):
-    from vins_lerobot.rl.study import plan_rl
+    from vins_lerobot.study.rl import plan_rl
 
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]

@@ -12,6 +12,11 @@ import numpy as np
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
 FPS = 25
 ACTION_DIM = 4
+ACTION_SCALE = 0.05  # m: one unit of dx, dy or dz moves the gripper's mocap target this far
+EPISODE_STEPS = 50  # gymnasium-robotics' time limit
+# The table top the objects lie on (push.xml: a box at (1.3, 0.75) with half-sizes 0.25 x 0.35), m.
+TABLE_X = (1.05, 1.55)
+TABLE_Y = (0.40, 1.10)
 ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
 GOAL_NAMES = ["goal_x", "goal_y", "goal_z"]
 ACHIEVED_GOAL_NAMES = ["achieved_x", "achieved_y", "achieved_z"]

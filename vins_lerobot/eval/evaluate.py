@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vins_lerobot.data.demos import dataset_seeds, reset_seeds
+from vins_lerobot.eval.perturb import Perturbation
 from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, load_policy, run_episodes
 from vins_lerobot.envs.fetch import get_task
 
@@ -29,7 +30,7 @@ class EvalError(ValueError):
 
 @dataclass
 class EvalRequest:
-    policy_path: Path
+    policy_path: Path | None  # None with expert=True
     task: str | None = None  # default: the task of the checkpoint's dataset
     n_episodes: int = 500
     oracle: bool = False  # score candidates with the simulator (vins only)
@@ -38,6 +39,8 @@ class EvalRequest:
     workers: int | None = None  # default: every core
     out_dir: Path | None = None  # where records.jsonl and summary.json go
     seed_stream: int = EVAL_SEED_STREAM  # VALIDATION_SEED_STREAM for tuning
+    perturbation: Perturbation | None = None  # a disturbance mid-episode (eval/perturb.py)
+    expert: bool = False  # roll out the task's scripted expert instead of a policy (the reference row)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -90,38 +93,66 @@ def check_policy_matches_task(config: dict, task) -> None:
 
 
 def resolve(request: EvalRequest):
-    """Checks that need no rollout; returns (task, seeds, dataset root)."""
-    path = Path(request.policy_path)
-    config = check_checkpoint(path)
+    """Checks that need no rollout; returns (task, seeds, dataset root or None)."""
     if request.n_episodes <= 0:
         raise EvalError(f"--n-episodes must be positive, got {request.n_episodes}")
-    root = request.dataset_root or checkpoint_dataset_root(path)
-    if root is None or not (Path(root) / "meta/info.json").is_file():
+    if request.expert:
+        if request.oracle or request.overrides:
+            raise EvalError("the scripted expert takes no --oracle-model or --set options")
+        root = request.dataset_root  # optional: its seeds are left out, as for the policies trained on it
+        if root is None and request.task is None:
+            raise EvalError("--expert needs --env (or --dataset.root, whose task it then uses)")
+    else:
+        if request.policy_path is None:
+            raise EvalError("pass --policy.path (a pretrained_model folder) or --expert")
+        config = check_checkpoint(Path(request.policy_path))
+        root = request.dataset_root or checkpoint_dataset_root(Path(request.policy_path))
+    if root is not None and not (Path(root) / "meta/info.json").is_file():
         raise EvalError(f"cannot read the demonstration seeds: no dataset at {root}; pass --dataset.root")
-    from lerobot.datasets.utils import load_info
+    if root is None and not request.expert:
+        raise EvalError("cannot read the demonstration seeds: the checkpoint names no dataset; pass --dataset.root")
+    record = {}
+    if root is not None:
+        from lerobot.datasets.utils import load_info
 
-    record = load_info(Path(root)).get("vins_lerobot", {})
+        record = load_info(Path(root)).get("vins_lerobot", {})
     task = get_task(request.task or record.get("env_id") or "")
-    check_policy_matches_task(config, task)
-    if request.oracle and config.get("type") != "vins":
-        raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
-    return task, evaluation_seeds(request.n_episodes, dataset_seeds(Path(root)), request.seed_stream), Path(root)
+    if not request.expert:
+        check_policy_matches_task(config, task)
+        if request.oracle and config.get("type") != "vins":
+            raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
+    if request.perturbation is not None:
+        try:
+            request.perturbation.check(task)
+        except ValueError as e:
+            raise EvalError(str(e)) from None
+    exclude = dataset_seeds(Path(root)) if root is not None else set()
+    return task, evaluation_seeds(request.n_episodes, exclude, request.seed_stream), Path(root) if root else None
 
 
 _WORKER_CACHE: dict = {}
 
 
-def _run_batch(policy_path: str, overrides: dict, task_name: str, seeds: list[int], oracle: bool) -> list[dict]:
-    """One batch of episodes in a worker process; the policy is loaded once per process."""
+def _run_batch(policy_path: str | None, overrides: dict, task_name: str, perturbation: dict | None,
+               seeds: list[int], oracle: bool) -> list[dict]:
+    """One batch of episodes in a worker process; the policy is loaded once per process (none: the expert)."""
     import torch
 
+    from vins_lerobot.experts.scripted import make_expert
+
     torch.set_num_threads(1)
+    perturb = Perturbation(**perturbation) if perturbation else None
+    if policy_path is None:
+        records = run_episodes(None, None, None, get_task(task_name), seeds, perturbation=perturb,
+                               expert=make_expert(task_name))
+        return [r.to_dict() for r in records]
     key = (policy_path, tuple(sorted(overrides.items())))
     if key not in _WORKER_CACHE:
         _WORKER_CACHE.clear()
         _WORKER_CACHE[key] = load_policy(policy_path, overrides)
     policy, pre, post = _WORKER_CACHE[key]
-    return [r.to_dict() for r in run_episodes(policy, pre, post, get_task(task_name), seeds, oracle=oracle)]
+    records = run_episodes(policy, pre, post, get_task(task_name), seeds, oracle=oracle, perturbation=perturb)
+    return [r.to_dict() for r in records]
 
 
 def summarise(records: list[EpisodeRecord], seconds: float) -> dict:
@@ -152,7 +183,8 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
     results: dict[int, list[dict]] = {}
     bar = tqdm(total=len(seeds), desc=f"eval {task.env_id}", unit="ep", disable=not progress, dynamic_ncols=True)
     wins = done = 0
-    args = (str(request.policy_path), dict(request.overrides), task.name)
+    args = (None if request.expert else str(request.policy_path), dict(request.overrides), task.name,
+            request.perturbation.to_dict() if request.perturbation else None)
     if workers == 1:
         for i, b in enumerate(batches):
             results[i] = _run_batch(*args, b, request.oracle)
@@ -174,12 +206,14 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
     seconds = time.perf_counter() - start
     records = [EpisodeRecord(**r) for i in range(len(batches)) for r in results[i]]
     summary = {
-        "policy_path": str(request.policy_path),
+        "policy_path": None if request.expert else str(request.policy_path),
+        "expert": request.expert,
         "env_id": task.env_id,
-        "dataset_root": str(root),
+        "dataset_root": str(root) if root else None,
         "oracle_model": request.oracle,
         "overrides": request.overrides,
         "seed_stream": request.seed_stream,
+        "perturbation": request.perturbation.to_dict() if request.perturbation else None,
         **summarise(records, seconds),
     }
     if request.out_dir is not None:

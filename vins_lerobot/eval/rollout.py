@@ -78,18 +78,23 @@ def load_policy(path: str | Path, overrides: dict | None = None):
 
 @torch.no_grad()
 def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: list[int], oracle: bool = False,
-                 envs: list | None = None) -> list[EpisodeRecord]:
+                 envs: list | None = None, perturbation=None, expert=None) -> list[EpisodeRecord]:
     """Roll `policy` out once per seed, all seeds stepped together; records in the order of `seeds`.
 
     `policy.reset()` is called once for the batch, so a batch of the same seeds gives the same episodes.
+    `perturbation` (eval/perturb.py) disturbs every episode the same way; `expert` (a scripted expert, a
+    function of one observation) acts instead of a policy, through the same loop.
     """
     from vins_lerobot.eval.oracle import oracle_induced_action
+    from vins_lerobot.eval.perturb import directions, displace_objects, push_actions
 
     own_envs = envs is None
     envs = envs[: len(seeds)] if envs is not None else [make_env(task) for _ in seeds]
     try:
         observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
-        policy.reset()
+        if policy is not None:
+            policy.reset()
+        dirs = directions(seeds) if perturbation is not None else None
         n = len(seeds)
         returns = np.zeros(n)
         first_success: list[int | None] = [None] * n
@@ -97,12 +102,19 @@ def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: li
         paths = [[o["observation"][OBJECT_POS]] for o in observations] if task.has_object else None
         done, t = False, 0
         while not done:
-            batch = preprocessor(observation_batch(observations))
-            if oracle:
-                action = oracle_induced_action(policy, preprocessor, envs, batch)
+            if perturbation is not None:
+                observations = displace_objects(perturbation, t, envs, observations, dirs)
+            if expert is not None:
+                action = np.stack([expert(o) for o in observations])
             else:
-                action = policy.select_action(batch)
-            action = postprocessor(action).cpu().numpy()
+                batch = preprocessor(observation_batch(observations))
+                if oracle:
+                    action = oracle_induced_action(policy, preprocessor, envs, batch)
+                else:
+                    action = policy.select_action(batch)
+                action = postprocessor(action).cpu().numpy()
+            if perturbation is not None:
+                action = push_actions(perturbation, t, action, dirs)
             observations = []
             t += 1
             for i, env in enumerate(envs):

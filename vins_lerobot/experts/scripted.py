@@ -8,10 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vins_lerobot.envs.fetch import GRIP_POS, GRIPPER_STATE, OBJECT_POS
-
-# One unit of action moves the mocap target 0.05 m.
-ACTION_SCALE = 0.05
+from vins_lerobot.envs.fetch import ACTION_SCALE, GRIP_POS, GRIPPER_STATE, OBJECT_POS
 
 
 def _move(grip: np.ndarray, target: np.ndarray, gain: float = 1.0, max_step: float = 1.0) -> np.ndarray:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.eval.study import REGIMES, TASK_TITLES, dataset_path, git_commit, write_json_atomic
+from vins_lerobot.study.offline import REGIMES, TASK_TITLES, dataset_path, git_commit, write_json_atomic
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
 # method -> (policy type, config fields). "vins" is the default; the others say what they change.

@@ -11,7 +11,7 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from vins_lerobot.eval.study import Profile, dataset_path, train_policy, write_json_atomic
+from vins_lerobot.study.offline import Profile, dataset_path, train_policy, write_json_atomic
 from vins_lerobot.policies.vins.configuration_vins import DEFAULT_VALUE_STATE_NAMES
 
 GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]

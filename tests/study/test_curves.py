@@ -5,7 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from vins_lerobot.eval.curves import write_curves
+from vins_lerobot.study.curves import write_curves
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from vins_lerobot.eval.executor import run_jobs
-from vins_lerobot.eval.study import Profile, make_study_datasets, plan, run_job
+from vins_lerobot.study.executor import run_jobs
+from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_job
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = Profile(seeds=1, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32)
@@ -86,7 +86,7 @@ def test_cli_resumes_without_redoing_jobs_and_writes_tables(tmp_path):
 
 
 def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_path):
-    from vins_lerobot.eval.study import QUICK, train_policy
+    from vins_lerobot.study.offline import QUICK, train_policy
 
     run_dir = tmp_path / "runs" / "vins" / "seed0"
     with pytest.raises(FileNotFoundError, match="no LeRobot dataset at .*missing.*make_demos.py"):

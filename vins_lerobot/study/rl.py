@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.eval.study import QUICK, dataset_path, train_policy, write_json_atomic
+from vins_lerobot.study.offline import QUICK, dataset_path, train_policy, write_json_atomic
 
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)

@@ -2,7 +2,7 @@
 
 import json
 
-from vins_lerobot.rl.study import write_rl_results
+from vins_lerobot.study.rl import write_rl_results
 
 
 def point(steps, reached, held):

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.eval.rollout import OUTCOMES
-from vins_lerobot.eval.study import METHODS, PAPER, TABLE1_METHODS, TASK_TITLES
+from vins_lerobot.study.offline import METHODS, PAPER, TABLE1_METHODS, TASK_TITLES
 
 TABLE2_METHODS = [m for m in METHODS if m not in TABLE1_METHODS]
 

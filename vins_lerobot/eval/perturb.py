@@ -1,0 +1,105 @@
+"""Perturbations mid-episode, for testing self-correction: the same disturbance for every method.
+
+Two kinds, each with a magnitude in metres (0 = no perturbation, the unperturbed episode exactly):
+- `gripper`: from `step` on, for `duration` steps, a push in a fixed horizontal direction is added to the
+  policy's dx, dy (clipped to the action box), `magnitude` metres in all: the gripper is driven off course.
+- `object`: at `step`, the object is moved `magnitude` metres horizontally (kept on the table) and stopped:
+  a pushed block is displaced, a grasped one is dropped.
+The direction is drawn from the episode's seed alone, so every method meets the same perturbation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+from vins_lerobot.envs.fetch import ACTION_SCALE, EPISODE_STEPS, TABLE_X, TABLE_Y, FetchTask
+
+PERTURB_KINDS = ("gripper", "object")
+DIRECTION_SEED_STREAM = 31_415  # the perturbations' directions: a stream of their own, keyed by the episode seed
+DEFAULT_STEP = 10  # mid-course for Push (pushing) and Pick (grasping or carrying) with our experts
+DEFAULT_DURATION = 5
+TABLE_MARGIN = 0.03  # m: a displaced object stays this far inside the table's edge
+OBJECT_JOINT = "object0:joint"
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    kind: str
+    magnitude: float  # m
+    step: int = DEFAULT_STEP  # the env step it starts at: before the policy's action of that step
+    duration: int = DEFAULT_DURATION  # gripper: the steps the push is spread over
+
+    def check(self, task: FetchTask | None = None) -> None:
+        """A ValueError naming the problem, before any episode runs."""
+        if self.kind not in PERTURB_KINDS:
+            raise ValueError(f"unknown perturbation kind {self.kind!r}; choose one of {', '.join(PERTURB_KINDS)}")
+        if not math.isfinite(self.magnitude) or self.magnitude < 0:
+            raise ValueError(f"the perturbation's magnitude must be a distance >= 0 in metres, got {self.magnitude}")
+        if self.duration < 1:
+            raise ValueError(f"the perturbation's duration must be >= 1 step, got {self.duration}")
+        last = self.step + (self.duration if self.kind == "gripper" else 1)
+        if self.step < 0 or last > EPISODE_STEPS:
+            raise ValueError(f"a {self.kind} perturbation at step {self.step} (for {last - self.step} step(s)) is"
+                             f" outside the {EPISODE_STEPS}-step episode; pick a step in 0..{EPISODE_STEPS - (last - self.step)}")
+        if self.kind == "object" and task is not None and not task.has_object:
+            raise ValueError(f"{task.env_id} has no object to displace; use the gripper perturbation")
+
+    @property
+    def active(self) -> bool:
+        return self.magnitude > 0
+
+    def label(self) -> str:
+        return f"{self.kind} {self.magnitude:g} m at step {self.step}"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def parse_perturbation(text: str, step: int = DEFAULT_STEP, duration: int = DEFAULT_DURATION) -> Perturbation:
+    """`KIND:METRES`, e.g. `gripper:0.1` or `object:0.05`."""
+    kind, sep, magnitude = text.partition(":")
+    try:
+        value = float(magnitude)
+    except ValueError:
+        value = None
+    if not sep or value is None:
+        raise ValueError(f"expected --perturb KIND:METRES with KIND in {', '.join(PERTURB_KINDS)}, got {text!r}")
+    perturbation = Perturbation(kind, value, step, duration)
+    perturbation.check()
+    return perturbation
+
+
+def directions(seeds: list[int]) -> np.ndarray:
+    """A horizontal unit vector per episode, a function of its seed only: (n, 2)."""
+    angles = np.array([np.random.default_rng([DIRECTION_SEED_STREAM, s]).uniform(0, 2 * np.pi) for s in seeds])
+    return np.stack([np.cos(angles), np.sin(angles)], axis=1)
+
+
+def push_actions(p: Perturbation, t: int, actions: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """The actions of step t with the gripper push added (a copy; unchanged outside the push's steps)."""
+    if p.kind != "gripper" or not p.active or not p.step <= t < p.step + p.duration:
+        return actions
+    pushed = actions.copy()
+    pushed[:, :2] += dirs * p.magnitude / (p.duration * ACTION_SCALE)
+    return np.clip(pushed, -1.0, 1.0)
+
+
+def displace_objects(p: Perturbation, t: int, envs: list, observations: list[dict], dirs: np.ndarray) -> list[dict]:
+    """At the object perturbation's step, move each env's object and return the observations it now gives."""
+    if p.kind != "object" or not p.active or t != p.step:
+        return observations
+    out = []
+    for env, d in zip(envs, dirs, strict=True):
+        u = env.unwrapped
+        qpos = u._utils.get_joint_qpos(u.model, u.data, OBJECT_JOINT).copy()
+        qpos[0] = np.clip(qpos[0] + p.magnitude * d[0], TABLE_X[0] + TABLE_MARGIN, TABLE_X[1] - TABLE_MARGIN)
+        qpos[1] = np.clip(qpos[1] + p.magnitude * d[1], TABLE_Y[0] + TABLE_MARGIN, TABLE_Y[1] - TABLE_MARGIN)
+        u._utils.set_joint_qpos(u.model, u.data, OBJECT_JOINT, qpos)
+        u._utils.set_joint_qvel(u.model, u.data, OBJECT_JOINT, np.zeros(6))
+        mujoco.mj_forward(u.model, u.data)
+        out.append(u._get_obs())
+    return out
