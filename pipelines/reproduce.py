@@ -1,7 +1,9 @@
 """The whole study: datasets, training, evaluation, tables and charts, resumable.
 
-    python pipelines/reproduce.py                     # quick profile (3 seeds x 100 trials, 3000 steps)
-    python pipelines/reproduce.py --full              # the paper's protocol: 10 seeds x 2000 trials
+    python pipelines/reproduce.py                     # the standard profile: stopping rule, 5 seeds x 500 episodes,
+                                                      # demo-count curves, perturbations (results/)
+    python pipelines/reproduce.py --quick             # smoke test: 3 seeds x 100 episodes, 3000 steps
+    python pipelines/reproduce.py --full              # the paper's protocol: 10 seeds x 2000 episodes
     python pipelines/reproduce.py --ray-address auto  # spread the jobs over a Ray cluster
     python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
     python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
@@ -10,6 +12,7 @@ Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported
 """
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -123,18 +126,27 @@ def run_curves(a, p) -> int:
     return 0
 
 
+PROFILE_FLAGS = ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "eval_freq", "eval_episodes", "perturb_demos", "perturb_seeds",
+                 "perturb_trials", "demo_seeds", "demo_trials")
+
+
 def main(argv=None) -> int:
-    from vins_lerobot.study.offline import FULL, PAPER_DATASETS, QUICK, REGIMES
+    from vins_lerobot.study.offline import PAPER_DATASETS, PROFILES, REGIMES
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--full", action="store_true", help="10 seeds x 2000 trials, 20000 training steps")
-    p.add_argument("--out", type=Path, default=Path("results"), help="tables, charts, raw results (default: results)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--quick", action="store_true", help="smoke test: 3 seeds x 100 episodes, 3000 steps, last checkpoint")
+    which.add_argument("--full", action="store_true", help="10 seeds x 2000 episodes")
+    p.add_argument("--out", type=Path, default=None,
+                   help="tables, charts, raw results (default: results; with --quick, results/quick)")
     p.add_argument("--work-dir", type=Path, default=None, help="datasets, checkpoints, per-job results (default: --out)")
     p.add_argument("--datasets", type=dataset_spec, nargs="+", default=None, metavar="TASK:N",
                    help="default: reach:10 pick:100 pick:200 push:100 push:200")
     p.add_argument("--regimes", nargs="+", choices=sorted(REGIMES), default=["clean", "noisy"])
-    for name in ("seeds", "trials", "oracle_trials", "k_oracle", "steps"):
+    for name in PROFILE_FLAGS:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=None, help="override the profile")
+    p.add_argument("--demo-counts", type=int, nargs="*", default=None, metavar="N",
+                   help="the demo-count curves' extra points (default 10 25 50; none: no curves)")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: every core)")
     p.add_argument("--ray-address", default=None, help="run the jobs on this Ray cluster ('auto', or host:port)")
     p.add_argument("--rl", action="store_true", help="the RL comparison instead (Push and Pick, clean demos)")
@@ -153,30 +165,44 @@ def main(argv=None) -> int:
                    help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
     p.add_argument("--curve-eval-freq", type=int, default=5000, help="training steps between curve points")
     a = p.parse_args(argv)
+    if a.out is None:
+        a.out = Path("results") / "quick" if a.quick else Path("results")
     if a.curves:
         return run_curves(a, p)
     if a.rl:
         return run_rl(a, p)
-    profile = FULL if a.full else QUICK
-    overrides = {k: getattr(a, k) for k in ("seeds", "trials", "oracle_trials", "k_oracle", "steps")
-                 if getattr(a, k) is not None}
-    if any(v <= 0 for v in overrides.values()):
-        p.error("--seeds, --trials, --oracle-trials, --k-oracle and --steps must be positive")
+    profile = PROFILES["full" if a.full else "quick" if a.quick else "standard"]
+    overrides = {k: getattr(a, k) for k in PROFILE_FLAGS if getattr(a, k) is not None}
+    if a.demo_counts is not None:
+        overrides["demo_counts"] = tuple(a.demo_counts)
     profile = replace(profile, **overrides)
+    if "perturb_seeds" not in overrides:  # the first seeds are the perturbed ones: never more than there are
+        profile = replace(profile, perturb_seeds=min(profile.perturb_seeds, profile.seeds))
+    try:
+        profile.check()
+    except ValueError as e:
+        p.error(str(e))
     return run_study(a, profile, a.datasets or PAPER_DATASETS)
 
 
 def run_study(a, profile, datasets) -> int:
-    from vins_lerobot.study.offline import git_commit, make_study_datasets, plan, run_job
-    from vins_lerobot.study.tables import write_tables
+    from vins_lerobot.study.offline import (demo_curve_datasets, git_commit, make_study_datasets, plan, run_job,
+                                            stale_results)
+    from vins_lerobot.study.tables import time_shares, write_tables
 
     work = a.work_dir or a.out
+    jobs = plan(work, datasets, a.regimes, profile)
+    stale = stale_results(jobs + (plan(a.out, datasets, a.regimes, profile) if work != a.out else []))
+    if stale:
+        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
+        print(f"reproduce.py: error: {stale[0]}{more} holds results of another profile than {asdict(profile)};"
+              " move them away or pick another --out / --work-dir", file=sys.stderr)
+        return 2
     work.mkdir(parents=True, exist_ok=True)
     a.out.mkdir(parents=True, exist_ok=True)
     start = time.time()
     print(f"datasets under {work / 'datasets'} ...", flush=True)
-    make_study_datasets(work, datasets, a.regimes)
-    jobs = plan(work, datasets, a.regimes, profile)
+    make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} jobs, {len(jobs) - len(todo)} already done; profile {asdict(profile)}", flush=True)
     failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
@@ -190,10 +216,22 @@ def run_study(a, profile, datasets) -> int:
         shutil.copytree(work / "raw", a.out / "raw", dirs_exist_ok=True)
     for path in write_tables(a.out, meta):
         print(f"wrote {path}")
+    print_time_shares(time_shares([json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]),
+                      time.time() - start)
     if failed:
         print(f"{failed} job(s) failed; rerun the same command to retry them", file=sys.stderr)
         return 1
     return 0
+
+
+def print_time_shares(seconds: dict[str, float], wall: float) -> None:
+    """Each part's share of the work (core-seconds summed over every finished job, this run or earlier)."""
+    total = sum(seconds.values())
+    if total <= 0:
+        return
+    parts = ", ".join(f"{part} {s / 3600:.2f} h ({s / total:.0%})" for part, s in seconds.items())
+    print(f"work by part, one core each: {parts}; {total / 3600:.2f} core-hours in all; this run's wall time"
+          f" {wall / 3600:.2f} h")
 
 
 if __name__ == "__main__":

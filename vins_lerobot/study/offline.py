@@ -1,8 +1,11 @@
-"""The paper's study on our demonstrations: Table 1 (BC vs VINS) and Table 2 (ablations).
+"""The study on our demonstrations: Table 1 (BC vs VINS), Table 2 (ablations), the demo-count curves and
+self-correction under perturbation.
 
-A job is one (dataset, variant, training seed): train the variant, then evaluate every method built
-on it (VINS, VINS w/o BC and the oracle-model rows all use the same trained vins policy). Each job
-writes `raw/<dataset>/<variant>/seed<k>.json` atomically; finished jobs are skipped on a rerun.
+A job is one (dataset, variant, training seed): train the variant by the profile's stopping rule, then
+evaluate every method built on it (VINS, VINS w/o BC and the oracle-model rows all use the same trained
+vins checkpoint), unperturbed and, where the profile asks, under each perturbation; the scripted expert's
+reference rows are one job per dataset. Each job writes `raw/<dataset>/<variant>/seed<k>.json` atomically,
+with every episode's outcome (for paired differences); finished jobs are skipped on a rerun.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -44,18 +48,58 @@ PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)
 }
 
 
+# Self-correction is tested on Push and Pick (the profile's demo count, both regimes) with these perturbations
+# (eval/perturb.py; magnitudes in metres, zero being the unperturbed evaluation itself).
+PERTURB_TASKS = ["push", "pick"]
+PERTURBATIONS = [("gripper", 0.05), ("gripper", 0.1), ("gripper", 0.2), ("object", 0.03), ("object", 0.06),
+                 ("object", 0.12)]
+CURVE_TASKS = ["push", "pick"]  # the demo-count curves: these tasks at the profile's demo counts
+CURVE_METHODS = ["BC", "VINS", "VINS w/o negative sampling"]
+EXPERT = "Scripted expert"
+
+
 @dataclass
 class Profile:
-    seeds: int = 3  # training seeds per (dataset, method)
-    trials: int = 100  # evaluation episodes per learned-model method and seed
+    seeds: int = 5  # training seeds per (dataset, method)
+    trials: int = 500  # evaluation episodes per learned-model method and seed
     oracle_trials: int = 20  # evaluation episodes per oracle-model method and seed
     k_oracle: int = 16  # candidates scored by the simulator (about 1 ms each)
-    steps: int = 3000  # training steps
+    steps: int = 20000  # training steps
     batch_size: int = 256
+    eval_freq: int = 5000  # stopping rule: validate every eval_freq steps, keep the best (0: the last checkpoint)
+    eval_episodes: int = 100  # validation episodes per point of the stopping rule
+    perturb_demos: int = 100  # the Push and Pick datasets tested under perturbation
+    perturb_seeds: int = 3  # training seeds (the first ones) also evaluated under every perturbation
+    perturb_trials: int = 200  # episodes per perturbation point and seed
+    demo_counts: tuple = (10, 25, 50)  # more points of the demo-count curves (100 and 200 are the tables')
+    demo_seeds: int = 3  # training seeds per extra demo-count point
+    demo_trials: int = 300  # evaluation episodes per extra demo-count point and seed
+
+    def check(self) -> None:
+        """A ValueError naming the problem before any work: every interval needs two seeds."""
+        for name in ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "batch_size", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.seeds < 2:
+            raise ValueError(f"--seeds {self.seeds}: a 95% interval over training seeds needs at least 2")
+        if self.perturb_seeds and not 2 <= self.perturb_seeds <= self.seeds:
+            raise ValueError(f"--perturb-seeds {self.perturb_seeds}: pick 0 (none) or 2..--seeds ({self.seeds})")
+        if self.demo_counts and self.demo_seeds < 2:
+            raise ValueError(f"--demo-seeds {self.demo_seeds}: a 95% interval over training seeds needs at least 2")
+        if min(self.eval_freq, self.perturb_trials, self.demo_trials) < 0 or any(n < 1 for n in self.demo_counts):
+            raise ValueError("--eval-freq, --perturb-trials, --demo-trials and --demo-counts must be positive")
+        if self.eval_freq and self.steps % self.eval_freq:
+            raise ValueError(f"--steps {self.steps} is not a multiple of --eval-freq {self.eval_freq}: the stopping"
+                             " rule validates at the last step too")
 
 
-QUICK = Profile()
-FULL = Profile(seeds=10, trials=2000, oracle_trials=2000, k_oracle=64, steps=20000)
+STANDARD = Profile()
+# The smoke-test profile: short training, the last checkpoint, few episodes.
+QUICK = Profile(seeds=3, trials=100, steps=3000, eval_freq=0, perturb_seeds=2, perturb_trials=50,
+                demo_counts=(10, 25, 50), demo_seeds=2, demo_trials=100)
+FULL = Profile(seeds=10, trials=2000, oracle_trials=2000, k_oracle=64, perturb_seeds=10, perturb_trials=500,
+               demo_seeds=10, demo_trials=2000)
+PROFILES = {"quick": QUICK, "standard": STANDARD, "full": FULL}
 
 
 @dataclass(frozen=True)
@@ -63,10 +107,11 @@ class Job:
     task: str
     n_demos: int
     regime: str
-    variant: str
+    variant: str  # a key of VARIANTS, or "expert" (the scripted expert's reference rows)
     seed: int
     root: str  # the study's output folder
     profile: dict = field(hash=False, compare=False, default_factory=dict)
+    part: str = "tables"  # "tables" (Tables 1-2, perturbations) or "demos" (a demo-count curve point)
 
     @property
     def dataset(self) -> str:
@@ -77,8 +122,31 @@ class Job:
         return Path(self.root) / "raw" / self.dataset / self.variant / f"seed{self.seed}.json"
 
     def methods(self) -> list[str]:
+        if self.variant == "expert":
+            return [EXPERT]
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
+        if self.part == "demos":
+            return [m for m in names if m in CURVE_METHODS]
         return [m for m in names if m in TABLE1_METHODS] if self.task == "reach" else names
+
+    def perturbations(self) -> list[tuple[str, float]]:
+        """The perturbation points this job evaluates (its methods of CURVE_METHODS, or the expert)."""
+        profile = Profile(**self.profile)
+        if (self.part != "tables" or self.task not in PERTURB_TASKS or self.n_demos != profile.perturb_demos
+                or not profile.perturb_seeds or (self.variant != "expert" and self.seed >= profile.perturb_seeds)):
+            return []
+        return PERTURBATIONS
+
+
+def stale_results(jobs: list[Job]) -> list[Path]:
+    """Finished results made with another profile than their job's (a rerun would mix the two)."""
+    stale = []
+    for job in jobs:
+        if job.result_path.exists():
+            recorded = json.loads(job.result_path.read_text())["job"].get("profile")
+            if recorded != json.loads(json.dumps(job.profile)):
+                stale.append(job.result_path)
+    return stale
 
 
 def dataset_path(root: Path, task: str, n: int, regime: str) -> Path:
@@ -94,22 +162,39 @@ def make_study_datasets(root: Path, datasets: list[tuple[str, int]], regimes: li
                 make_demos(DemoConfig(task=task, n=n, seed=0, noise=REGIMES[regime], out=out), progress=False)
 
 
+def demo_curve_datasets(datasets: list[tuple[str, int]], profile: Profile) -> list[tuple[str, int]]:
+    """The demo-count curves' extra datasets: CURVE_TASKS at the profile's counts, minus the tables' own."""
+    tasks = [t for t in CURVE_TASKS if any(task == t for task, _ in datasets)]
+    return [(t, n) for t in tasks for n in profile.demo_counts if (t, n) not in datasets]
+
+
 def plan(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profile: Profile) -> list[Job]:
+    """Every job, seed 0 of every setting before any seed 1 (so a partial run covers every setting), then the
+    expert's reference rows, then the demo-count curves' extra points."""
+    p = asdict(profile)
     jobs = []
-    for task, n in datasets:
-        for regime in regimes:
-            for variant in VARIANTS:
-                if task == "reach" and variant == "vins_no_ns":
-                    continue  # Table 2 has no Reach column
-                for seed in range(profile.seeds):
-                    jobs.append(Job(task, n, regime, variant, seed, str(root), asdict(profile)))
+    for seed in range(profile.seeds):
+        for task, n in datasets:
+            for regime in regimes:
+                for variant in VARIANTS:
+                    if task == "reach" and variant == "vins_no_ns":
+                        continue  # Table 2 has no Reach column
+                    jobs.append(Job(task, n, regime, variant, seed, str(root), p))
+    if profile.perturb_seeds:
+        jobs += [Job(t, n, regime, "expert", 0, str(root), p) for t, n in datasets
+                 if t in PERTURB_TASKS and n == profile.perturb_demos for regime in regimes]
+    for seed in range(profile.demo_seeds if profile.demo_counts else 0):
+        for task, n in demo_curve_datasets(datasets, profile):
+            for regime in regimes:
+                jobs += [Job(task, n, regime, variant, seed, str(root), p, part="demos") for variant in VARIANTS]
     return jobs
 
 
 def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, profile: Profile, seed: int):
-    """Train one policy on a study dataset into run_dir (from scratch); returns the TrainResult."""
+    """Train one policy on a study dataset into run_dir (from scratch) by the profile's stopping rule; returns
+    the TrainResult (its best_step is the checkpoint checkpoints/best names, None without the rule)."""
     import torch
-    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
 
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
@@ -125,7 +210,8 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)), policy=config_class(**fields),
         output_dir=run_dir, steps=profile.steps, batch_size=profile.batch_size, save_freq=profile.steps,
-        num_workers=0, eval_freq=0, seed=seed,
+        num_workers=0, eval_freq=profile.eval_freq, seed=seed,
+        eval=EvalConfig(n_episodes=profile.eval_episodes, batch_size=min(10, profile.eval_episodes)),
     )
     return train(cfg, progress=False)
 
@@ -137,27 +223,66 @@ def write_json_atomic(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def episode_outcomes(out_dir: Path) -> dict:
+    """Every episode's outcome, in evaluation-seed order, as '0'/'1' strings (for paired differences)."""
+    records = [json.loads(line) for line in (out_dir / "records.jsonl").read_text().splitlines()]
+    return {"first_seed": records[0]["seed"] if records else None,
+            "success": "".join("01"[r["success"]] for r in records),
+            "final_success": "".join("01"[r["final_success"]] for r in records)}
+
+
+def _method_dir(method: str) -> str:
+    return method.replace(" ", "_").replace("/", "")
+
+
 def run_job(job: Job) -> dict:
-    """Train one variant with one seed, evaluate its methods, write the job's raw result."""
+    """Train one variant with one seed (the expert: none), evaluate its methods, write the job's raw result."""
     from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+    from vins_lerobot.eval.perturb import Perturbation
 
     profile = Profile(**job.profile)
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
     run_dir = Path(job.root) / "runs" / job.dataset / job.variant / f"seed{job.seed}"
-    policy_type, fields = VARIANTS[job.variant]
-    trained = train_policy(data, run_dir, policy_type, fields, profile, job.seed)
-    checkpoint = run_dir / "checkpoints" / "last" / "pretrained_model"
-    methods = {}
+    seconds = {"training": 0.0, "validation and checkpoints": 0.0, "evaluation": 0.0, "perturbation": 0.0}
+    trained, checkpoint = None, None
+    start = time.perf_counter()
+    if job.variant != "expert":
+        policy_type, fields = VARIANTS[job.variant]
+        trained = train_policy(data, run_dir, policy_type, fields, profile, job.seed)
+        chosen = "best" if trained.best_step is not None else "last"
+        checkpoint = run_dir / "checkpoints" / chosen / "pretrained_model"
+        seconds["training"] = trained.seconds
+        seconds["validation and checkpoints"] = time.perf_counter() - start - trained.seconds
+    else:
+        shutil.rmtree(run_dir, ignore_errors=True)
+    trials = profile.demo_trials if job.part == "demos" else profile.trials
+    methods, perturbed = {}, {}
     for method in job.methods():
-        _, overrides, oracle = METHODS[method]
+        _, overrides, oracle = METHODS.get(method, (None, {}, False))
         overrides = {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in overrides.items()}
-        summary = evaluate(EvalRequest(checkpoint, task=job.task, oracle=oracle, overrides=overrides, workers=1,
-                                       n_episodes=profile.oracle_trials if oracle else profile.trials,
-                                       out_dir=run_dir / "eval" / method.replace(" ", "_").replace("/", "")),
-                           progress=False)
-        methods[method] = summary
-    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "train_seconds": trained.seconds,
-              "train_losses": trained.last_logs, "methods": methods}
+        points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT] else [])
+        for point in points:
+            tic = time.perf_counter()
+            perturbation = Perturbation(*point) if point else None
+            out_dir = run_dir / "eval" / _method_dir(method)
+            if perturbation is not None:
+                out_dir = out_dir.with_name(f"{out_dir.name}_{perturbation.kind}_{perturbation.magnitude:g}")
+            summary = evaluate(EvalRequest(checkpoint, task=job.task, oracle=oracle, overrides=overrides, workers=1,
+                                           n_episodes=(profile.oracle_trials if oracle else
+                                                       profile.perturb_trials if perturbation else trials),
+                                           dataset_root=data, out_dir=out_dir, perturbation=perturbation,
+                                           expert=job.variant == "expert"), progress=False)
+            summary["episodes"] = episode_outcomes(out_dir)
+            if perturbation is None:
+                methods[method] = summary
+            else:
+                perturbed.setdefault(method, []).append(summary)
+            seconds["perturbation" if perturbation else "evaluation"] += time.perf_counter() - tic
+    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "git_commit": git_commit(),
+              "train_seconds": trained.seconds if trained else 0.0,
+              "train_losses": trained.last_logs if trained else {},
+              "best_step": trained.best_step if trained else None, "seconds": seconds,
+              "methods": methods, "perturbed": perturbed}
     write_json_atomic(job.result_path, result)
     return result
 

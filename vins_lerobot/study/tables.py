@@ -1,4 +1,8 @@
-"""The study's tables, charts and raw JSON, from the per-job results under <root>/raw."""
+"""The study's tables, charts and raw JSON, from the per-job results under <root>/raw.
+
+Every comparison is paired (study/stats.py): VINS - BC and each ablation - VINS per setting, with a 95%
+interval and a verdict, for the goal reached at any step (the paper's measure) and held at the last step.
+"""
 
 from __future__ import annotations
 
@@ -10,23 +14,52 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.eval.rollout import OUTCOMES
-from vins_lerobot.study.offline import METHODS, PAPER, TABLE1_METHODS, TASK_TITLES
+from vins_lerobot.study.offline import (CURVE_METHODS, EXPERT, METHODS, PAPER, PAPER_DATASETS, PERTURBATIONS,
+                                        TABLE1_METHODS, TASK_TITLES)
+from vins_lerobot.study.stats import difference, difference_of_drops
 
 TABLE2_METHODS = [m for m in METHODS if m not in TABLE1_METHODS]
+MEASURES = {"success": "goal reached at any step", "final_success": "goal held at the last step"}
+REGIME_ORDER = ("clean", "noisy")
 
 
 def load_results(root: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((Path(root) / "raw").glob("*/*/seed*.json"))]
 
 
-def collect(results: list[dict]) -> dict:
-    """(regime, "task_n", method) -> per-seed success rates (any step), sorted by seed."""
-    table: dict = defaultdict(list)
-    for r in sorted(results, key=lambda r: r["job"]["seed"]):
+TABLE_SETTINGS = "table settings"  # the key of the (regime, "task_n") pairs that belong in Tables 1-2
+
+
+def collect_episodes(results: list[dict]) -> dict:
+    """(regime, "task_n", method, perturbation) -> {measure: {seed: per-episode 0/1 array}}; perturbation is
+    None or (kind, magnitude). TABLE_SETTINGS -> the settings of the tables (not the demo-count curves' extras)."""
+    table: dict = defaultdict(lambda: {m: {} for m in MEASURES})
+    table[TABLE_SETTINGS] = set()
+    for r in results:
         job = r["job"]
-        for method, summary in r["methods"].items():
-            table[(job["regime"], f"{job['task']}_{job['n_demos']}", method)].append(summary["success_rate"])
+        setting = (job["regime"], f"{job['task']}_{job['n_demos']}")
+        if job.get("part", "tables") == "tables":
+            table[TABLE_SETTINGS].add(setting)
+        summaries = [(m, None, s) for m, s in r["methods"].items()]
+        summaries += [(m, (s["perturbation"]["kind"], s["perturbation"]["magnitude"]), s)
+                      for m, rows in r.get("perturbed", {}).items() for s in rows]
+        for method, point, summary in summaries:
+            episodes = summary.get("episodes")
+            if episodes is None:  # a result written before per-episode outcomes were kept
+                continue
+            for measure in MEASURES:
+                outcome = np.frombuffer(episodes[measure].encode(), dtype=np.uint8) - ord("0")
+                table[(*setting, method, point)][measure][job["seed"]] = outcome.astype(float)
     return table
+
+
+def _keys(table: dict) -> list[tuple]:
+    return [k for k in table if k != TABLE_SETTINGS]
+
+
+def rates(cell: dict[int, np.ndarray], episodes: int | None = None) -> list[float]:
+    """Per-seed success rates (optionally over the first `episodes`), in seed order."""
+    return [float(cell[s][:episodes].mean()) for s in sorted(cell)]
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -34,9 +67,23 @@ def mean_std(values: list[float]) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
 
 
+def _rate_cell(cell: dict | None, measure: str, episodes: int | None = None) -> str:
+    if not cell or not cell[measure]:
+        return ""
+    return "%.1f ± %.1f" % mean_std(rates(cell[measure], episodes))
+
+
+def _diff_cells(table: dict, key_a: tuple, key_b: tuple, measure: str) -> list[str]:
+    a, b = table.get(key_a), table.get(key_b)
+    d = difference(a[measure], b[measure]) if a and b else None
+    return ["", ""] if d is None else [d.cell(), d.verdict]
+
+
 def _datasets(table: dict, regime: str, methods: list[str], ablations: bool = False) -> list[str]:
-    order = {f"{t}_{n}": i for i, (t, n) in enumerate([("reach", 10), ("pick", 100), ("pick", 200), ("push", 100), ("push", 200)])}
-    keys = {d for (r, d, m) in table if r == regime and m in methods and not (ablations and d.startswith("reach"))}
+    """The tables' datasets (not the demo-count curves' extra points), in the paper's order."""
+    order = {f"{t}_{n}": i for i, (t, n) in enumerate(PAPER_DATASETS)}
+    keys = {d for (r, d, m, p) in _keys(table) if r == regime and m in methods and p is None
+            and (regime, d) in table.get(TABLE_SETTINGS, ()) and not (ablations and d.startswith("reach"))}
     return sorted(keys, key=lambda d: (order.get(d, 99), d))
 
 
@@ -45,50 +92,92 @@ def _title(dataset: str) -> str:
     return f"{TASK_TITLES.get(task, task)} {n}"
 
 
-def markdown_table(table: dict, regime: str, methods: list[str], ablations: bool = False) -> str:
-    datasets = _datasets(table, regime, methods, ablations)
-    lines = ["| method | " + " | ".join(_title(d) for d in datasets) + " |",
-             "|---|" + "---|" * len(datasets)]
-    for method in methods:
-        cells = []
-        for d in datasets:
-            values = table.get((regime, d, method))
-            ours = "" if not values else "%.1f ± %.1f" % mean_std(values)
-            paper = PAPER.get(method, {}).get(d)
-            cells.append(f"{ours} (paper {paper[0]:.1f} ± {paper[1]:.1f})" if paper and ours else ours)
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+def _seeds(table: dict, key: tuple) -> str:
+    cell = table.get(key)
+    if not cell:
+        return ""
+    first = cell["success"]
+    n = {len(v) for v in first.values()}
+    return f"{len(first)} x {'/'.join(str(x) for x in sorted(n))}"
+
+
+def table1_markdown(table: dict, regime: str) -> str:
+    lines = ["| setting | seeds x episodes | measure | BC | VINS | VINS - BC [95% CI] | verdict | paper BC | paper VINS |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for d in _datasets(table, regime, TABLE1_METHODS):
+        for measure, words in MEASURES.items():
+            bc, vins = (regime, d, "BC", None), (regime, d, "VINS", None)
+            paper = [PAPER.get(m, {}).get(d) for m in TABLE1_METHODS] if measure == "success" else [None, None]
+            lines.append(f"| {_title(d)} | {_seeds(table, vins)} | {words} | {_rate_cell(table.get(bc), measure)} | "
+                         f"{_rate_cell(table.get(vins), measure)} | "
+                         + " | ".join(_diff_cells(table, vins, bc, measure)) + " | "
+                         + " | ".join(f"{p[0]:.1f} ± {p[1]:.1f}" if p else "" for p in paper) + " |")
+    return "\n".join(lines)
+
+
+def table2_markdown(table: dict, regime: str) -> str:
+    lines = ["| setting | method | seeds x episodes | measure | success % | method - VINS [95% CI] | verdict | paper |",
+             "|---|---|---|---|---|---|---|---|"]
+    for d in _datasets(table, regime, TABLE2_METHODS, ablations=True):
+        vins = (regime, d, "VINS", None)
+        for method in TABLE2_METHODS:
+            key = (regime, d, method, None)
+            if key not in table:
+                continue
+            for measure, words in MEASURES.items():
+                paper = PAPER.get(method, {}).get(d) if measure == "success" else None
+                lines.append(f"| {_title(d)} | {method} | {_seeds(table, key)} | {words} | "
+                             f"{_rate_cell(table.get(key), measure)} | "
+                             + " | ".join(_diff_cells(table, key, vins, measure)) + " | "
+                             + (f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "") + " |")
     return "\n".join(lines)
 
 
 def outcome_table(results: list[dict], regime: str) -> str:
     counts: dict = defaultdict(lambda: np.zeros(len(OUTCOMES), dtype=int))
     for r in results:
-        if r["job"]["regime"] != regime:
+        if r["job"]["regime"] != regime or r["job"].get("part", "tables") != "tables":
             continue
         for method, summary in r["methods"].items():
             key = (f"{r['job']['task']}_{r['job']['n_demos']}", method)
             counts[key] += np.array([summary["outcomes"][o] for o in OUTCOMES])
+    order = [*METHODS, EXPERT]
     lines = ["| dataset | method | " + " | ".join(o.replace("_", " ") for o in OUTCOMES) + " |",
              "|---|---|" + "---|" * len(OUTCOMES)]
-    for (dataset, method), c in sorted(counts.items(), key=lambda kv: (kv[0][0], list(METHODS).index(kv[0][1]))):
+    for (dataset, method), c in sorted(counts.items(), key=lambda kv: (kv[0][0], order.index(kv[0][1]))):
         lines.append(f"| {_title(dataset)} | {method} | " + " | ".join(str(x) for x in c) + " |")
     return "\n".join(lines)
 
 
-def bar_chart(table: dict, regimes: list[str], methods: list[str], path: Path, title: str,
-              ablations: bool = False) -> None:
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def bar_chart(table: dict, regimes: list[str], methods: list[str], path: Path, title: str,
+              ablations: bool = False) -> None:
+    plt = _pyplot()
     fig, axes = plt.subplots(1, len(regimes), figsize=(6 * len(regimes), 4), squeeze=False)
     for ax, regime in zip(axes[0], regimes, strict=True):
         datasets = _datasets(table, regime, methods, ablations)
         width = 0.8 / max(len(methods), 1)
         for j, method in enumerate(methods):
-            stats = [mean_std(table[(regime, d, method)]) if (regime, d, method) in table else (np.nan, 0)
-                     for d in datasets]
+            stats = [mean_std(rates(table[(regime, d, method, None)]["success"]))
+                     if (regime, d, method, None) in table else (np.nan, 0) for d in datasets]
             x = np.arange(len(datasets)) + (j - (len(methods) - 1) / 2) * width
             ax.bar(x, [s[0] for s in stats], width, yerr=[s[1] for s in stats], capsize=3, label=method)
         ax.set_xticks(np.arange(len(datasets)), [_title(d) for d in datasets])
@@ -97,39 +186,194 @@ def bar_chart(table: dict, regimes: list[str], methods: list[str], path: Path, t
         ax.set_title(f"{title}: {regime} demonstrations")
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    _save(fig, path)
+
+
+def demo_counts(table: dict, task: str, regime: str) -> list[int]:
+    return sorted({int(d.split("_")[1]) for (r, d, m, p) in _keys(table)
+                   if r == regime and d.startswith(f"{task}_") and m in CURVE_METHODS and p is None})
+
+
+def demos_markdown(table: dict, regimes: list[str]) -> str:
+    lines = ["| task | demos | regime | seeds x episodes | measure | " + " | ".join(CURVE_METHODS)
+             + " | VINS - BC [95% CI] | verdict |", "|---|---|---|---|---|" + "---|" * (len(CURVE_METHODS) + 2)]
+    for task in sorted({d.split("_")[0] for (_, d, m, _) in _keys(table) if m in CURVE_METHODS} - {"reach"}):
+        for regime in regimes:
+            for n in demo_counts(table, task, regime):
+                d = f"{task}_{n}"
+                for measure, words in MEASURES.items():
+                    cells = [_rate_cell(table.get((regime, d, m, None)), measure) for m in CURVE_METHODS]
+                    lines.append(f"| {TASK_TITLES[task]} | {n} | {regime} | {_seeds(table, (regime, d, 'VINS', None))} |"
+                                 f" {words} | " + " | ".join(cells) + " | "
+                                 + " | ".join(_diff_cells(table, (regime, d, "VINS", None), (regime, d, "BC", None),
+                                                          measure)) + " |")
+    return "\n".join(lines)
+
+
+def demos_chart(table: dict, regimes: list[str], path: Path) -> None:
+    plt = _pyplot()
+    tasks = [t for t in ("push", "pick") if any(demo_counts(table, t, r) for r in regimes)]
+    fig, axes = plt.subplots(1, max(1, len(tasks) * len(regimes)), figsize=(4.2 * len(tasks) * len(regimes), 3.8),
+                             squeeze=False)
+    panels = [(t, r) for t in tasks for r in regimes]
+    for ax, (task, regime) in zip(axes[0], panels, strict=False):
+        counts = demo_counts(table, task, regime)
+        for method in CURVE_METHODS:
+            stats = [mean_std(rates(table[(regime, f"{task}_{n}", method, None)]["success"]))
+                     if (regime, f"{task}_{n}", method, None) in table else (np.nan, 0.0) for n in counts]
+            ax.errorbar(counts, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
+        ax.set_xscale("log")
+        ax.set_xticks(counts, [str(n) for n in counts])
+        ax.set_ylim(0, 105)
+        ax.set_xlabel("demonstrations")
+        ax.set_ylabel("success % (any step)")
+        ax.set_title(f"{TASK_TITLES[task]}, {regime}")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="lower right")
+    _save(fig, path)
+
+
+def perturbation_settings(table: dict) -> list[tuple[str, str]]:
+    """(regime, "task_n") of every setting with perturbed results, in a stable order."""
+    keys = {(r, d) for (r, d, m, p) in _keys(table) if p is not None}
+    return sorted(keys, key=lambda k: (k[1], REGIME_ORDER.index(k[0]) if k[0] in REGIME_ORDER else 9))
+
+
+def _unperturbed_cut(table: dict, key: tuple, perturbed_key: tuple) -> dict | None:
+    """The unperturbed outcomes on the seeds and first episodes the perturbed ones used (the zero magnitude)."""
+    base, pert = table.get(key), table.get(perturbed_key)
+    if not base or not pert:
+        return None
+    n = min(len(v) for v in pert["success"].values())
+    return {m: {s: base[m][s][:n] for s in pert[m] if s in base[m]} for m in MEASURES}
+
+
+def perturbation_rows(table: dict) -> list[dict]:
+    """Per setting, kind and magnitude (0 included): each method's outcomes, and the zero-magnitude baseline."""
+    rows = []
+    methods = [EXPERT, *CURVE_METHODS]
+    for regime, d in perturbation_settings(table):
+        for kind in dict.fromkeys(k for k, _ in PERTURBATIONS):
+            magnitudes = sorted({p[1] for (r, dd, m, p) in _keys(table) if (r, dd) == (regime, d) and p and p[0] == kind})
+            first = {m: (regime, d, m, (kind, magnitudes[0])) for m in methods} if magnitudes else {}
+            zero = {m: _unperturbed_cut(table, (regime, d, m, None), first[m]) for m in first}
+            rows.append({"regime": regime, "dataset": d, "kind": kind, "magnitude": 0.0, "cells": zero, "zero": zero})
+            for mag in magnitudes:
+                cells = {m: table.get((regime, d, m, (kind, mag))) for m in methods}
+                rows.append({"regime": regime, "dataset": d, "kind": kind, "magnitude": mag, "cells": cells,
+                             "zero": zero})
+    return rows
+
+
+def perturbation_markdown(rows: list[dict]) -> str:
+    methods = [EXPERT, *CURVE_METHODS]
+    lines = ["| setting | perturbation | measure | " + " | ".join(methods)
+             + " | VINS's drop - BC's drop [95% CI] | verdict |",
+             "|---|---|---|" + "---|" * (len(methods) + 2)]
+    for row in rows:
+        cells, zero = row["cells"], row["zero"]
+        for measure, words in MEASURES.items():
+            rate_cells = [_rate_cell(cells.get(m), measure) for m in methods]
+            diff = ["", ""]
+            if row["magnitude"] > 0 and all(cells.get(m) and zero.get(m) for m in ("VINS", "BC")):
+                d = difference_of_drops(cells["VINS"][measure], zero["VINS"][measure], cells["BC"][measure],
+                                        zero["BC"][measure])
+                diff = ["", ""] if d is None else [d.cell(), "VINS loses less" if d.verdict == "better" else
+                                                   "VINS loses more" if d.verdict == "worse" else d.verdict]
+            what = "none" if row["magnitude"] == 0 else f"{row['kind']} {row['magnitude']:g} m"
+            lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {what} | {words} | "
+                         + " | ".join(rate_cells) + " | " + " | ".join(diff) + " |")
+    return "\n".join(lines)
+
+
+def perturbation_chart(rows: list[dict], path: Path) -> None:
+    plt = _pyplot()
+    settings = list(dict.fromkeys((r["dataset"], r["regime"]) for r in rows))
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    fig, axes = plt.subplots(len(kinds), max(1, len(settings)), figsize=(4 * max(1, len(settings)), 3.4 * len(kinds)),
+                             squeeze=False)
+    for i, kind in enumerate(kinds):
+        for j, (d, regime) in enumerate(settings):
+            ax = axes[i][j]
+            mine = [r for r in rows if (r["dataset"], r["regime"], r["kind"]) == (d, regime, kind)]
+            for method in [EXPERT, *CURVE_METHODS]:
+                xs, ys, es = [], [], []
+                for r in mine:
+                    cell = r["cells"].get(method)
+                    if cell and cell["success"]:
+                        m, s = mean_std(rates(cell["success"]))
+                        xs.append(100 * r["magnitude"])
+                        ys.append(m)
+                        es.append(s)
+                ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=method,
+                            linestyle="--" if method == EXPERT else "-")
+            ax.set_ylim(0, 105)
+            ax.set_xlabel(f"{kind} perturbation, cm")
+            ax.set_ylabel("success % (any step)")
+            ax.set_title(f"{_title(d)}, {regime}")
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="lower left")
+    _save(fig, path)
+
+
+def time_shares(results: list[dict]) -> dict[str, float]:
+    """Seconds of work per part (summed over jobs: CPU time of one core each)."""
+    total: dict = defaultdict(float)
+    for r in results:
+        for part, seconds in r.get("seconds", {}).items():
+            total[part] += seconds
+    return dict(total)
 
 
 def write_tables(root: Path, meta: dict) -> list[Path]:
-    """table1.md, table2.md, outcomes.md, results.json and the two charts under `root`."""
+    """table1.md, table2.md, demos_curve.md, perturbation.md, outcomes.md, results.json and their charts."""
+    root = Path(root)
     results = load_results(root)
-    table = collect(results)
-    regimes = [r for r in ("clean", "noisy") if any(k[0] == r for k in table)]
-    header = (f"Success % (goal reached at any step within 50 steps), mean ± std over training seeds; "
-              f"profile {meta.get('profile')}; git commit {meta.get('git_commit')}; command `{meta.get('command')}`.\n"
-              "Paper numbers (HER-policy demonstrations, 10 seeds x 2000 trials) in brackets.\n")
+    table = collect_episodes(results)
+    regimes = [r for r in REGIME_ORDER if any(k[0] == r for k in _keys(table))]
+    header = (f"Profile {meta.get('profile')}; git commit {meta.get('git_commit')}; command `{meta.get('command')}`.\n"
+              "Success % over 50-step episodes, mean ± std over training seeds; differences are paired (same training"
+              " seed index, same evaluation episodes), mean over seeds with a 95% two-level bootstrap interval (training"
+              " seeds, then episodes); verdict: better / worse when the interval excludes 0, else no detectable"
+              " difference. Oracle rows use fewer episodes per seed (seeds x episodes column).\n")
     written = []
-    for name, methods, title in (("table1", TABLE1_METHODS, "Table 1: BC vs VINS"),
-                                 ("table2", TABLE1_METHODS + TABLE2_METHODS, "Table 2: ablations")):
-        ablations = name == "table2"
-        body = "\n\n".join(f"### {regime} demonstrations\n\n{markdown_table(table, regime, methods, ablations)}"
-                           for regime in regimes)
-        path = Path(root) / f"{name}.md"
-        path.write_text(f"# {title}\n\n{header}\n{body}\n")
+
+    def write(name: str, text: str) -> None:
+        path = root / name
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
         written.append(path)
-        if regimes:
-            bar_chart(table, regimes, methods, Path(root) / f"{name}.png", title, ablations)
-            written.append(Path(root) / f"{name}.png")
+
+    paper_note = "Paper numbers (HER-policy demonstrations, 10 seeds x 2000 trials, any step) in the paper columns.\n"
+    write("table1.md", "# Table 1: BC vs VINS\n\n" + header + paper_note + "\n" + "\n\n".join(
+        f"### {regime} demonstrations\n\n{table1_markdown(table, regime)}" for regime in regimes) + "\n")
+    write("table2.md", "# Table 2: ablations, each against VINS\n\n" + header + paper_note + "\n" + "\n\n".join(
+        f"### {regime} demonstrations\n\n{table2_markdown(table, regime)}" for regime in regimes) + "\n")
+    if regimes:
+        for name, methods, title, ablations in (("table1", TABLE1_METHODS, "Table 1: BC vs VINS", False),
+                                                ("table2", TABLE1_METHODS + TABLE2_METHODS, "Table 2: ablations", True)):
+            bar_chart(table, regimes, methods, root / f"{name}.png", title, ablations)
+            written.append(root / f"{name}.png")
+    if any(len(demo_counts(table, t, r)) for t in ("push", "pick") for r in regimes):
+        write("demos_curve.md", "# Success against the number of demonstrations\n\n" + header + "\n"
+              + demos_markdown(table, regimes) + "\n")
+        demos_chart(table, regimes, root / "demos_curve.png")
+        written.append(root / "demos_curve.png")
+    rows = perturbation_rows(table)
+    if rows:
+        write("perturbation.md", "# Self-correction under perturbation\n\n" + header
+              + "Perturbations at step 10 (eval/perturb.py): `gripper M` pushes the gripper M metres off course over"
+                " 5 steps, `object M` moves the object M metres; the same direction per evaluation episode for every"
+                " method. The drop is the success lost against the unperturbed episodes (`none`: the same seeds and"
+                " episodes); positive VINS's drop - BC's drop means VINS loses less.\n\n"
+              + perturbation_markdown(rows) + "\n")
+        perturbation_chart(rows, root / "perturbation.png")
+        written.append(root / "perturbation.png")
     outcomes = "\n\n".join(f"### {regime} demonstrations\n\n{outcome_table(results, regime)}" for regime in regimes)
-    (Path(root) / "outcomes.md").write_text(
-        "# Episode outcomes, summed over training seeds\n\n" + header + "\n" + outcomes + "\n")
-    written.append(Path(root) / "outcomes.md")
-    raw = {"meta": meta, "per_seed_success": {f"{r}/{d}/{m}": v for (r, d, m), v in sorted(table.items())},
-           "jobs": results}
-    (Path(root) / "results.json").write_text(json.dumps(raw, indent=1))
-    written.append(Path(root) / "results.json")
+    write("outcomes.md", "# Episode outcomes, summed over training seeds\n\n" + header + "\n" + outcomes + "\n")
+    raw = {"meta": meta, "seconds_by_part": time_shares(results),
+           "per_seed_success": {f"{r}/{d}/{m}" + (f"/{p[0]}:{p[1]:g}" if p else ""): rates(cell["success"])
+                                for (r, d, m, p), cell in sorted(((k, table[k]) for k in _keys(table)), key=lambda kv: str(kv[0]))}}
+    write("results.json", json.dumps(raw, indent=1))
     return written
