@@ -1,7 +1,7 @@
 """Roll a trained policy out in MuJoCo and report its success rate.
 
     python pipelines/evaluate.py --policy.path=outputs/vins_push/checkpoints/last/pretrained_model --env push --n-episodes 2000
-    python pipelines/evaluate.py --policy.path=... --perturb gripper:0.1      # driven 10 cm off course at step 10
+    python pipelines/evaluate.py --policy.path=... --perturb gripper:0.1      # pushed off course at step 10 (~6.5 cm)
     python pipelines/evaluate.py --policy.path=... --perturb object:0.06      # the block moved 6 cm at step 10
     python pipelines/evaluate.py --expert --env push --perturb object:0.06    # the scripted expert, same episodes
 """
@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
     p.add_argument("--expert", action="store_true", help="roll out the task's scripted expert instead (reference)")
     p.add_argument("--perturb", default=None, metavar="KIND:METRES",
-                   help="disturb every episode mid-course: gripper:M (pushed M metres off course over"
+                   help="disturb every episode mid-course: gripper:M (a push of M metres commanded over"
                         " --perturb-duration steps) or object:M (the object moved M metres); 0 = none")
     p.add_argument("--perturb-step", type=int, default=DEFAULT_STEP, help="the env step the perturbation starts at")
     p.add_argument("--perturb-duration", type=int, default=DEFAULT_DURATION, help="steps of the gripper push")

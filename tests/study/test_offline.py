@@ -8,10 +8,17 @@ from pathlib import Path
 import pytest
 
 from vins_lerobot.study.executor import run_jobs
+from dataclasses import replace
+
 from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_job
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = Profile(seeds=1, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32)
+TINY = Profile(seeds=2, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32, eval_freq=0, perturb_seeds=0,
+               demo_counts=())
+TINY_ARGS = ["--regimes", "clean", "--seeds", "2", "--trials", "3", "--oracle-trials", "1", "--k-oracle", "2",
+             "--steps", "10", "--eval-freq", "5", "--eval-episodes", "2", "--perturb-demos", "3", "--perturb-seeds",
+             "2", "--perturb-trials", "2", "--demo-counts", "2", "--demo-seeds", "2", "--demo-trials", "2",
+             "--workers", "1"]
 
 
 def comparable(root: Path) -> dict:
@@ -38,7 +45,8 @@ def tiny_jobs(tmp_path_factory):
     local, remote = tmp_path_factory.mktemp("local"), tmp_path_factory.mktemp("ray")
     for root in (local, remote):
         make_study_datasets(root, [("push", 3)], ["clean"])
-    return plan(local, [("push", 3)], ["clean"], TINY), plan(remote, [("push", 3)], ["clean"], TINY)
+    one_seed = replace(TINY, seeds=1)
+    return plan(local, [("push", 3)], ["clean"], one_seed), plan(remote, [("push", 3)], ["clean"], one_seed)
 
 
 def test_local_pool_and_ray_give_identical_results(tiny_jobs):
@@ -61,21 +69,38 @@ def test_crashed_jobs_are_reported_not_dropped(tiny_jobs):
     assert isinstance(outcomes["vins"][1], RuntimeError) and outcomes["bc"] == ("bc", None)
 
 
-def test_cli_resumes_without_redoing_jobs_and_writes_tables(tmp_path):
+def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
     args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path), "--datasets", "push:3",
-            "--regimes", "clean", "--seeds", "1", "--trials", "3", "--oracle-trials", "1", "--k-oracle", "2",
-            "--steps", "10", "--workers", "1"]
+            *TINY_ARGS]
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-3000:]
-    assert "3 jobs, 0 already done" in first.stdout
+    # 2 seeds x 3 variants, the expert's reference job, 2 seeds x 3 variants at the extra demo count
+    assert "13 jobs, 0 already done" in first.stdout
+    assert "work by part, one core each: training" in first.stdout
     stamp = (tmp_path / "raw/push_3_clean/vins/seed0.json").stat().st_mtime_ns
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "3 jobs, 3 already done" in again.stdout
+    assert again.returncode == 0 and "13 jobs, 13 already done" in again.stdout
     assert (tmp_path / "raw/push_3_clean/vins/seed0.json").stat().st_mtime_ns == stamp
-    for name in ("table1.md", "table2.md", "outcomes.md", "results.json", "table1.png", "table2.png"):
+    for name in ("table1.md", "table2.md", "outcomes.md", "results.json", "table1.png", "table2.png",
+                 "demos_curve.md", "demos_curve.png", "perturbation.md", "perturbation.png"):
         assert (tmp_path / name).is_file(), name
     table1 = (tmp_path / "table1.md").read_text()
-    assert "| BC |" in table1 and "| VINS |" in table1 and "Push 3" in table1
+    assert "| Push 3 | 2 x 3 | goal reached at any step |" in table1 and "goal held at the last step" in table1
+    assert "VINS - BC [95% CI]" in table1 and any(v in table1 for v in ("| better |", "| worse |", "| no detectable"))
+    demos = (tmp_path / "demos_curve.md").read_text()
+    assert "| Push | 2 | clean | 2 x 2 |" in demos and "| Push | 3 | clean | 2 x 3 |" in demos
+    perturbation = (tmp_path / "perturbation.md").read_text()
+    assert "| Push 3, clean | object 0.06 m | goal reached at any step |" in perturbation
+    assert "| Push 3, clean | none |" in perturbation
+    # The stopping rule chose a checkpoint, and its choice is recorded.
+    result = json.loads((tmp_path / "raw/push_3_clean/vins/seed0.json").read_text())
+    assert result["best_step"] in (5, 10) and "checkpoints/best" in result["methods"]["VINS"]["policy_path"]
+    assert len(result["methods"]["VINS"]["episodes"]["success"]) == 3
+    assert [s["perturbation"]["kind"] for s in result["perturbed"]["VINS"]].count("object") == 3
+    # A rerun with another profile is refused before any work: the two would be mixed.
+    other = subprocess.run([*args[:-2], "--trials", "4", "--workers", "1"], capture_output=True, text=True, timeout=300)
+    assert other.returncode == 2 and "holds results of another profile" in other.stderr
+    assert (tmp_path / "raw/push_3_clean/vins/seed0.json").stat().st_mtime_ns == stamp
     # A crashed job is reported and fails the run; the finished ones stay.
     (tmp_path / "raw/push_3_clean/bc/seed0.json").unlink()
     (tmp_path / "datasets/fetch_push_3_clean/data/chunk-000/file-000.parquet").unlink()
@@ -92,3 +117,19 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     with pytest.raises(FileNotFoundError, match="no LeRobot dataset at .*missing.*make_demos.py"):
         train_policy(tmp_path / "missing", run_dir, "vins", {}, QUICK, 0)
     assert not run_dir.exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
+    (["--demo-seeds", "1"], "--demo-seeds 1: a 95% interval"),
+    (["--perturb-seeds", "1"], "--perturb-seeds 1: pick 0 (none) or 2..--seeds"),
+    (["--steps", "12000", "--eval-freq", "5000"], "not a multiple of --eval-freq"),
+    (["--trials", "0"], "--trials must be >= 1"),
+    (["--demo-counts", "0"], "must be positive"),
+])
+def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
+    proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert words in proc.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "out").exists()

@@ -2,7 +2,8 @@
 
 Two kinds, each with a magnitude in metres (0 = no perturbation, the unperturbed episode exactly):
 - `gripper`: from `step` on, for `duration` steps, a push in a fixed horizontal direction is added to the
-  policy's dx, dy (clipped to the action box), `magnitude` metres in all: the gripper is driven off course.
+  policy's dx, dy (clipped to the action box), `magnitude` metres of mocap motion in all: the gripper is driven
+  off course (it follows about 65% of a commanded move, so 0.1 moves it about 6.5 cm; tests/eval/test_perturb.py).
 - `object`: at `step`, the object is moved `magnitude` metres horizontally (kept on the table) and stopped:
   a pushed block is displaced, a grasped one is dropped.
 The direction is drawn from the episode's seed alone, so every method meets the same perturbation.

@@ -363,8 +363,8 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
     rows = perturbation_rows(table)
     if rows:
         write("perturbation.md", "# Self-correction under perturbation\n\n" + header
-              + "Perturbations at step 10 (eval/perturb.py): `gripper M` pushes the gripper M metres off course over"
-                " 5 steps, `object M` moves the object M metres; the same direction per evaluation episode for every"
+              + "Perturbations at step 10 (eval/perturb.py): `gripper M` adds a push of M metres (commanded; the gripper"
+                " follows about 65% of it) over 5 steps, `object M` moves the object M metres; the same direction per evaluation episode for every"
                 " method. The drop is the success lost against the unperturbed episodes (`none`: the same seeds and"
                 " episodes); positive VINS's drop - BC's drop means VINS loses less.\n\n"
               + perturbation_markdown(rows) + "\n")
