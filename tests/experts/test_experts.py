@@ -1,4 +1,4 @@
-"""The scripted experts succeed on fresh seeds (the 1,000-seed rates are in the README)."""
+"""The scripted experts succeed on fresh seeds (the 1,000-seed rates are in docs/data.md)."""
 
 import numpy as np
 import pytest

@@ -35,3 +35,32 @@ def test_every_option_trains_saves_and_reloads(push_demos, train_config, tmp_pat
     assert policy.config.ns_anchor == "mc_return" and policy.config.interpolate_states
     assert policy.config.model_state_names == VALUE_DIMS
     assert torch.equal(act(result.policy, result.preprocessor, result.postprocessor, batch), act(policy, pre, post, batch))
+
+
+def test_the_search_perturbs_only_the_named_action_dims(trained_checkpoints):
+    policy, pre, _ = load_policy(trained_checkpoints["vins"], {"search_action_names": ["dx", "dy", "dz"]})
+    batch = pre(dict(env_observations()))
+    s, g = batch[policy.config.state_key], batch[policy.config.goal_key]
+    candidates = policy.candidates(s, g)
+    a0 = policy.bc(s, g)
+    assert torch.equal(candidates[:, :, 3], a0[:, None, 3].expand_as(candidates[:, :, 3]))  # BC's gripper command
+    assert candidates[:, 1:, :3].sub(a0[:, None, :3]).abs().amax() > 0  # the others are searched
+
+
+def test_a_search_margin_keeps_a0_unless_a_candidate_is_clearly_better(trained_checkpoints):
+    policy, _, _ = load_policy(trained_checkpoints["vins"], {"search_margin": 0.5})
+    scores = torch.tensor([[1.0, 1.4, 0.2], [1.0, 1.6, 1.7], [-2.0, -1.0, -3.0]])
+    assert policy.choose(scores).tolist() == [0, 2, 1]
+    plain, _, _ = load_policy(trained_checkpoints["vins"])
+    assert plain.choose(scores).tolist() == [1, 2, 1]
+
+
+def test_bad_search_options_are_refused():
+    import pytest
+
+    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+
+    with pytest.raises(ValueError, match="search_action_names must be a non-empty subset"):
+        VinsConfig(search_action_names=["yaw"])
+    with pytest.raises(ValueError, match="search_margin must be >= 0"):
+        VinsConfig(search_margin=-1.0)

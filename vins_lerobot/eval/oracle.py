@@ -44,5 +44,5 @@ def oracle_induced_action(policy, preprocessor, envs: list, batch: dict[str, tor
     goal_dummy = torch.zeros(b * k, g.shape[-1])
     normalised = preprocessor({OBS_STATE: raw_next, OBS_GOAL: goal_dummy})[c.state_key].reshape(b, k, -1)
     scores = policy.value(normalised, g[:, None].expand(b, k, g.shape[-1]))
-    best = scores.argmax(dim=1)
+    best = policy.choose(scores)
     return candidates[torch.arange(b), best]

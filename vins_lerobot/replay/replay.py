@@ -130,7 +130,7 @@ def vins_step(policy, batch: dict) -> tuple[torch.Tensor, dict]:
     s, g = batch[c.state_key], batch[c.goal_key]
     candidates = policy.candidates(s, g)  # (1, k, m)
     predicted, values = policy.predict_and_score(s, g, candidates)  # normalised next states and their V
-    best = int(values[0].argmax())
+    best = int(policy.choose(values)[0])
     return candidates[:, best], {"value_s": float(policy.value(s, g)[0]), "predicted": predicted[0],
                                  "values": values[0].numpy(), "chosen": best}
 

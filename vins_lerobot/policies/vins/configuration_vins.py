@@ -4,6 +4,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
 
+from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.common import FetchPolicyConfig
 
 # V sees positions, not velocities: the paper found a subset of the state helped, and the relative
@@ -82,6 +83,11 @@ class VinsConfig(FetchPolicyConfig):
     n_candidates: int = 200  # k
     alpha: float = 0.1  # search radius around a0, in action units
     candidate_seed: int = 0  # seeds the candidates at every reset(), so rollouts are reproducible
+    # Open choices of the search (eval-time; the defaults are the paper's): the action dims it perturbs
+    # (None: all; the others keep a0's value, e.g. ["dx", "dy", "dz"] keeps BC's gripper command), and the
+    # margin by which a candidate's V must beat V(M(s, a0)) to replace a0 (0: the plain argmax).
+    search_action_names: list[str] | None = None
+    search_margin: float = 0.0
 
     @property
     def v_min(self) -> float:
@@ -111,6 +117,12 @@ class VinsConfig(FetchPolicyConfig):
         super().__post_init__()
         if self.n_candidates < 1:
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
+        unknown = sorted(set(self.search_action_names or []) - set(ACTION_NAMES))
+        if unknown or self.search_action_names == []:
+            raise ValueError(f"search_action_names must be a non-empty subset of {ACTION_NAMES}, got"
+                             f" {self.search_action_names}")
+        if not self.search_margin >= 0:
+            raise ValueError(f"search_margin must be >= 0, got {self.search_margin}")
         if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight) < 0:
             raise ValueError("alpha, perturb_sigma, ns_lambda, ns_mu and mc_value_weight must be >= 0")
         if self.ns_anchor not in NS_ANCHORS:

@@ -10,6 +10,7 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
 from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
+from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.bc.modeling_bc import BCActor
 from vins_lerobot.policies.common import MAKE_DEMOS_HINT, check_policy_config, current, mlp
 from vins_lerobot.policies.vins import losses
@@ -186,15 +187,28 @@ class VinsPolicy(PreTrainedPolicy):
         s, g = current(batch[c.state_key]), current(batch[c.goal_key])
         candidates = self.candidates(s, g)  # (B, k, m)
         scores = self.score_candidates(s, g, candidates)  # (B, k)
-        best = scores.argmax(dim=1)
+        best = self.choose(scores)
         return candidates[torch.arange(len(best), device=best.device), best]
+
+    def choose(self, scores: Tensor) -> Tensor:
+        """The index of the candidate the induced policy takes, (B,): the highest V, unless it beats a0's
+        (candidate 0) by no more than `search_margin`, when a0 is kept. Every caller of the search chooses here."""
+        best = scores.argmax(dim=1)
+        if self.config.search_margin > 0:
+            rows = torch.arange(len(best), device=best.device)
+            gain = scores[rows, best] - scores[:, 0]
+            best = torch.where(gain > self.config.search_margin, best, torch.zeros_like(best))
+        return best
 
     @torch.no_grad()
     def candidates(self, s: Tensor, g: Tensor) -> Tensor:
-        """a0 + alpha * xi_i, xi_i ~ U[-1, 1]^m, clipped to the action box; candidate 0 is a0 itself."""
+        """a0 + alpha * xi_i, xi_i ~ U[-1, 1]^m (zero on dims outside search_action_names), clipped to the action
+        box; candidate 0 is a0 itself."""
         c = self.config
         a0 = self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
         xi = torch.rand(s.shape[0], c.n_candidates, c.action_dim, generator=self._generator) * 2 - 1
+        if c.search_action_names is not None:  # the other dims keep a0's value
+            xi = xi * torch.tensor([n in c.search_action_names for n in ACTION_NAMES], dtype=xi.dtype)
         cands = (a0[:, None] + c.alpha * xi.to(s.device)).clamp(-1.0, 1.0)
         cands[:, 0] = a0
         return cands
