@@ -25,13 +25,17 @@ def parse_override(text: str) -> tuple[str, object]:
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.eval.perturb import DEFAULT_DURATION, DEFAULT_STEP, parse_perturbation
     from vins_lerobot.eval.evaluate import (
         EVAL_SEED_STREAM,
         VALIDATION_SEED_STREAM,
         EvalError,
         EvalRequest,
         evaluate,
+    )
+    from vins_lerobot.eval.perturb import (
+        DEFAULT_DURATION,
+        DEFAULT_STEP,
+        parse_perturbation,
     )
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

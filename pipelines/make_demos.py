@@ -8,9 +8,14 @@ import signal
 import sys
 from pathlib import Path
 
-from vins_lerobot.data.demos import PROVENANCE_KEY, DemoConfig, DemoError, ExpertFailedError, make_demos
+from vins_lerobot.data.demos import (
+    PROVENANCE_KEY,
+    DemoConfig,
+    DemoError,
+    ExpertFailedError,
+    make_demos,
+)
 from vins_lerobot.envs.fetch import TASKS
-
 
 # The paper's demonstration counts: 10 for Reach, 200 for Pick and Push.
 DEFAULT_SET = [("reach", 10), ("push", 200), ("pick", 200)]

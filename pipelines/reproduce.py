@@ -51,8 +51,16 @@ def run_all(fn, todo: list, a, name, summary) -> int:
 
 def run_rl(a, p) -> int:
     from vins_lerobot.study.offline import git_commit, make_study_datasets
-    from vins_lerobot.study.rl import (RL_METHODS, RL_REGIME, RL_TASKS, VINS_RL_VARIANTS, plan_rl, run_rl_job,
-                                       stale_results, write_rl_results)
+    from vins_lerobot.study.rl import (
+        RL_METHODS,
+        RL_REGIME,
+        RL_TASKS,
+        VINS_RL_VARIANTS,
+        plan_rl,
+        run_rl_job,
+        stale_results,
+        write_rl_results,
+    )
 
     seeds = a.seeds or 3
     baseline_seeds = a.rl_baseline_seeds or seeds
@@ -92,7 +100,14 @@ def run_rl(a, p) -> int:
 
 
 def run_curves(a, p) -> int:
-    from vins_lerobot.study.curves import CURVE_DATASETS, CURVE_METHODS, DEFAULT_CURVE_METHODS, plan_curves, run_curve_job, write_curves
+    from vins_lerobot.study.curves import (
+        CURVE_DATASETS,
+        CURVE_METHODS,
+        DEFAULT_CURVE_METHODS,
+        plan_curves,
+        run_curve_job,
+        write_curves,
+    )
     from vins_lerobot.study.offline import git_commit, make_study_datasets
 
     methods = a.curve_methods or DEFAULT_CURVE_METHODS
@@ -186,8 +201,15 @@ def main(argv=None) -> int:
 
 
 def run_study(a, profile, datasets) -> int:
-    from vins_lerobot.study.offline import (demo_curve_datasets, git_commit, make_study_datasets, plan, run_job,
-                                            stale_results)
+    from vins_lerobot.study.offline import (
+        demo_curve_datasets,
+        git_commit,
+        make_study_datasets,
+        missing_methods,
+        plan,
+        run_job,
+        stale_results,
+    )
     from vins_lerobot.study.tables import time_shares, write_tables
 
     work = a.work_dir or a.out
@@ -203,7 +225,7 @@ def run_study(a, profile, datasets) -> int:
     start = time.time()
     print(f"datasets under {work / 'datasets'} ...", flush=True)
     make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
-    todo = [j for j in jobs if not j.result_path.exists()]
+    todo = [j for j in jobs if missing_methods(j)]
     print(f"{len(jobs)} jobs, {len(jobs) - len(todo)} already done; profile {asdict(profile)}", flush=True)
     failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
                      lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))

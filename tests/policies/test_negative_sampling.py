@@ -3,8 +3,13 @@
 import pytest
 import torch
 
-from vins_lerobot.training.in_memory import (frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors,
-                                             train)
+from vins_lerobot.training.in_memory import (
+    frame_rewards,
+    load_training_tensors,
+    monte_carlo_returns,
+    normalised_tensors,
+    train,
+)
 
 
 def value_gap(result, dataset_root):

@@ -3,13 +3,12 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from vins_lerobot.study.executor import run_jobs
-from dataclasses import replace
-
 from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_job
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -97,6 +96,16 @@ def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
     assert result["best_step"] in (5, 10) and "checkpoints/best" in result["methods"]["VINS"]["policy_path"]
     assert len(result["methods"]["VINS"]["episodes"]["success"]) == 3
     assert [s["perturbation"]["kind"] for s in result["perturbed"]["VINS"]].count("object") == 3
+    # A method added to the study since a job finished is evaluated alone, on the job's own checkpoint.
+    path = tmp_path / "raw/push_3_clean/vins/seed1.json"
+    before = json.loads(path.read_text())
+    dropped = dict(before, methods={m: v for m, v in before["methods"].items() if m != "VINS w/o BC (a0 = 0)"})
+    path.write_text(json.dumps(dropped))
+    added = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert added.returncode == 0 and "13 jobs, 12 already done" in added.stdout, added.stderr[-2000:]
+    after = json.loads(path.read_text())
+    assert after["methods"]["VINS w/o BC (a0 = 0)"]["episodes"] == before["methods"]["VINS w/o BC (a0 = 0)"]["episodes"]
+    assert after["methods"]["VINS"] == before["methods"]["VINS"] and list(after["added_methods"]) == ["VINS w/o BC (a0 = 0)"]
     # A rerun with another profile is refused before any work: the two would be mixed.
     other = subprocess.run([*args[:-2], "--trials", "4", "--workers", "1"], capture_output=True, text=True, timeout=300)
     assert other.returncode == 2 and "holds results of another profile" in other.stderr

@@ -8,8 +8,14 @@ from pathlib import Path
 import pytest
 import torch
 
-from vins_lerobot.training.in_memory import (best_curve_step, frame_rewards, load_training_tensors, monte_carlo_returns,
-                                             normalised_tensors, train)
+from vins_lerobot.training.in_memory import (
+    best_curve_step,
+    frame_rewards,
+    load_training_tensors,
+    monte_carlo_returns,
+    normalised_tensors,
+    train,
+)
 from vins_lerobot.training.learning_curve import ValueReport, value_report
 
 ROOT = Path(__file__).resolve().parents[2]

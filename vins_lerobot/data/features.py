@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from vins_lerobot.envs.fetch import ACHIEVED_GOAL_NAMES, ACTION_DIM, ACTION_NAMES, GOAL_NAMES, FetchTask
+from vins_lerobot.envs.fetch import (
+    ACHIEVED_GOAL_NAMES,
+    ACTION_DIM,
+    ACTION_NAMES,
+    GOAL_NAMES,
+    FetchTask,
+)
 
 OBS_STATE = "observation.state"  # the env's `observation` vector
 OBS_GOAL = "observation.goal"  # desired_goal

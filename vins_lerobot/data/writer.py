@@ -170,10 +170,11 @@ class EpisodeWriter:
 
     # The bulk path: what `save_episode` writes, for many episodes at a time.
     def _flush(self) -> None:
-        import datasets
         import pyarrow.parquet as pq
         from lerobot.datasets.compute_stats import compute_episode_stats
         from lerobot.datasets.utils import DEFAULT_DATA_PATH, flatten_dict
+
+        import datasets
 
         if not self._pending:
             return
@@ -229,7 +230,11 @@ class EpisodeWriter:
         import pyarrow as pa
         import pyarrow.parquet as pq
         from lerobot.datasets.compute_stats import aggregate_stats
-        from lerobot.datasets.utils import DEFAULT_EPISODES_PATH, write_info, write_stats
+        from lerobot.datasets.utils import (
+            DEFAULT_EPISODES_PATH,
+            write_info,
+            write_stats,
+        )
 
         self._parquet_writer.close()
         self._parquet_writer = None

@@ -1,7 +1,7 @@
 from vins_lerobot.envs.fetch import (
+    ACHIEVED_GOAL_NAMES,
     ACTION_DIM,
     ACTION_NAMES,
-    ACHIEVED_GOAL_NAMES,
     FPS,
     GOAL_NAMES,
     TASKS,

@@ -12,9 +12,14 @@ from pathlib import Path
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from vins_lerobot.data.features import DONE, REWARD
+from vins_lerobot.data.features import DONE
 from vins_lerobot.eval.rollout import load_policy
-from vins_lerobot.training.in_memory import frame_rewards, load_training_tensors, monte_carlo_returns, normalised_tensors
+from vins_lerobot.training.in_memory import (
+    frame_rewards,
+    load_training_tensors,
+    monte_carlo_returns,
+    normalised_tensors,
+)
 from vins_lerobot.training.learning_curve import value_report
 
 

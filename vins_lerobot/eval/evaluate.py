@@ -12,10 +12,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.data.demos import dataset_seeds, reset_seeds
+from vins_lerobot.envs.fetch import get_task
 from vins_lerobot.eval.perturb import Perturbation
 from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, load_policy, run_episodes
-from vins_lerobot.envs.fetch import get_task
 
 # Evaluation seeds come from their own stream, minus any seed a dataset used: the same list for every
 # method evaluated on a task, so comparisons are paired.
@@ -223,9 +224,5 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
 
 def write_results(out_dir: Path, records: list[EpisodeRecord], summary: dict) -> None:
     """records.jsonl and summary.json, each written to a temporary file and renamed into place."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for name, text in (("records.jsonl", "".join(json.dumps(r.to_dict()) + "\n" for r in records)),
-                       ("summary.json", json.dumps(summary, indent=2) + "\n")):
-        tmp = out_dir / f".{name}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, out_dir / name)
+    write_text(out_dir / "records.jsonl", "".join(json.dumps(r.to_dict()) + "\n" for r in records))
+    write_json(out_dir / "summary.json", summary, indent=2)

@@ -17,7 +17,13 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from vins_lerobot.envs.fetch import ACTION_SCALE, EPISODE_STEPS, TABLE_X, TABLE_Y, FetchTask
+from vins_lerobot.envs.fetch import (
+    ACTION_SCALE,
+    EPISODE_STEPS,
+    TABLE_X,
+    TABLE_Y,
+    FetchTask,
+)
 
 PERTURB_KINDS = ("gripper", "object")
 DIRECTION_SEED_STREAM = 31_415  # the perturbations' directions: a stream of their own, keyed by the episode seed

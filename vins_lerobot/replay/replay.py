@@ -9,10 +9,24 @@ import numpy as np
 import torch
 
 from vins_lerobot.data.demos import PROVENANCE_KEY
-from vins_lerobot.data.features import ACTION, OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS
+from vins_lerobot.data.features import (
+    ACTION,
+    OBS_ACHIEVED_GOAL,
+    OBS_GOAL,
+    OBS_IMAGE,
+    OBS_STATE,
+    REWARD,
+    SUCCESS,
+)
 from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, FetchTask, get_task, make_env
 from vins_lerobot.replay.recording import EpisodeRecorder, Frame, recording_file
-from vins_lerobot.replay.value_map import ValueMap, figure_rgb, render, save_png, value_map
+from vins_lerobot.replay.value_map import (
+    ValueMap,
+    figure_rgb,
+    render,
+    save_png,
+    value_map,
+)
 
 
 class ReplayError(ValueError):

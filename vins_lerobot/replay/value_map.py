@@ -104,7 +104,9 @@ def figure_rgb(fig) -> np.ndarray:
 
 def save_png(fig, path: Path) -> None:
     """Write the figure to `path` via a temporary file, so no half-written PNG is left."""
+    from vins_lerobot.atomic import partial_path
+
     path = Path(path)
-    partial = path.with_name(f".{path.name}.partial.png")
+    partial = partial_path(path)
     fig.savefig(partial, dpi=110)
     partial.replace(path)

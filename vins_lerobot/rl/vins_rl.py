@@ -9,7 +9,6 @@ and `lerobot-eval` load them, and a killed run resumes from the last one with no
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vins_lerobot.atomic import save_figure, write_csv
 from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import FetchTask, get_task, make_env
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
@@ -69,7 +69,12 @@ class RLConfig:
 
 def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     """Every check that needs no rollout; returns the task and the demonstrations' root."""
-    from vins_lerobot.eval.evaluate import EvalError, check_checkpoint, check_policy_matches_task, checkpoint_dataset_root
+    from vins_lerobot.eval.evaluate import (
+        EvalError,
+        check_checkpoint,
+        check_policy_matches_task,
+        checkpoint_dataset_root,
+    )
 
     if cfg.env_steps <= 0:
         raise RLError(f"--env-steps must be positive, got {cfg.env_steps}")
@@ -138,7 +143,11 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
     frame's discounted return G (not a buffer field: the NS anchor of `ns_anchor=mc_return`)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from vins_lerobot.training.in_memory import load_training_tensors, monte_carlo_returns, normalised_tensors
+    from vins_lerobot.training.in_memory import (
+        load_training_tensors,
+        monte_carlo_returns,
+        normalised_tensors,
+    )
 
     c = policy.config
     dataset = LeRobotDataset(f"local/{root.name}", root=root)
@@ -230,12 +239,7 @@ def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
     import matplotlib.pyplot as plt
 
     csv_path, png_path = output_dir / "learning_curve.csv", output_dir / "learning_curve.png"
-    partial = csv_path.with_name(".learning_curve.csv.partial")
-    with partial.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(curve[0]))
-        writer.writeheader()
-        writer.writerows(curve)
-    partial.replace(csv_path)
+    write_csv(csv_path, curve)
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([r["env_steps"] for r in curve], [100 * r["success_rate"] for r in curve], marker="o")
     ax.set_xlabel("env steps")
@@ -244,10 +248,7 @@ def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
     ax.set_title(title)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    partial_png = png_path.with_name(".learning_curve.partial.png")
-    fig.savefig(partial_png, dpi=110)
-    plt.close(fig)
-    partial_png.replace(png_path)
+    save_figure(fig, png_path)
 
 
 def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, optimizer,
@@ -289,10 +290,9 @@ def make_optimizer(policy, train_bc: bool = False):
 
 def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     """Run (or resume) VINS+RL into cfg.output_dir; returns the learning curve and throughput."""
-    from tqdm import tqdm
-
     from lerobot.datasets.utils import load_info
     from lerobot.utils.train_utils import load_training_state
+    from tqdm import tqdm
 
     from vins_lerobot.data.demos import dataset_seeds
     from vins_lerobot.eval.evaluate import evaluation_seeds

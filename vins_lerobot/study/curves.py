@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.study.offline import REGIMES, TASK_TITLES, dataset_path, git_commit, write_json_atomic
+from vins_lerobot.atomic import write_json
+from vins_lerobot.study.offline import REGIMES, TASK_TITLES, dataset_path, git_commit
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
 # method -> (policy type, config fields). "vins" is the default; the others say what they change.
@@ -96,7 +97,7 @@ def run_curve_job(job: CurveJob) -> dict:
               "config": {**fields, **job.extra}, "resolved_config": resolved,  # what the defaults were at the time
               "git_commit": git_commit(),
               "curve": read_curve(run_dir / "learning_curve.csv")}
-    write_json_atomic(job.result_path, result)
+    write_json(job.result_path, result)
     return result
 
 
@@ -132,7 +133,6 @@ def _cell(values: list[float] | None, scale: float = 100.0) -> str:
 
 def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
     """learning_curves.md (a table per dataset: success and V's bias at each evaluated step) and .png."""
-    from vins_lerobot.training.learning_curve import plot_curves
 
     results = load_curve_results(root)
     table = collect_curves(results)

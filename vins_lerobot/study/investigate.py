@@ -11,8 +11,9 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from vins_lerobot.study.offline import Profile, dataset_path, train_policy, write_json_atomic
+from vins_lerobot.atomic import write_json
 from vins_lerobot.policies.vins.configuration_vins import DEFAULT_VALUE_STATE_NAMES
+from vins_lerobot.study.offline import Profile, dataset_path, train_policy
 
 GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]
 DEFAULTS = "defaults (k 200, alpha 0.1)"
@@ -90,7 +91,7 @@ def run_probe(job: ProbeJob) -> dict:
     summary = evaluate(EvalRequest(checkpoint, task=task, n_episodes=job.trials, overrides=overrides, workers=1,
                                    seed_stream=VALIDATION_SEED_STREAM), progress=False)
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "summary": summary}
-    write_json_atomic(job.result_path, result)
+    write_json(job.result_path, result)
     return result
 
 

@@ -18,6 +18,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from vins_lerobot.atomic import write_json
 from vins_lerobot.data.demos import DemoConfig, make_demos
 
 REGIMES = {"clean": 0.0, "noisy": 0.2}  # noise std on the executed demo actions
@@ -216,13 +217,6 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     return train(cfg, progress=False)
 
 
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
-
-
 def episode_outcomes(out_dir: Path) -> dict:
     """Every episode's outcome, in evaluation-seed order, as '0'/'1' strings (for paired differences)."""
     records = [json.loads(line) for line in (out_dir / "records.jsonl").read_text().splitlines()]
@@ -235,15 +229,36 @@ def _method_dir(method: str) -> str:
     return method.replace(" ", "_").replace("/", "")
 
 
-def run_job(job: Job) -> dict:
-    """Train one variant with one seed (the expert: none), evaluate its methods, write the job's raw result."""
-    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
-    from vins_lerobot.eval.perturb import Perturbation
+def missing_methods(job: Job) -> list[str]:
+    """The job's methods its finished result lacks (all of them when there is no result)."""
+    if not job.result_path.exists():
+        return job.methods()
+    done = json.loads(job.result_path.read_text())["methods"]
+    return [m for m in job.methods() if m not in done]
 
+
+def run_job(job: Job) -> dict:
+    """Train one variant with one seed (the expert: none), evaluate its methods, write the job's raw result.
+
+    A finished result that lacks some of the job's methods (a method added to the study since) gets only those
+    evaluated, on its own checkpoint when that is still there; otherwise the job is trained again."""
     profile = Profile(**job.profile)
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
     run_dir = Path(job.root) / "runs" / job.dataset / job.variant / f"seed{job.seed}"
-    seconds = {"training": 0.0, "validation and checkpoints": 0.0, "evaluation": 0.0, "perturbation": 0.0}
+    previous = json.loads(job.result_path.read_text()) if job.result_path.exists() else None
+    if previous is not None and job.variant != "expert":
+        checkpoint = Path(next(iter(previous["methods"].values()))["policy_path"]) if previous["methods"] else None
+        if checkpoint is not None and (checkpoint / "model.safetensors").is_file():
+            todo = missing_methods(job)
+            methods, perturbed, seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, todo)
+            previous["methods"].update(methods)
+            previous.setdefault("perturbed", {}).update(perturbed)
+            for part, value in seconds.items():
+                previous["seconds"][part] = previous["seconds"].get(part, 0.0) + value
+            previous.setdefault("added_methods", {}).update({m: git_commit() for m in todo})
+            write_json(job.result_path, previous)
+            return previous
+    seconds = {"training": 0.0, "validation and checkpoints": 0.0}
     trained, checkpoint = None, None
     start = time.perf_counter()
     if job.variant != "expert":
@@ -255,9 +270,27 @@ def run_job(job: Job) -> dict:
         seconds["validation and checkpoints"] = time.perf_counter() - start - trained.seconds
     else:
         shutil.rmtree(run_dir, ignore_errors=True)
+    methods, perturbed, eval_seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, job.methods())
+    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "git_commit": git_commit(),
+              "train_seconds": trained.seconds if trained else 0.0,
+              "train_losses": trained.last_logs if trained else {},
+              "best_step": trained.best_step if trained else None, "seconds": {**seconds, **eval_seconds},
+              "methods": methods, "perturbed": perturbed}
+    write_json(job.result_path, result)
+    return result
+
+
+def evaluate_methods(job: Job, profile: Profile, checkpoint: Path | None, data: Path, run_dir: Path,
+                     names: list[str]) -> tuple[dict, dict, dict]:
+    """Evaluate the named methods of a job (unperturbed, and at its perturbation points): the summaries with
+    every episode's outcome, the perturbed summaries, and the seconds spent on each."""
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+    from vins_lerobot.eval.perturb import Perturbation
+
     trials = profile.demo_trials if job.part == "demos" else profile.trials
     methods, perturbed = {}, {}
-    for method in job.methods():
+    seconds = {"evaluation": 0.0, "perturbation": 0.0}
+    for method in names:
         _, overrides, oracle = METHODS.get(method, (None, {}, False))
         overrides = {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in overrides.items()}
         points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT] else [])
@@ -278,13 +311,7 @@ def run_job(job: Job) -> dict:
             else:
                 perturbed.setdefault(method, []).append(summary)
             seconds["perturbation" if perturbation else "evaluation"] += time.perf_counter() - tic
-    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "git_commit": git_commit(),
-              "train_seconds": trained.seconds if trained else 0.0,
-              "train_losses": trained.last_logs if trained else {},
-              "best_step": trained.best_step if trained else None, "seconds": seconds,
-              "methods": methods, "perturbed": perturbed}
-    write_json_atomic(job.result_path, result)
-    return result
+    return methods, perturbed, seconds
 
 
 def git_commit() -> str:

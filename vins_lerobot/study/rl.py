@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.study.offline import QUICK, dataset_path, train_policy, write_json_atomic
+from vins_lerobot.atomic import write_json
+from vins_lerobot.study.offline import QUICK, dataset_path, train_policy
 
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
@@ -101,7 +102,7 @@ def run_rl_job(job: RLJob) -> dict:
     out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
     if job.method in VINS_RL_VARIANTS:
         out["options"] = VINS_RL_VARIANTS[job.method]
-    write_json_atomic(job.result_path, out)
+    write_json(job.result_path, out)
     return out
 
 

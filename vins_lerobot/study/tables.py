@@ -7,15 +7,23 @@ interval and a verdict, for the goal reached at any step (the paper's measure) a
 from __future__ import annotations
 
 import json
-import os
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
+from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.eval.rollout import OUTCOMES
-from vins_lerobot.study.offline import (CURVE_METHODS, EXPERT, METHODS, PAPER, PAPER_DATASETS, PERTURBATIONS,
-                                        TABLE1_METHODS, TASK_TITLES)
+from vins_lerobot.study.offline import (
+    CURVE_METHODS,
+    EXPERT,
+    METHODS,
+    PAPER,
+    PAPER_DATASETS,
+    PERTURBATIONS,
+    TABLE1_METHODS,
+    TASK_TITLES,
+)
 from vins_lerobot.study.stats import difference, difference_of_drops
 
 TABLE2_METHODS = [m for m in METHODS if m not in TABLE1_METHODS]
@@ -150,13 +158,8 @@ def outcome_table(results: list[dict], regime: str) -> str:
 
 
 def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 def _pyplot():
@@ -339,11 +342,8 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
     written = []
 
     def write(name: str, text: str) -> None:
-        path = root / name
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-        written.append(path)
+        write_text(root / name, text)
+        written.append(root / name)
 
     paper_note = "Paper numbers (HER-policy demonstrations, 10 seeds x 2000 trials, any step) in the paper columns.\n"
     write("table1.md", "# Table 1: BC vs VINS\n\n" + header + paper_note + "\n" + "\n\n".join(

@@ -145,12 +145,9 @@ def _value_mean_out_of_bounds(policy_cfg, logs: dict, slack: float = 1.0) -> boo
 
 def update_best_checkpoint(checkpoint_dir: Path) -> None:
     """Point checkpoints/best at `checkpoint_dir`, replacing the link in one rename."""
-    link = checkpoint_dir.parent / BEST_CHECKPOINT_LINK
-    partial = checkpoint_dir.parent / f".{BEST_CHECKPOINT_LINK}.partial"
-    if partial.is_symlink():
-        partial.unlink()
-    partial.symlink_to(checkpoint_dir.name)
-    os.replace(partial, link)
+    from vins_lerobot.atomic import point_symlink
+
+    point_symlink(checkpoint_dir.parent / BEST_CHECKPOINT_LINK, checkpoint_dir.name)
 
 
 def best_curve_step(rows: list[dict]) -> int | None:

@@ -16,14 +16,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
 from lerobot.datasets.utils import load_info
 
+from vins_lerobot.atomic import save_figure, write_csv
 from vins_lerobot.data.demos import PROVENANCE_KEY, dataset_seeds
 from vins_lerobot.data.features import OBS_GOAL, OBS_STATE, REWARD
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import get_task, make_env
-from vins_lerobot.eval.evaluate import BATCH_ENVS, VALIDATION_SEED_STREAM, evaluation_seeds
+from vins_lerobot.eval.evaluate import (
+    BATCH_ENVS,
+    VALIDATION_SEED_STREAM,
+    evaluation_seeds,
+)
 from vins_lerobot.eval.rollout import run_episodes
 from vins_lerobot.experts import make_expert
 from vins_lerobot.training.in_memory import monte_carlo_returns
@@ -168,14 +172,7 @@ class LearningCurve:
 
     def write(self) -> None:
         """learning_curve.csv and .png, each written beside and renamed into place."""
-        fields = list(dict.fromkeys(k for r in self.rows for k in r))
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        partial = self.path.with_name(f".{CURVE_CSV}.partial")
-        with partial.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=fields)
-            writer.writeheader()
-            writer.writerows(self.rows)
-        partial.replace(self.path)
+        write_csv(self.path, self.rows)
         plot_curves({self.title: self.rows}, self.path.with_name(CURVE_PNG))
 
 
@@ -211,7 +208,4 @@ def plot_curves(curves: dict[str, list[dict]], out: Path, title: str | None = No
         ax_s.legend(fontsize=7)
     fig.suptitle(title or next(iter(curves)))
     fig.tight_layout()
-    partial = Path(out).with_name(f".{Path(out).stem}.partial.png")
-    fig.savefig(partial, dpi=110)
-    plt.close(fig)
-    partial.replace(out)
+    save_figure(fig, out)

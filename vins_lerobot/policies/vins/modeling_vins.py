@@ -12,7 +12,12 @@ from torch import Tensor, nn
 from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.bc.modeling_bc import BCActor
-from vins_lerobot.policies.common import MAKE_DEMOS_HINT, check_policy_config, current, mlp
+from vins_lerobot.policies.common import (
+    MAKE_DEMOS_HINT,
+    check_policy_config,
+    current,
+    mlp,
+)
 from vins_lerobot.policies.vins import losses
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
