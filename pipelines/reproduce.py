@@ -62,8 +62,8 @@ def run_rl(a, p) -> int:
         write_rl_results,
     )
 
-    seeds = a.seeds or 3
-    baseline_seeds = a.rl_baseline_seeds or seeds
+    seeds = 3 if a.seeds is None else a.seeds  # an explicit 0 is refused below, never replaced
+    baseline_seeds = seeds if a.rl_baseline_seeds is None else a.rl_baseline_seeds
     if min(seeds, baseline_seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
         p.error("--seeds, --rl-baseline-seeds, --rl-env-steps, --rl-eval-freq, --rl-eval-episodes and --rl-demos"
                 " must be positive")
@@ -114,7 +114,8 @@ def run_curves(a, p) -> int:
     unknown = sorted(set(methods) - set(CURVE_METHODS))
     if unknown:
         p.error(f"unknown --curve-methods {unknown}; choose from {sorted(CURVE_METHODS)}")
-    seeds, steps, freq, episodes = a.seeds or 2, a.steps or 50_000, a.curve_eval_freq, a.trials or 100
+    seeds, steps, freq, episodes = [default if value is None else value for value, default in
+                                    ((a.seeds, 2), (a.steps, 50_000), (a.curve_eval_freq, 5000), (a.trials, 100))]
     if min(seeds, steps, freq, episodes) <= 0:
         p.error("--seeds, --steps, --curve-eval-freq and --trials must be positive")
     datasets = a.datasets or CURVE_DATASETS

@@ -100,3 +100,18 @@ def test_vins_needs_rewards(tmp_path, train_config):
     ds.finalize()
     with pytest.raises(ValueError, match="next.reward"):
         train(train_config("vins", tmp_path / "no_reward", tmp_path / "run", steps=2), progress=False)
+
+
+@pytest.mark.parametrize("policy_type", ["bc", "vins"])
+def test_one_unbatched_dataset_observation_goes_through_the_policys_own_preprocessor(trained_checkpoints, push_demos,
+                                                                                      policy_type):
+    # LeRobot's robot loops pass one observation: every key the policy reads must get its batch dim.
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    policy, pre, post = load_policy(trained_checkpoints[policy_type])
+    frame = LeRobotDataset(f"local/{push_demos.out.name}", root=push_demos.out)[7]
+    obs = {k: v for k, v in frame.items() if k.startswith("observation.")}
+    assert obs["observation.goal"].dim() == 1
+    policy.reset()
+    action = post(policy.select_action(pre(obs)))
+    assert action.shape == (1, 4)

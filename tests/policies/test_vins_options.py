@@ -45,6 +45,11 @@ def test_the_search_perturbs_only_the_named_action_dims(trained_checkpoints):
     a0 = policy.bc(s, g)
     assert torch.equal(candidates[:, :, 3], a0[:, None, 3].expand_as(candidates[:, :, 3]))  # BC's gripper command
     assert candidates[:, 1:, :3].sub(a0[:, None, :3]).abs().amax() > 0  # the others are searched
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+
+    summary = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=2, workers=1,
+                                   overrides={"search_action_names": ["dx", "dy", "dz"]}), progress=False)
+    assert summary["overrides"] == {"search_action_names": ["dx", "dy", "dz"]}
 
 
 def test_a_search_margin_keeps_a0_unless_a_candidate_is_clearly_better(trained_checkpoints):

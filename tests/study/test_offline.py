@@ -135,6 +135,9 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--steps", "12000", "--eval-freq", "5000"], "not a multiple of --eval-freq"),
     (["--trials", "0"], "--trials must be >= 1"),
     (["--demo-counts", "0"], "must be positive"),
+    (["--rl", "--seeds", "0"], "must be positive"),  # an explicit 0 never falls back to the default
+    (["--rl", "--rl-baseline-seeds", "0"], "must be positive"),
+    (["--curves", "--seeds", "0"], "must be positive"),
 ])
 def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
     proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],

@@ -147,7 +147,7 @@ def _run_batch(policy_path: str | None, overrides: dict, task_name: str, perturb
         records = run_episodes(None, None, None, get_task(task_name), seeds, perturbation=perturb,
                                expert=make_expert(task_name))
         return [r.to_dict() for r in records]
-    key = (policy_path, tuple(sorted(overrides.items())))
+    key = (policy_path, json.dumps(overrides, sort_keys=True))  # values may be lists
     if key not in _WORKER_CACHE:
         _WORKER_CACHE.clear()
         _WORKER_CACHE[key] = load_policy(policy_path, overrides)

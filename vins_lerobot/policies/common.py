@@ -185,6 +185,26 @@ class GoalFromEnvironmentStateStep(ObservationProcessorStep):
         return features
 
 
+@dataclass
+@ProcessorStepRegistry.register(name="vins_batch_observations")
+class BatchObservationsStep(ObservationProcessorStep):
+    """One unbatched observation gets a batch dim on every vector it holds: LeRobot's own step batches
+    observation.state and observation.environment_state only, and these policies also read the goal."""
+
+    def observation(self, observation):
+        if not any(isinstance(v, Tensor) and v.dim() == 1 for k, v in observation.items()
+                   if k.startswith("observation.") and not k.startswith("observation.images")):
+            return observation
+        return {k: v.unsqueeze(0) if isinstance(v, Tensor) and v.dim() == 1 and k.startswith("observation.")
+                and not k.startswith("observation.images") else v for k, v in observation.items()}
+
+    def get_config(self) -> dict[str, Any]:
+        return {}
+
+    def transform_features(self, features):
+        return features
+
+
 def make_state_goal_processors(
     config: FetchPolicyConfig, dataset_stats: dict[str, dict[str, Tensor]] | None = None
 ) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
@@ -194,6 +214,7 @@ def make_state_goal_processors(
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
         GoalFromEnvironmentStateStep(goal_key=config.goal_key),
+        BatchObservationsStep(),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),
         NormalizerProcessorStep(features=features, norm_map=config.normalization_mapping, stats=stats,
