@@ -17,8 +17,8 @@ import torch
 
 from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.rl.baselines import BaselineConfig, make_agent
-from vins_lerobot.study.rl import VINS_RL_OPTIONS, VINS_RL_VARIANTS
 from vins_lerobot.rl.vins_rl import RLConfig, train_rl
+from vins_lerobot.study.rl import VINS_RL_OPTIONS, VINS_RL_VARIANTS
 
 
 def bare_rate(task, steps: int) -> float:

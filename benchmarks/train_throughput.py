@@ -28,11 +28,10 @@ from lerobot.configs.train import TrainPipelineConfig  # noqa: E402
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.policies.factory import make_policy, make_pre_post_processors  # noqa: E402
 
-from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
 from vins_lerobot.envs.fetch import make_env  # noqa: E402
+from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E402
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
-
 
 PAPER_LITERAL = {"ns_anchor": "target", "clip_targets": False, "mc_value_weight": 0.0}
 

@@ -115,3 +115,22 @@ def test_one_unbatched_dataset_observation_goes_through_the_policys_own_preproce
     policy.reset()
     action = post(policy.select_action(pre(obs)))
     assert action.shape == (1, 4)
+
+
+def test_select_action_runs_on_one_thread_and_leaves_the_callers_setting(trained_checkpoints):
+    policy, pre, post = load_policy(trained_checkpoints["vins"])
+    batch = pre(dict(env_observations()))
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        seen = []
+        original = policy.score_candidates
+        policy.score_candidates = lambda *a: seen.append(torch.get_num_threads()) or original(*a)
+        policy.reset()
+        action = policy.select_action(batch)
+        assert seen == [1] and torch.get_num_threads() == 2
+        policy.score_candidates = original
+        policy.reset()
+        assert torch.equal(action, type(policy).select_action.__wrapped__(policy, batch))
+    finally:
+        torch.set_num_threads(before)

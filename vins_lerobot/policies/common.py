@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -141,6 +142,24 @@ def mlp(in_dim: int, out_dim: int, hidden_dim: int, n_hidden_layers: int, layer_
         width = hidden_dim
     layers.append(nn.Linear(width, out_dim))
     return nn.Sequential(*layers)
+
+
+def one_torch_thread(fn):
+    """Run `fn` on one torch thread and restore the caller's setting after: these small MLPs run 10x slower
+    with more threads on a loaded machine, and a policy must not change its user's setting for good."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        threads = torch.get_num_threads()
+        if threads == 1:
+            return fn(*args, **kwargs)
+        torch.set_num_threads(1)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            torch.set_num_threads(threads)
+
+    return wrapper
 
 
 def current(x: Tensor) -> Tensor:

@@ -8,7 +8,7 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
 from vins_lerobot.policies.bc.configuration_bc import BcConfig
-from vins_lerobot.policies.common import check_policy_config, current, mlp
+from vins_lerobot.policies.common import check_policy_config, current, mlp, one_torch_thread
 from vins_lerobot.policies.vins.losses import bc_loss
 
 
@@ -46,6 +46,7 @@ class BcPolicy(PreTrainedPolicy):
         loss = bc_loss(self.actor(current(batch[c.state_key]), current(batch[c.goal_key])), batch[ACTION])
         return loss, {"bc_loss": loss.item()}
 
+    @one_torch_thread
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         c = self.config

@@ -17,6 +17,7 @@ from vins_lerobot.policies.common import (
     check_policy_config,
     current,
     mlp,
+    one_torch_thread,
 )
 from vins_lerobot.policies.vins import losses
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig
@@ -186,6 +187,7 @@ class VinsPolicy(PreTrainedPolicy):
         torch._foreach_lerp_(list(self.value_target.parameters()), list(self.value.parameters()), self.config.tau)
 
     # Acting: the induced policy.
+    @one_torch_thread
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         c = self.config
