@@ -97,7 +97,7 @@ def main(argv=None) -> int:
         print_report(make_demos(cfg, progress=cfg.progress))
     except DemoError as e:
         parser.error(str(e))
-    except ExpertFailedError as e:
+    except (ExpertFailedError, FileExistsError) as e:  # FileExistsError: another run wrote --out meanwhile
         print(f"error: {e}", file=sys.stderr)
         return 1
     except (KeyboardInterrupt, Interrupted) as e:

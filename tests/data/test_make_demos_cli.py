@@ -108,3 +108,28 @@ def test_lerobot_dataset_viz_reads_our_dataset(push_demos, tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     recordings = list(tmp_path.glob("*.rrd"))
     assert len(recordings) == 1 and recordings[0].stat().st_size > 10_000
+
+
+def test_overwrite_replaces_only_a_lerobot_dataset(tmp_path):
+    folder = tmp_path / "notes"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("x")
+    result = run_cli("--env", "reach", "--n", "2", "--out", str(folder), "--overwrite")
+    assert result.returncode == 2 and "is not a LeRobot dataset" in result.stderr.strip().splitlines()[-1]
+    assert (folder / "notes.txt").read_text() == "x"
+
+
+def test_a_second_writer_to_the_same_out_is_refused_while_the_first_runs(tmp_path):
+    out = tmp_path / "d"
+    (tmp_path / ".d.lock").write_text(str(os.getpid()))  # a live writer holds the lock: this test process
+    second = run_cli("--env", "reach", "--n", "2", "--out", str(out), "--overwrite")
+    assert second.returncode == 2 and f"another run (pid {os.getpid()})" in second.stderr.strip().splitlines()[-1]
+    assert not out.exists() and (tmp_path / ".d.lock").read_text() == str(os.getpid())
+
+
+def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
+    out = tmp_path / "d"
+    (tmp_path / ".d.lock").write_text("999999")  # no such process
+    result = run_cli("--env", "reach", "--n", "2", "--out", str(out))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert not (tmp_path / ".d.lock").exists()

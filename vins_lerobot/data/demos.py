@@ -95,6 +95,9 @@ def validate(cfg: DemoConfig) -> None:
         raise DemoError(f"{out} already exists; pass --overwrite to replace it, or choose another --out")
     if out.exists() and not out.is_dir():
         raise DemoError(f"{out} exists and is not a dataset folder; remove it or choose another --out")
+    if out.exists() and not (out / "meta" / "info.json").is_file():
+        raise DemoError(f"{out} is not a LeRobot dataset (no meta/info.json): --overwrite replaces only a dataset;"
+                        " move it away or choose another --out")
 
 
 def reset_seeds(seed: int):
@@ -136,7 +139,10 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
     attempts = successes = successes_any = frames = 0
     kept_seeds: list[int] = []
     attempted_seeds: list[int] = []
-    writer = EpisodeWriter(out, f"local/{out.name}", features, FPS, task.instruction, overwrite=cfg.overwrite)
+    try:
+        writer = EpisodeWriter(out, f"local/{out.name}", features, FPS, task.instruction, overwrite=cfg.overwrite)
+    except FileExistsError as e:  # another run holds the lock
+        raise DemoError(str(e)) from None
     bar = tqdm(total=cfg.n, desc=f"{task.env_id} demos", unit="ep", disable=not progress, dynamic_ncols=True)
     try:
         with writer:

@@ -27,6 +27,29 @@ def partial_path(root: Path) -> Path:
     return root.parent / f".{root.name}{PARTIAL_TAG}{os.getpid()}"
 
 
+def lock_path(root: Path) -> Path:
+    return root.parent / f".{root.name}.lock"
+
+
+def acquire_lock(root: Path) -> Path:
+    """One writer per dataset: a lock file beside `root` holding the writer's pid (a dead writer's is taken over)."""
+    lock = lock_path(root)
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            holder = lock.read_text().strip() if lock.exists() else ""
+            if holder.isdigit() and _pid_alive(int(holder)):
+                raise FileExistsError(f"another run (pid {holder}) is writing {root}; wait for it to finish or choose"
+                                      " another --out") from None
+            lock.unlink(missing_ok=True)  # left by a run that was killed
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    raise FileExistsError(f"cannot take the lock {lock}; remove it if no run is writing {root}")
+
+
 def remove_stale_partials(root: Path) -> None:
     """Delete temporary folders left beside `root` by runs that were killed."""
     for path in root.parent.glob(f".{root.name}{PARTIAL_TAG}*"):
@@ -92,6 +115,7 @@ class EpisodeWriter:
         if self.root.exists() and not overwrite:
             raise FileExistsError(f"{self.root} already exists; pass --overwrite to replace it")
         self.root.parent.mkdir(parents=True, exist_ok=True)
+        self.lock = acquire_lock(self.root)
         remove_stale_partials(self.root)
         self.tmp = partial_path(self.root)
         self.overwrite = overwrite
@@ -104,6 +128,7 @@ class EpisodeWriter:
             )
         except BaseException:  # interrupted before the `with` block that would clean up
             shutil.rmtree(self.tmp, ignore_errors=True)
+            self.lock.unlink(missing_ok=True)
             raise
         self._pending: list[Episode] = []
         self._parquet_writer = None
@@ -143,11 +168,15 @@ class EpisodeWriter:
             info = load_info(self.tmp)
             info.update(extra_info)
             write_info(info, self.tmp)
+        if self.root.exists() and not self.overwrite:
+            raise FileExistsError(f"{self.root} appeared while this run wrote; it is kept, and this run's dataset"
+                                  " discarded")
         backup = self.root.parent / f".{self.root.name}.replaced-{os.getpid()}"
         if self.root.exists():
             os.rename(self.root, backup)
         os.rename(self.tmp, self.root)
         shutil.rmtree(backup, ignore_errors=True)
+        self.lock.unlink(missing_ok=True)
         return self.root
 
     def abort(self) -> None:
@@ -155,6 +184,7 @@ class EpisodeWriter:
             if self._parquet_writer is not None:
                 self._parquet_writer.close()
         shutil.rmtree(self.tmp, ignore_errors=True)
+        self.lock.unlink(missing_ok=True)
 
     # The stock path: one `add_frame` per step, one `save_episode` per episode.
     def _save_stock(self, episode: Episode) -> None:
