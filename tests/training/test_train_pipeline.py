@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from safetensors.torch import load_file
 
@@ -61,12 +62,48 @@ def test_existing_output_dir_is_refused(push_demos, tmp_path):
     assert result.returncode == 2 and "already exists" in result.stderr
 
 
-def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(push_demos, tmp_path):
+def test_a_non_finite_loss_never_leaves_checkpoints_last_on_bad_weights(push_demos, tmp_path):
+    # lr 1e10: the first update blows the weights up (finite, ~1e10) and the next loss is non-finite, so the
+    # checkpoint saved after that update is not a good one and --resume must not start from it.
     out = tmp_path / "o"
-    result = run(["--policy.type=vins", f"--dataset.root={push_demos.out}", f"--output_dir={out}",
-                  "--steps=200", "--save_freq=1", "--batch_size=32", "--policy.hidden_dim=32",
-                  "--policy.value_lr=1e30", "--policy.lr=1e30", "--policy.model_lr=1e30"], tmp_path)
+    result = run(["--policy.type=vins", f"--dataset.root={push_demos.out}", f"--output_dir={out}", "--steps=200",
+                  "--save_freq=1", "--batch_size=32", "--policy.hidden_dim=32", "--policy.value_lr=1e10",
+                  "--policy.model_lr=1e10", "--eval_freq=0"], tmp_path)
     assert result.returncode == 1, result.stderr[-2000:]
-    assert "non-finite loss" in result.stderr and "last good checkpoint" in result.stderr
-    weights = load_file(out / "checkpoints/last/pretrained_model/model.safetensors")
-    assert all(torch.isfinite(w).all() for w in weights.values())
+    assert "non-finite loss at step 2" in result.stderr and "no good checkpoint was written" in result.stderr
+    assert (out / "checkpoints/000001").is_dir() and not (out / "checkpoints/last").exists()
+    resumed = run(["--resume=true", f"--output_dir={out}"], tmp_path)
+    assert resumed.returncode != 0 and "no checkpoint" in resumed.stderr and "Traceback" not in resumed.stderr
+
+
+def test_the_last_good_checkpoint_is_named_and_linked(push_demos, train_config, tmp_path):
+    # A run that goes bad after good steps: the last checkpoint whose weights gave a finite loss is kept as last.
+    from vins_lerobot.training.in_memory import TrainingError
+
+    cfg = train_config("vins", push_demos.out, tmp_path / "o", steps=6)
+    cfg.save_freq = 1
+    calls = {"n": 0}
+    import vins_lerobot.policies.vins.modeling_vins as modeling
+
+    forward = modeling.VinsPolicy.forward
+
+    def forward_that_fails_at_step_5(self, batch):
+        calls["n"] += 1
+        loss, logs = forward(self, batch)
+        return (loss * float("nan"), logs) if calls["n"] == 5 else (loss, logs)
+
+    modeling.VinsPolicy.forward = forward_that_fails_at_step_5
+    try:
+        with pytest.raises(TrainingError, match="the last good checkpoint is .*000003"):
+            train(cfg, progress=False)
+    finally:
+        modeling.VinsPolicy.forward = forward
+    assert (tmp_path / "o/checkpoints/last").resolve().name == "000003"
+
+
+def test_sizes_that_cannot_train_exit_2_before_any_work(push_demos, tmp_path):
+    for flag in ("--batch_size=0", "--steps=0", "--steps=-5", "--save_freq=0"):
+        out = tmp_path / flag.strip("-").replace("=", "_")
+        result = run(["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={out}", flag], tmp_path)
+        assert result.returncode == 2, (flag, result.stderr[-1000:])
+        assert "must be a whole number >= 1" in result.stderr.strip().splitlines()[-1] and not out.exists()

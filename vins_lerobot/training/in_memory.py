@@ -129,6 +129,13 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     return out
 
 
+def check_training_flags(cfg: TrainPipelineConfig) -> None:
+    """Sizes that cannot train fail before any work, with the flag named."""
+    for flag, value in (("--steps", cfg.steps), ("--batch_size", cfg.batch_size), ("--save_freq", cfg.save_freq)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise TrainingError(f"{flag} must be a whole number >= 1, got {value!r}")
+
+
 def check_learning_curve_flags(cfg: TrainPipelineConfig) -> None:
     """--eval_freq N evaluates every N steps on the validation seeds (0: never); bad values fail before any work."""
     if cfg.eval_freq < 0:
@@ -182,6 +189,7 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
     root = check_dataset_root(cfg)
+    check_training_flags(cfg)
     check_learning_curve_flags(cfg)
     if cfg.seed is not None:
         set_seed(cfg.seed)
@@ -212,7 +220,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
     policy.train()
     bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.policy.type}", unit="step", disable=not progress,
                dynamic_ncols=True)
-    last_saved = None
+    last_saved = None  # the newest checkpoint
+    last_good = None  # the newest checkpoint whose weights gave a finite loss on the next minibatch
     logs: dict = {}
     start = time.perf_counter()
     try:
@@ -221,8 +230,13 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
             batch = {k: v[idx] for k, v in data.items()}
             loss, logs = policy.forward(batch)
             if not math.isfinite(loss.item()):
-                where = f"; the last good checkpoint is {last_saved}" if last_saved else "; no checkpoint was written"
+                if last_good is not None and last_good != last_saved:  # --resume continues from good weights
+                    update_last_checkpoint(last_good)
+                elif last_good is None and last_saved is not None:  # every checkpoint of this run is bad
+                    (last_saved.parent / "last").unlink(missing_ok=True)
+                where = f"; the last good checkpoint is {last_good}" if last_good else "; no good checkpoint was written"
                 raise TrainingError(f"non-finite loss at step {step + 1} ({logs}){where}. Lower the learning rates.")
+            last_good = last_saved
             loss.backward()
             if cfg.optimizer.grad_clip_norm > 0:
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.optimizer.grad_clip_norm)
