@@ -8,6 +8,7 @@
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -22,6 +23,25 @@ def parse_override(text: str) -> tuple[str, object]:
         return key, json.loads(value)
     except json.JSONDecodeError:
         return key, value
+
+
+def check_out_dir(out: Path, overwrite: bool) -> None:
+    """Before any episode: never into a dataset, never over an earlier result without --overwrite, writable."""
+    from vins_lerobot.eval.evaluate import EvalError
+
+    if (out / "meta" / "info.json").is_file():
+        raise EvalError(f"--out {out} is a LeRobot dataset; write the evaluation elsewhere")
+    earlier = [name for name in ("summary.json", "records.jsonl") if (out / name).exists()]
+    if earlier and not overwrite:
+        raise EvalError(f"--out {out} holds an earlier result ({', '.join(earlier)}); pass --overwrite to replace it"
+                        " or choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise EvalError(f"--out {out} is not writable ({e.strerror}); choose another --out") from None
 
 
 def main(argv=None) -> int:
@@ -57,6 +77,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=None, help="output folder (default: <policy.path>/../eval_<env>)")
     p.add_argument("--validation", action="store_true",
                    help="use the validation seed stream (for tuning; the default stream is for reporting)")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --out")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     if (a.policy_path is None) == (not a.expert):
@@ -79,6 +100,7 @@ def main(argv=None) -> int:
                 name += f"_{perturbation.kind}_{perturbation.magnitude:g}m_step{perturbation.step}"
             base = Path("outputs") / "expert" if a.expert else a.policy_path.parent
             request.out_dir = base / name
+        check_out_dir(request.out_dir, a.overwrite)
         summary = evaluate(request, progress=not a.no_progress)
     except (EvalError, ValueError) as e:
         p.error(str(e))

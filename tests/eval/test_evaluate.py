@@ -104,6 +104,29 @@ def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, m
     assert not (tmp_path / "e").exists()
 
 
+def test_cli_keeps_an_earlier_result_and_datasets_unless_told(trained_checkpoints, push_demos, tmp_path):
+    out = tmp_path / "e"
+    assert run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "3", "--out", str(out)]).returncode == 0
+    before = (out / "summary.json").read_text()
+    again = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "1", "--out", str(out)])
+    assert again.returncode == 2 and "holds an earlier result" in again.stderr.strip().splitlines()[-1]
+    assert (out / "summary.json").read_text() == before
+    replaced = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "1", "--out", str(out),
+                        "--overwrite"])
+    assert replaced.returncode == 0 and json.loads((out / "summary.json").read_text())["n_episodes"] == 1
+    into_dataset = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "1", "--out",
+                            str(push_demos.out)])
+    assert into_dataset.returncode == 2 and "is a LeRobot dataset" in into_dataset.stderr.strip().splitlines()[-1]
+    assert not (push_demos.out / "summary.json").exists()
+
+
+def test_cli_refuses_an_unwritable_out_before_any_episode(trained_checkpoints, tmp_path):
+    (tmp_path / "file").write_text("x")
+    result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "500", "--out",
+                      str(tmp_path / "file" / "e")])
+    assert result.returncode == 2 and "is not writable" in result.stderr.strip().splitlines()[-1]
+
+
 def test_evaluate_refuses_a_policy_of_another_task_before_any_episode(trained_checkpoints):
     with pytest.raises(EvalError, match="another task"):
         resolve(EvalRequest(trained_checkpoints["vins"], task="reach"))
