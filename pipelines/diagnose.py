@@ -5,7 +5,6 @@
 """
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -15,11 +14,18 @@ def main(argv=None) -> int:
     p.add_argument("--policy.path", dest="policy_path", type=Path, required=True)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True)
     p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     a = p.parse_args(argv)
-    if not (a.policy_path / "model.safetensors").is_file():
-        p.error(f"--policy.path={a.policy_path} is not a policy checkpoint")
-    if not (a.dataset_root / "meta/info.json").is_file():
-        p.error(f"--dataset.root={a.dataset_root} is not a LeRobot dataset; make one with pipelines/make_demos.py")
+    from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
+    from vins_lerobot.eval.evaluate import EvalError, check_checkpoint
+
+    try:  # both complete before any work: LeRobot would look for a missing file on the Hub
+        check_checkpoint(a.policy_path)
+        require_complete_dataset(a.dataset_root)
+    except (EvalError, IncompleteDatasetError) as e:
+        p.error(str(e))
+    if a.json is not None and a.json.exists() and not a.overwrite:
+        p.error(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")
     from vins_lerobot.eval.diagnose import diagnose, format_report
 
     try:
@@ -28,7 +34,9 @@ def main(argv=None) -> int:
         p.error(str(e))
     print(format_report(report))
     if a.json:
-        a.json.write_text(json.dumps(report, indent=2))
+        from vins_lerobot.atomic import write_json
+
+        write_json(a.json, report, indent=2)
     return 0
 
 

@@ -154,3 +154,19 @@ def test_failing_expert_stops_within_budget_and_writes_nothing(tmp_path):
         make_demos(DemoConfig(task="push", n=5, noise=5.0, out=out), progress=False)
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("remove", ["meta/stats.json", "meta/tasks.parquet", "data/chunk-000/file-000.parquet",
+                                    "meta/episodes/chunk-000/file-000.parquet"])
+def test_an_incomplete_dataset_is_named_before_lerobot_looks_on_the_hub(push_demos, tmp_path, remove):
+    import shutil
+
+    from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
+
+    copy = tmp_path / "d"
+    shutil.copytree(push_demos.out, copy)
+    assert require_complete_dataset(copy) == copy
+    (copy / remove).unlink()
+    with pytest.raises(IncompleteDatasetError) as error:
+        require_complete_dataset(copy)
+    assert f"is not a complete LeRobot dataset ({remove} is missing" in str(error.value)

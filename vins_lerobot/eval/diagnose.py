@@ -12,6 +12,7 @@ from pathlib import Path
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from vins_lerobot.data.check import require_complete_dataset
 from vins_lerobot.data.features import DONE
 from vins_lerobot.eval.rollout import load_policy
 from vins_lerobot.training.in_memory import (
@@ -37,7 +38,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
     if policy.name != "vins":
         raise ValueError(f"diagnostics need a vins policy (V, M and the BC prior); {policy_path} is '{policy.name}'")
     c = policy.config
-    ds = LeRobotDataset(f"local/{Path(dataset_root).name}", root=dataset_root)
+    ds = LeRobotDataset(f"local/{Path(dataset_root).name}", root=require_complete_dataset(dataset_root))
     raw = load_training_tensors(ds, c)
     data = normalised_tensors(raw, pre)
     s, s_next = data[c.state_key][:, 0], data[c.state_key][:, 1]

@@ -73,12 +73,25 @@ def evaluation_seeds(n: int, exclude: set[int], stream: int = EVAL_SEED_STREAM) 
 
 
 def check_checkpoint(path: Path) -> dict:
-    """The checkpoint's config.json, or a clear error when `path` is not a policy checkpoint."""
+    """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
+    file on the Hugging Face Hub instead)."""
     path = Path(path)
     if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
         raise EvalError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
                         " pass a checkpoints/<step>/pretrained_model folder")
-    return json.loads((path / "config.json").read_text())
+    try:
+        config = json.loads((path / "config.json").read_text())
+    except json.JSONDecodeError as e:
+        raise EvalError(f"{path / 'config.json'} is not valid JSON ({e}); the checkpoint is damaged") from None
+    for processor in ("policy_preprocessor.json", "policy_postprocessor.json"):
+        if not (path / processor).is_file():
+            raise EvalError(f"--policy.path={path} lacks {processor} (its normaliser); the checkpoint is incomplete")
+        steps = json.loads((path / processor).read_text()).get("steps", [])
+        for state in [s["state_file"] for s in steps if s.get("state_file")]:
+            if not (path / state).is_file():
+                raise EvalError(f"--policy.path={path} lacks {state} (its normaliser's statistics); the checkpoint"
+                                " is incomplete")
+    return config
 
 
 def check_policy_matches_task(config: dict, task) -> None:

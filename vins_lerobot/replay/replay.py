@@ -47,10 +47,12 @@ def open_dataset(root: Path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.datasets.utils import load_info
 
-    root = Path(root)
-    if not (root / "meta" / "info.json").is_file():
-        raise ReplayError(f"--dataset.root={root} is not a LeRobot dataset (no meta/info.json);"
-                          " make one with pipelines/make_demos.py")
+    from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
+
+    try:
+        root = require_complete_dataset(root)
+    except IncompleteDatasetError as e:
+        raise ReplayError(str(e)) from None
     env_id = load_info(root).get(PROVENANCE_KEY, {}).get("env_id")
     if env_id is None:
         raise ReplayError(f"{root} was not made by pipelines/make_demos.py (no {PROVENANCE_KEY!r} record in"

@@ -52,7 +52,9 @@ def demo_episodes(root: Path):
     """Each episode's observation dicts and actions, from a make_demos dataset."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset(f"local/{Path(root).name}", root=root)
+    from vins_lerobot.data.check import require_complete_dataset
+
+    ds = LeRobotDataset(f"local/{Path(root).name}", root=require_complete_dataset(root))
     table = ds.hf_dataset.with_format("numpy")[:]
     episodes = table["episode_index"]
     for e in np.unique(episodes):

@@ -143,6 +143,7 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
     frame's discounted return G (not a buffer field: the NS anchor of `ns_anchor=mc_return`)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
     from vins_lerobot.training.in_memory import (
         load_training_tensors,
         monte_carlo_returns,
@@ -150,6 +151,10 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
     )
 
     c = policy.config
+    try:
+        root = require_complete_dataset(root)
+    except IncompleteDatasetError as e:
+        raise RLError(str(e)) from None
     dataset = LeRobotDataset(f"local/{root.name}", root=root)
     table = dataset.hf_dataset.with_format("torch")[:]
     data = normalised_tensors(load_training_tensors(dataset, c), preprocessor)

@@ -54,14 +54,12 @@ class TrainingError(RuntimeError):
 
 def check_dataset_root(cfg: TrainPipelineConfig) -> Path:
     """The dataset must be a complete local LeRobot dataset: no Hub fallback, a clear error instead."""
-    root = cfg.dataset.root
-    if root is None:
-        raise TrainingError("--dataset.root is required: the path of a dataset made by pipelines/make_demos.py")
-    root = Path(root)
-    if not (root / "meta" / "info.json").is_file():
-        hint = "it does not exist" if not root.exists() else "it has no meta/info.json"
-        raise TrainingError(f"--dataset.root={root} is not a LeRobot dataset ({hint}); make one with pipelines/make_demos.py")
-    return root
+    from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
+
+    try:
+        return require_complete_dataset(cfg.dataset.root)
+    except IncompleteDatasetError as e:
+        raise TrainingError(str(e)) from None
 
 
 def episode_offsets(episode_index: torch.Tensor, offsets: list[int]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -1,0 +1,85 @@
+"""The hostile trial as a standing guard: bad input to every CLI exits with a clear one-line error before any
+work, and leaves what is on disk as it was. Each row: command, expected exit code, words of the last stderr
+line, files that must be unchanged."""
+
+import hashlib
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(name: str) -> list[str]:
+    return [sys.executable, str(ROOT / "pipelines" / f"{name}.py")]
+
+
+def digest(path: Path) -> str:
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    return hashlib.sha256(b"".join(p.read_bytes() for p in files)).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory, push_demos, trained_checkpoints):
+    """A dataset D, a copy of it missing each kind of file, a checkpoint C and one missing its normaliser."""
+    root = tmp_path_factory.mktemp("hostile")
+    d = push_demos.out
+    for name, missing in (("no_stats", "meta/stats.json"), ("no_data", "data/chunk-000/file-000.parquet"),
+                          ("no_episodes", "meta/episodes/chunk-000/file-000.parquet")):
+        shutil.copytree(d, root / name)
+        (root / name / missing).unlink()
+    c = trained_checkpoints["vins"]
+    shutil.copytree(c, root / "no_normaliser")
+    next((root / "no_normaliser").glob("policy_preprocessor_step_*_normalizer_processor.safetensors")).unlink()
+    notes = root / "notes"
+    notes.mkdir()
+    (notes / "notes.txt").write_text("x")
+    result = root / "result"
+    result.mkdir()
+    (result / "summary.json").write_text('{"n_episodes": 2000}')
+    return {"D": d, "C": c, "root": root, "notes": notes, "result": result}
+
+
+CASES = [
+    # (id, cli, args with {placeholders}, exit code, words of the last stderr line, unchanged)
+    ("overwrite-non-dataset", "make_demos", ["--env", "reach", "--n", "2", "--out", "{notes}", "--overwrite"], 2,
+     "is not a LeRobot dataset", ["notes"]),
+    ("train-no-stats", "train", ["--policy.type=vins", "--dataset.root={root}/no_stats", "--output_dir={root}/o1"], 2,
+     "meta/stats.json is missing", ["D"]),
+    ("train-no-data", "train", ["--policy.type=bc", "--dataset.root={root}/no_data", "--output_dir={root}/o2"], 2,
+     "data/chunk-000/file-000.parquet is missing", []),
+    ("train-batch-0", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o3", "--batch_size=0"],
+     2, "--batch_size must be a whole number >= 1", ["D"]),
+    ("train-save-freq-0", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o4",
+                                    "--save_freq=0"], 2, "--save_freq must be a whole number >= 1", []),
+    ("diagnose-no-episodes", "diagnose", ["--policy.path={C}", "--dataset.root={root}/no_episodes"], 2,
+     "meta/episodes/chunk-000/file-000.parquet is missing", []),
+    ("replay-no-data", "replay", ["--dataset.root={root}/no_data", "--episode", "0", "--out", "{root}/r.rrd"], 2,
+     "data/chunk-000/file-000.parquet is missing", []),
+    ("evaluate-no-normaliser", "evaluate", ["--policy.path={root}/no_normaliser", "--n-episodes", "2", "--out",
+                                            "{root}/e1"], 2, "normaliser", []),
+    ("evaluate-earlier-result", "evaluate", ["--policy.path={C}", "--n-episodes", "1", "--out", "{result}"], 2,
+     "holds an earlier result", ["result"]),
+    ("evaluate-into-dataset", "evaluate", ["--policy.path={C}", "--n-episodes", "1", "--out", "{D}"], 2,
+     "is a LeRobot dataset", ["D"]),
+    ("evaluate-bad-perturbation", "evaluate", ["--policy.path={C}", "--perturb", "wind:1"], 2,
+     "unknown perturbation kind", []),
+    ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),
+    ("reproduce-1-seed", "reproduce", ["--seeds", "1", "--out", "{root}/s"], 2, "needs at least 2", []),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_hostile_input_is_refused_in_one_line_and_nothing_changes(world, case):
+    _, name, args, code, words, unchanged = case
+    places = {k: str(v) for k, v in world.items()}
+    args = [a.format(**places) for a in args]
+    before = {k: digest(world[k]) for k in unchanged}
+    result = subprocess.run(cli(name) + args, capture_output=True, text=True, timeout=600, cwd=world["root"])
+    assert result.returncode == code, result.stderr[-2000:]
+    last = result.stderr.strip().splitlines()[-1]
+    assert words in last and "Traceback" not in result.stderr, result.stderr[-2000:]
+    assert {k: digest(world[k]) for k in unchanged} == before

@@ -1,0 +1,62 @@
+"""Is a local LeRobot dataset complete? LeRobot fetches whatever is missing from the Hugging Face Hub, so every
+stage checks first and names the missing file instead (a local path never reaches the network)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+REQUIRED_META = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
+
+
+class IncompleteDatasetError(ValueError):
+    """A local dataset folder lacks a file LeRobot would otherwise download."""
+
+
+def missing_dataset_files(root: Path) -> list[str]:
+    """The files of the dataset at `root` that are not there (relative paths), from its own metadata."""
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    missing = [name for name in REQUIRED_META if not (root / name).is_file()]
+    if "meta/info.json" in missing:
+        return missing
+    try:
+        info = json.loads((root / "meta/info.json").read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise IncompleteDatasetError(f"{root / 'meta/info.json'} is not readable JSON ({e}); remake the dataset"
+                                     " with pipelines/make_demos.py") from None
+    episodes = sorted((root / "meta/episodes").glob("chunk-*/file-*.parquet"))
+    if not episodes:
+        return missing + ["meta/episodes/chunk-000/file-000.parquet"]
+    video_keys = [k for k, ft in info.get("features", {}).items() if ft.get("dtype") == "video"]
+    expected = set()
+    for path in episodes:
+        try:
+            table = pq.read_table(path).to_pydict()
+        except Exception as e:  # a truncated or corrupt parquet file
+            raise IncompleteDatasetError(f"{path} is not a readable parquet file ({e.__class__.__name__}); remake"
+                                         " the dataset with pipelines/make_demos.py") from None
+        for chunk, file in zip(table["data/chunk_index"], table["data/file_index"], strict=True):
+            expected.add(info["data_path"].format(chunk_index=chunk, file_index=file))
+        for key in video_keys:
+            for chunk, file in zip(table[f"videos/{key}/chunk_index"], table[f"videos/{key}/file_index"], strict=True):
+                expected.add(info["video_path"].format(video_key=key, chunk_index=chunk, file_index=file))
+    return missing + sorted(name for name in expected if not (root / name).is_file())
+
+
+def require_complete_dataset(root: Path | None, flag: str = "--dataset.root") -> Path:
+    """`root` if it is a complete local LeRobot dataset; otherwise one error naming what is missing."""
+    if root is None:
+        raise IncompleteDatasetError(f"{flag} is required: the path of a dataset made by pipelines/make_demos.py")
+    root = Path(root)
+    if not root.exists():
+        raise IncompleteDatasetError(f"{flag}={root} is not a LeRobot dataset (it does not exist); make one with"
+                                     " pipelines/make_demos.py")
+    missing = missing_dataset_files(root)
+    if missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        what = "it has no meta/info.json" if missing[0] == "meta/info.json" else f"{missing[0]} is missing{more}"
+        raise IncompleteDatasetError(f"{flag}={root} is not a complete LeRobot dataset ({what}); remake it with"
+                                     " pipelines/make_demos.py")
+    return root
