@@ -41,4 +41,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from vins_lerobot.cli import run_cli
+
+    sys.exit(run_cli(main, "nothing was written"))

@@ -8,6 +8,7 @@ import signal
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import Interrupted, raise_interrupted
 from vins_lerobot.data.demos import (
     PROVENANCE_KEY,
     DemoConfig,
@@ -89,7 +90,7 @@ def main(argv=None) -> int:
     parser, cfg = parse_args(argv)
     # A kill becomes an exception, so the half-written dataset is removed on the way out; Ctrl-C too,
     # even when started from a background job (which inherits SIGINT ignored).
-    signal.signal(signal.SIGTERM, _raise_interrupted)
+    signal.signal(signal.SIGTERM, raise_interrupted)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if cfg.defaults:
@@ -107,16 +108,6 @@ def main(argv=None) -> int:
         sys.stderr.flush()
         os._exit(e.code if isinstance(e, Interrupted) else 130)
     return 0
-
-
-class Interrupted(BaseException):
-    def __init__(self, code: int):
-        super().__init__(code)
-        self.code = code
-
-
-def _raise_interrupted(signum, frame):
-    raise Interrupted(128 + signum)
 
 
 if __name__ == "__main__":

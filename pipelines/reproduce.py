@@ -258,4 +258,6 @@ def print_time_shares(seconds: dict[str, float], wall: float) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from vins_lerobot.cli import run_cli
+
+    sys.exit(run_cli(main, "finished jobs are kept; rerun the same command to continue"))

@@ -92,4 +92,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from vins_lerobot.cli import run_cli
+
+    sys.exit(run_cli(main, "the checkpoints written so far are kept; --resume=true continues from checkpoints/last"))

@@ -83,3 +83,40 @@ def test_hostile_input_is_refused_in_one_line_and_nothing_changes(world, case):
     last = result.stderr.strip().splitlines()[-1]
     assert words in last and "Traceback" not in result.stderr, result.stderr[-2000:]
     assert {k: digest(world[k]) for k in unchanged} == before
+
+
+def _wait_for(path: Path, timeout: float = 300) -> None:
+    import time
+
+    deadline = time.time() + timeout
+    while not path.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    assert path.exists(), f"{path} never appeared"
+
+
+@pytest.mark.parametrize("name", ["train", "evaluate", "replay"])
+def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, name):
+    import signal
+
+    if name == "train":
+        args, started = (["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={tmp_path / 'o'}",
+                          "--steps=100000", "--save_freq=1", "--eval_freq=0"], tmp_path / "o/checkpoints/000001")
+    elif name == "evaluate":
+        args, started = ([f"--policy.path={world['C']}", "--n-episodes", "5000", "--workers", "1", "--out",
+                          str(tmp_path / "e")], tmp_path / "e")
+    else:
+        args, started = ([f"--policy.path={world['C']}", "--env", "push", "--seed", *map(str, range(200)),
+                          "--value-map", "--value-map-every", "1", "--out", str(tmp_path / "r.rrd")],
+                         tmp_path / "r_rollout_seed_0_t000.png")
+    # A background job of a non-interactive shell starts with SIGINT ignored.
+    proc = subprocess.Popen(cli(name) + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    _wait_for(started)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert err.strip().splitlines()[-1].startswith("interrupted: ") and "Traceback" not in err
+    if name == "replay":
+        assert not (tmp_path / "r.rrd").exists() and not list(tmp_path.glob("*.png"))
+    if name == "evaluate":
+        assert not (tmp_path / "e/summary.json").exists()

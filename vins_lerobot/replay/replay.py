@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -117,6 +118,17 @@ def log_value_maps(recorder: EpisodeRecorder, t: int, task: FetchTask, state: np
     return maps
 
 
+@contextlib.contextmanager
+def pngs_removed_on_failure(written: list[Path]):
+    """A run that fails or is interrupted leaves no value-map PNGs of its own behind (the recording neither)."""
+    try:
+        yield
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
+
+
 def replay_dataset(root: Path, episodes: list[str], out: Path, value_maps: ValueMapRequest | None = None) -> dict:
     """Record the given episodes of a dataset; with `value_maps`, V maps over its own states."""
     dataset, task = open_dataset(root)
@@ -126,7 +138,7 @@ def replay_dataset(root: Path, episodes: list[str], out: Path, value_maps: Value
         value_maps.demo_states = all_states
     written: list[Path] = []
     frames_per_episode = {}
-    with recording_file(out) as rec:
+    with recording_file(out) as rec, pngs_removed_on_failure(written):
         for episode in indices:
             recorder = EpisodeRecorder(rec, f"episode_{episode}")
             frames = episode_frames(dataset, task, episode)
@@ -173,7 +185,7 @@ def replay_rollouts(policy, preprocessor, postprocessor, task: FetchTask, seeds:
     results = {}
     env = make_env(task)
     try:
-        with recording_file(out) as rec:
+        with recording_file(out) as rec, pngs_removed_on_failure(written):
             for seed in seeds:
                 recorder = EpisodeRecorder(rec, f"rollout_seed_{seed}")
                 obs, _ = env.reset(seed=seed)
