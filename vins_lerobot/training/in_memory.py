@@ -134,6 +134,18 @@ def check_training_flags(cfg: TrainPipelineConfig) -> None:
             raise TrainingError(f"{flag} must be a whole number >= 1, got {value!r}")
 
 
+def check_output_dir_writable(out: Path) -> None:
+    """Create --output_dir and write a probe with the longest name a checkpoint save uses, before any work."""
+    probe = out / "checkpoints" / ".000000.partial"
+    try:
+        probe.mkdir(parents=True, exist_ok=True)
+        (probe / "probe").write_text("")
+        (probe / "probe").unlink()
+        probe.rmdir()
+    except OSError as e:
+        raise TrainingError(f"--output_dir={out} is not writable ({e.strerror}); choose another --output_dir") from None
+
+
 def check_learning_curve_flags(cfg: TrainPipelineConfig) -> None:
     """--eval_freq N evaluates every N steps on the validation seeds (0: never); bad values fail before any work."""
     if cfg.eval_freq < 0:
@@ -146,6 +158,20 @@ def check_learning_curve_flags(cfg: TrainPipelineConfig) -> None:
 def _value_mean_out_of_bounds(policy_cfg, logs: dict, slack: float = 1.0) -> bool:
     v = logs.get("value_mean")
     return v is not None and hasattr(policy_cfg, "v_min") and not policy_cfg.v_min - slack <= v <= slack
+
+
+def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, optimizer, scheduler, preprocessor,
+                               postprocessor) -> None:
+    """LeRobot's save_checkpoint into a hidden sibling, renamed into place when every file is written: a kill
+    mid-save leaves no half checkpoint (the hidden one is replaced by the next save)."""
+    import shutil
+
+    partial = checkpoint_dir.with_name(f".{checkpoint_dir.name}.partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
+    if checkpoint_dir.exists():
+        shutil.rmtree(checkpoint_dir)
+    os.replace(partial, checkpoint_dir)
 
 
 def update_best_checkpoint(checkpoint_dir: Path) -> None:
@@ -189,6 +215,7 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
     root = check_dataset_root(cfg)
     check_training_flags(cfg)
     check_learning_curve_flags(cfg)
+    check_output_dir_writable(Path(cfg.output_dir))
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
@@ -262,7 +289,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
             # Every evaluated step is also a checkpoint, so the best one can be kept.
             if cfg.save_checkpoint and (step % cfg.save_freq == 0 or step == cfg.steps or evaluated):
                 checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
-                save_checkpoint(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
+                save_checkpoint_atomically(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor,
+                                           postprocessor)
                 update_last_checkpoint(checkpoint_dir)
                 last_saved = checkpoint_dir
                 if evaluated and best_curve_step(curve.rows) == step:
