@@ -7,7 +7,6 @@ from vins_lerobot.envs.fetch import (
     TASKS,
     FetchTask,
     get_task,
-    is_success,
     make_env,
 )
 
@@ -20,6 +19,5 @@ __all__ = [
     "TASKS",
     "FetchTask",
     "get_task",
-    "is_success",
     "make_env",
 ]

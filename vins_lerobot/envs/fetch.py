@@ -7,7 +7,6 @@ import io
 from dataclasses import dataclass
 
 import gymnasium as gym
-import numpy as np
 
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
 FPS = 25
@@ -20,8 +19,6 @@ TABLE_Y = (0.40, 1.10)
 ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
 GOAL_NAMES = ["goal_x", "goal_y", "goal_z"]
 ACHIEVED_GOAL_NAMES = ["achieved_x", "achieved_y", "achieved_z"]
-# ||achieved - desired|| below this is success (gymnasium-robotics' distance_threshold).
-SUCCESS_DISTANCE = 0.05
 
 _XYZ = ("x", "y", "z")
 REACH_STATE_NAMES = (
@@ -92,8 +89,3 @@ def make_env(task: FetchTask | str, render_mode: str | None = None, **kwargs) ->
     gym.register_envs(_gymnasium_robotics())
     task = get_task(task) if isinstance(task, str) else task
     return gym.make(task.env_id, render_mode=render_mode, **kwargs)
-
-
-def is_success(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> bool:
-    """The env's own success test, usable on stored data."""
-    return bool(np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal)) < SUCCESS_DISTANCE)
