@@ -163,6 +163,8 @@ def main(argv=None) -> int:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=None, help="override the profile")
     p.add_argument("--demo-counts", type=int, nargs="*", default=None, metavar="N",
                    help="the demo-count curves' extra points (default 10 25 50; none: no curves)")
+    p.add_argument("--tables-only", action="store_true",
+                   help="rewrite the tables and figures from the finished jobs, running none")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: every core)")
     p.add_argument("--ray-address", default=None, help="run the jobs on this Ray cluster ('auto', or host:port)")
     p.add_argument("--rl", action="store_true", help="the RL comparison instead (Push and Pick, clean demos)")
@@ -224,10 +226,13 @@ def run_study(a, profile, datasets) -> int:
     work.mkdir(parents=True, exist_ok=True)
     a.out.mkdir(parents=True, exist_ok=True)
     start = time.time()
-    print(f"datasets under {work / 'datasets'} ...", flush=True)
-    make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
-    todo = [j for j in jobs if missing_methods(j)]
-    print(f"{len(jobs)} jobs, {len(jobs) - len(todo)} already done; profile {asdict(profile)}", flush=True)
+    unfinished = [j for j in jobs if missing_methods(j)]
+    todo = [] if a.tables_only else unfinished
+    if todo:
+        print(f"datasets under {work / 'datasets'} ...", flush=True)
+        make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
+    print(f"{len(jobs)} jobs, {len(jobs) - len(unfinished)} already done; profile {asdict(profile)}"
+          + ("; writing the tables only" if a.tables_only else ""), flush=True)
     failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
                      lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
     meta = {"git_commit": git_commit(), "profile": asdict(profile),

@@ -20,7 +20,8 @@ def test_identical_methods_have_a_zero_interval_and_no_detectable_difference():
     assert (d.mean, d.low, d.high) == (0.0, 0.0, 0.0) and d.verdict == "no detectable difference"
 
 
-def test_verdicts_follow_the_interval():
+def test_verdicts_follow_the_interval_and_need_two_seeds():
+    assert Difference(5.0, 1.0, 9.0, 1, 500).verdict == "no verdict: 1 training seed"
     assert Difference(5.0, 1.0, 9.0, 5, 500).verdict == "better"
     assert Difference(-5.0, -9.0, -1.0, 5, 500).verdict == "worse"
     assert Difference(1.0, -2.0, 4.0, 5, 500).verdict == "no detectable difference"

@@ -14,7 +14,7 @@ import numpy as np
 
 N_BOOTSTRAP = 2000
 BOOTSTRAP_SEED = 0
-VERDICTS = ("better", "worse", "no detectable difference")
+VERDICTS = ("better", "worse", "no detectable difference", "no verdict: 1 training seed")
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,8 @@ class Difference:
 
     @property
     def verdict(self) -> str:
+        if self.n_seeds < 2:  # the interval would miss the spread between trainings
+            return "no verdict: 1 training seed"
         if self.low > 0:
             return "better"
         if self.high < 0:

@@ -78,7 +78,8 @@ def mean_std(values: list[float]) -> tuple[float, float]:
 def _rate_cell(cell: dict | None, measure: str, episodes: int | None = None) -> str:
     if not cell or not cell[measure]:
         return ""
-    return "%.1f ± %.1f" % mean_std(rates(cell[measure], episodes))
+    values = rates(cell[measure], episodes)
+    return "%.1f ± %.1f" % mean_std(values) if len(values) > 1 else "%.1f" % (100 * values[0])
 
 
 def _diff_cells(table: dict, key_a: tuple, key_b: tuple, measure: str) -> list[str]:
@@ -338,7 +339,8 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
               "Success % over 50-step episodes, mean ± std over training seeds; differences are paired (same training"
               " seed index, same evaluation episodes), mean over seeds with a 95% two-level bootstrap interval (training"
               " seeds, then episodes); verdict: better / worse when the interval excludes 0, else no detectable"
-              " difference. Oracle rows use fewer episodes per seed (seeds x episodes column).\n")
+              " difference (none from a single training seed, whose interval misses the spread between trainings)."
+              " Oracle rows use fewer episodes per seed (seeds x episodes column).\n")
     written = []
 
     def write(name: str, text: str) -> None:
