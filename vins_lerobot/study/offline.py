@@ -37,8 +37,12 @@ METHODS = {
     "VINS w/ oracle model w/o BC": ("vins", {"use_bc_prior": False, "alpha": 1.0, "n_candidates": "K_ORACLE"}, True),
     "VINS w/ oracle model": ("vins", {"n_candidates": "K_ORACLE"}, True),
     "VINS w/o negative sampling": ("vins_no_ns", {}, False),
+    # Beyond the paper: a0 is kept unless a candidate's V beats it by 0.1 step (chosen on validation seeds,
+    # docs/evaluation-and-study.md: the plain argmax leaves the goal once reached where BC is near perfect).
+    "VINS, search margin 0.1": ("vins", {"search_margin": 0.1}, False),
 }
 TABLE1_METHODS = ["BC", "VINS"]
+MARGIN_METHOD = "VINS, search margin 0.1"
 PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)
     "BC": {"reach_10": (98.6, 0.1), "pick_100": (66.8, 1.1), "pick_200": (82.0, 0.8), "push_100": (37.3, 1.1), "push_200": (51.3, 0.6)},
     "VINS": {"reach_10": (99.3, 0.1), "pick_100": (75.7, 1.0), "pick_200": (84.0, 0.5), "push_100": (44.0, 1.5), "push_200": (55.2, 0.7)},
@@ -128,7 +132,7 @@ class Job:
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
         if self.part == "demos":
             return [m for m in names if m in CURVE_METHODS]
-        return [m for m in names if m in TABLE1_METHODS] if self.task == "reach" else names
+        return [m for m in names if m in TABLE1_METHODS + [MARGIN_METHOD]] if self.task == "reach" else names
 
     def perturbations(self) -> list[tuple[str, float]]:
         """The perturbation points this job evaluates (its methods of CURVE_METHODS, or the expert)."""

@@ -17,6 +17,7 @@ from vins_lerobot.eval.rollout import OUTCOMES
 from vins_lerobot.study.offline import (
     CURVE_METHODS,
     EXPERT,
+    MARGIN_METHOD,
     METHODS,
     PAPER,
     PAPER_DATASETS,
@@ -111,15 +112,18 @@ def _seeds(table: dict, key: tuple) -> str:
 
 
 def table1_markdown(table: dict, regime: str) -> str:
-    lines = ["| setting | seeds x episodes | measure | BC | VINS | VINS - BC [95% CI] | verdict | paper BC | paper VINS |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| setting | seeds x episodes | measure | BC | VINS | VINS - BC [95% CI] | verdict | VINS, search margin 0.1"
+             " | margin - BC [95% CI] | verdict | paper BC | paper VINS |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for d in _datasets(table, regime, TABLE1_METHODS):
         for measure, words in MEASURES.items():
-            bc, vins = (regime, d, "BC", None), (regime, d, "VINS", None)
+            bc, vins, margin = ((regime, d, m, None) for m in ("BC", "VINS", MARGIN_METHOD))
             paper = [PAPER.get(m, {}).get(d) for m in TABLE1_METHODS] if measure == "success" else [None, None]
             lines.append(f"| {_title(d)} | {_seeds(table, vins)} | {words} | {_rate_cell(table.get(bc), measure)} | "
                          f"{_rate_cell(table.get(vins), measure)} | "
                          + " | ".join(_diff_cells(table, vins, bc, measure)) + " | "
+                         + f"{_rate_cell(table.get(margin), measure)} | "
+                         + " | ".join(_diff_cells(table, margin, bc, measure)) + " | "
                          + " | ".join(f"{p[0]:.1f} ± {p[1]:.1f}" if p else "" for p in paper) + " |")
     return "\n".join(lines)
 
