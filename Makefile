@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint benchmark system-deps clean-venv
+.PHONY: demo test test-fast lint benchmark system-deps clean-venv
 
 # A new venv takes about 9 GB (PyPI's torch for lerobot's range is a CUDA build): say so before pip runs out.
 NEED_GB := 10
@@ -25,6 +25,10 @@ demo: $(STAMP)
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest -q
+
+# For development: everything but the end-to-end runs (`make test`, the full suite, is what CI runs).
+test-fast: $(STAMP) system-deps
+	$(PY) -m pytest -q -m "not slow"
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

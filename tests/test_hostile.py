@@ -98,6 +98,7 @@ def _wait_for(path: Path, timeout: float = 300) -> None:
     assert path.exists(), f"{path} never appeared"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["train", "evaluate", "replay"])
 def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, name):
     import signal

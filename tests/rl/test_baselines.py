@@ -3,6 +3,7 @@
 import tempfile
 
 import numpy as np
+import pytest
 
 from vins_lerobot.envs.fetch import get_task
 from vins_lerobot.rl.baselines import BaselineConfig, bc_pretrain, make_agent, preload_demos, run_baseline
@@ -28,6 +29,7 @@ def test_both_baselines_learn_and_are_evaluated_on_the_given_seeds(push_demos, t
     assert not list(tmp_path.glob("SB3-*"))  # learn() left no log folders behind
 
 
+@pytest.mark.slow
 def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path):
     import subprocess
     import sys

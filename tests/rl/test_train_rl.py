@@ -150,6 +150,7 @@ def test_self_imitation_fits_bc_to_the_demos_and_the_episodes_that_end_at_the_go
     assert json.loads((out / "checkpoints/last/training_state/rl_options.json").read_text())["bc_on_successes"]
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_checkpoints, tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, str(ROOT / "pipelines/train_rl.py"), "--policy.path", str(trained_checkpoints["vins"]),

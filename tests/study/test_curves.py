@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from vins_lerobot.study.curves import write_curves
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,6 +36,7 @@ def test_the_curves_table_averages_seeds_and_checks_flatness_from_the_rule_s_len
     assert png.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_curves_run_end_to_end_and_refuse_an_unknown_method(tmp_path):
     cli = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--curves", "--out", str(tmp_path)]
     bad = subprocess.run(cli + ["--curve-methods", "dqn"], capture_output=True, text=True, timeout=300)

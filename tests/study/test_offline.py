@@ -48,6 +48,7 @@ def tiny_jobs(tmp_path_factory):
     return plan(local, [("push", 3)], ["clean"], one_seed), plan(remote, [("push", 3)], ["clean"], one_seed)
 
 
+@pytest.mark.slow
 def test_local_pool_and_ray_give_identical_results(tiny_jobs):
     import ray  # a dev dependency
     local_jobs, ray_jobs = tiny_jobs
@@ -68,6 +69,7 @@ def test_crashed_jobs_are_reported_not_dropped(tiny_jobs):
     assert isinstance(outcomes["vins"][1], RuntimeError) and outcomes["bc"] == ("bc", None)
 
 
+@pytest.mark.slow
 def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
     args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path), "--datasets", "push:3",
             *TINY_ARGS]
