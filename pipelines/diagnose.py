@@ -20,8 +20,16 @@ def main(argv=None) -> int:
     from vins_lerobot.eval.evaluate import EvalError, check_checkpoint
 
     try:  # both complete before any work: LeRobot would look for a missing file on the Hub
-        check_checkpoint(a.policy_path)
+        config = check_checkpoint(a.policy_path)
         require_complete_dataset(a.dataset_root)
+        from lerobot.datasets.utils import load_info
+
+        from vins_lerobot.envs.fetch import get_task
+        from vins_lerobot.eval.evaluate import check_policy_matches_task
+
+        env_id = load_info(a.dataset_root).get("vins_lerobot", {}).get("env_id")
+        if env_id:
+            check_policy_matches_task(config, get_task(env_id))
     except (EvalError, IncompleteDatasetError) as e:
         p.error(str(e))
     if a.json is not None and a.json.exists() and not a.overwrite:

@@ -29,6 +29,16 @@ def positive_int(text: str) -> int:
     return value
 
 
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return value
+
+
 def non_negative_float(text: str) -> float:
     value = float(text)
     if not value >= 0:  # also rejects nan
@@ -40,7 +50,7 @@ def parse_args(argv=None) -> tuple[argparse.ArgumentParser, DemoConfig]:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--env", choices=sorted(TASKS), default="push", help="Fetch task (default: push)")
     p.add_argument("--n", type=positive_int, default=200, help="successful episodes to keep (default: 200)")
-    p.add_argument("--seed", type=int, default=0, help="draws the reset seeds and the noise (default: 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="draws the reset seeds and the noise (default: 0)")
     p.add_argument("--out", type=Path, default=None, help="dataset folder (default: datasets/fetch_<env>_<n>)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     p.add_argument("--noise", type=non_negative_float, default=0.0, metavar="SIGMA",

@@ -51,6 +51,8 @@ def main(argv=None) -> int:
             raise ReplayError(f"--out {a.out} exists; pass --overwrite to replace it")
         if a.out.suffix != ".rrd":
             raise ReplayError(f"--out must be a .rrd file, got {a.out}")
+        if any(seed < 0 for seed in a.seed):
+            raise ReplayError(f"--seed must be env reset seeds >= 0, got {a.seed}")
         if a.value_map_every < 1 or a.value_map_size < 2:
             raise ReplayError("--value-map-every must be >= 1 and --value-map-size >= 2")
         if a.episode is None and a.policy_path is None:

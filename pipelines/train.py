@@ -66,6 +66,21 @@ def with_defaults(argv: list[str]) -> list[str]:
     return extra + argv
 
 
+def innermost_message(e: BaseException) -> str:
+    """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
+    the parser's own wrapping (a config's check, a bad number), on one line."""
+    outer = str(e).strip().splitlines()
+    field = outer[0].split("`")[1] if outer and outer[0].startswith("`") and outer[0].count("`") >= 2 else None
+    cause, reason = e, None
+    while cause is not None:
+        if not type(cause).__module__.startswith("draccus") and str(cause).strip():
+            reason = str(cause).strip().splitlines()[-1]
+            break
+        cause = cause.__cause__ or cause.__context__
+    reason = reason or (outer[0] if outer else type(e).__name__)
+    return f"--{field}: {reason}" if field and not reason.startswith("`") else reason
+
+
 def main() -> int:
     from lerobot.configs import parser
     from lerobot.configs.train import TrainPipelineConfig
@@ -84,6 +99,11 @@ def main() -> int:
     except (TrainingError, FileExistsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1
+    except Exception as e:  # draccus (LeRobot's CLI parser) wraps a bad flag's error in its own
+        if not type(e).__module__.startswith("draccus"):
+            raise
+        print(f"error: {innermost_message(e)}", file=sys.stderr)
+        return 2
     print(f"checkpoints: {result.output_dir.resolve() / 'checkpoints'}")
     if result.best_step is not None:
         print(f"best on validation (the stopping rule): {result.output_dir.resolve() / 'checkpoints' / 'best'}"

@@ -37,10 +37,13 @@ def world(tmp_path_factory, push_demos, trained_checkpoints):
     notes = root / "notes"
     notes.mkdir()
     (notes / "notes.txt").write_text("x")
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    reach = make_demos(DemoConfig(task="reach", n=2, seed=1, out=root / "reach"), progress=False).out
     result = root / "result"
     result.mkdir()
     (result / "summary.json").write_text('{"n_episodes": 2000}')
-    return {"D": d, "C": c, "root": root, "notes": notes, "result": result}
+    return {"D": d, "C": c, "root": root, "notes": notes, "result": result, "reach": reach}
 
 
 CASES = [
@@ -59,6 +62,26 @@ CASES = [
                                             "--output_dir={result}/summary.json/o"], 2, "is not writable", ["result"]),
     ("train-output-in-proc", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir=/proc/vins_out"], 2,
      "is not writable", []),
+    ("make-demos-negative-seed", "make_demos", ["--seed", "-1", "--n", "2", "--out", "{root}/m1"], 2,
+     "expected a whole number >= 0", []),
+    ("train-fractional-steps", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o5",
+                                         "--steps=2.5"], 2, "--steps", []),
+    ("train-tau-0", "train", ["--policy.type=vins", "--dataset.root={D}", "--output_dir={root}/o6", "--policy.tau=0"],
+     2, "tau must be in (0, 1]", []),
+    ("evaluate-0-candidates", "evaluate", ["--policy.path={C}", "--set", "n_candidates=0", "--out", "{root}/e2"], 2,
+     "n_candidates must be >= 1", []),
+    ("evaluate-negative-workers", "evaluate", ["--policy.path={C}", "--workers", "-2", "--out", "{root}/e3"], 2,
+     "--workers must be >= 1", []),
+    ("replay-negative-seed", "replay", ["--policy.path={C}", "--env", "push", "--seed", "-5", "--out", "{root}/r2.rrd"],
+     2, "--seed must be env reset seeds >= 0", []),
+    ("train-rl-negative-alpha", "train_rl", ["--policy.path={C}", "--env", "push", "--alpha", "-1", "--output_dir",
+                                             "{root}/rl1"], 2, "--alpha must be a search radius > 0", []),
+    ("train-rl-nan-mu", "train_rl", ["--policy.path={C}", "--env", "push", "--ns-mu", "nan", "--output_dir",
+                                     "{root}/rl2"], 2, "--ns-mu must be a number >= 0", []),
+    ("train-rl-mc-anchor-without-mu", "train_rl", ["--policy.path={C}", "--env", "push", "--ns-anchor", "mc_return",
+                                                   "--output_dir", "{root}/rl3"], 2, "pass --ns-mu", []),
+    ("diagnose-another-task", "diagnose", ["--policy.path={C}", "--dataset.root={reach}"], 2,
+     "trained on another task", []),
     ("diagnose-no-episodes", "diagnose", ["--policy.path={C}", "--dataset.root={root}/no_episodes"], 2,
      "meta/episodes/chunk-000/file-000.parquet is missing", []),
     ("replay-no-data", "replay", ["--dataset.root={root}/no_data", "--episode", "0", "--out", "{root}/r.rrd"], 2,

@@ -16,7 +16,7 @@ from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.data.demos import dataset_seeds, reset_seeds
 from vins_lerobot.envs.fetch import get_task
 from vins_lerobot.eval.perturb import Perturbation
-from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, load_policy, run_episodes
+from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, load_policy, policy_config, run_episodes
 
 # Evaluation seeds come from their own stream, minus any seed a dataset used: the same list for every
 # method evaluated on a task, so comparisons are paired.
@@ -131,8 +131,14 @@ def resolve(request: EvalRequest):
 
         record = load_info(Path(root)).get("vins_lerobot", {})
     task = get_task(request.task or record.get("env_id") or "")
+    if request.workers is not None and request.workers < 1:
+        raise EvalError(f"--workers must be >= 1 (default: every core), got {request.workers}")
     if not request.expert:
         check_policy_matches_task(config, task)
+        try:
+            policy_config(request.policy_path, request.overrides)
+        except ValueError as e:
+            raise EvalError(f"--set: {e}") from None
         if request.oracle and config.get("type") != "vins":
             raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
     if request.perturbation is not None:

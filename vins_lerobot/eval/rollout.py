@@ -55,21 +55,30 @@ def observation_batch(observations: list[dict]) -> dict[str, torch.Tensor]:
     }
 
 
+def policy_config(path: str | Path, overrides: dict | None = None):
+    """The checkpoint's policy config with eval-time `overrides`, checked by the config's own rules (a ValueError
+    naming the option) without loading any weights."""
+    import dataclasses
+
+    from lerobot.configs.policies import PreTrainedConfig
+
+    import vins_lerobot.policies  # noqa: F401
+
+    config = PreTrainedConfig.from_pretrained(path)
+    for key in overrides or {}:
+        if not any(f.name == key for f in dataclasses.fields(config)):
+            raise ValueError(f"a {config.type} policy has no option '{key}'")
+    return dataclasses.replace(config, **(overrides or {})) if overrides else config
+
+
 def load_policy(path: str | Path, overrides: dict | None = None):
     """A trained policy and its processors from a `pretrained_model` folder (safetensors only).
 
     `overrides` sets eval-time config fields (e.g. {"use_bc_prior": False, "alpha": 1.0}).
     """
-    from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-    import vins_lerobot.policies  # noqa: F401
-
-    config = PreTrainedConfig.from_pretrained(path)
-    for key, value in (overrides or {}).items():
-        if not hasattr(config, key):
-            raise ValueError(f"a {config.type} policy has no option '{key}'")
-        setattr(config, key, value)
+    config = policy_config(path, overrides)
     with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
         policy = get_policy_class(config.type).from_pretrained(path, config=config)
     preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(path))

@@ -22,11 +22,10 @@ import torch
 
 from vins_lerobot.atomic import save_figure, write_csv
 from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
-from vins_lerobot.envs.fetch import FetchTask, get_task, make_env
+from vins_lerobot.envs.fetch import EPISODE_STEPS, FetchTask, get_task, make_env  # 50 steps: a time limit
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
 
-EPISODE_STEPS = 50  # every Fetch episode is 50 steps (a time limit, never a terminal state)
 RL_SEED_STREAM = 31_337  # reset seeds of the collected episodes; demo and evaluation seeds are excluded
 BUFFER_FILE = "replay_buffer.safetensors"
 CURVE_FILE = "learning_curve.json"
@@ -83,8 +82,12 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
             raise RLError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
-    if cfg.ns_mu < 0:
-        raise RLError(f"--ns-mu must be >= 0, got {cfg.ns_mu}")
+    if not math.isfinite(cfg.ns_mu) or cfg.ns_mu < 0:
+        raise RLError(f"--ns-mu must be a number >= 0, got {cfg.ns_mu}")
+    if cfg.alpha is not None and (not math.isfinite(cfg.alpha) or cfg.alpha <= 0):
+        raise RLError(f"--alpha must be a search radius > 0, got {cfg.alpha}")
+    if cfg.ns_anchor == "mc_return" and cfg.ns_mu <= 0:
+        raise RLError("--ns-anchor mc_return anchors the L_ns term, which --ns-mu 0 turns off; pass --ns-mu (e.g. 1)")
     if cfg.ns_anchor not in NS_ANCHORS:
         raise RLError(f"--ns-anchor must be one of {NS_ANCHORS}, got {cfg.ns_anchor!r}")
     if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
