@@ -54,9 +54,11 @@ def require_complete_dataset(root: Path | None, flag: str = "--dataset.root") ->
         raise IncompleteDatasetError(f"{flag}={root} is not a LeRobot dataset (it does not exist); make one with"
                                      " pipelines/make_demos.py")
     missing = missing_dataset_files(root)
+    if missing and missing[0] == "meta/info.json":
+        raise IncompleteDatasetError(f"{flag}={root} is not a LeRobot dataset (it has no meta/info.json); make one"
+                                     " with pipelines/make_demos.py")
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
-        what = "it has no meta/info.json" if missing[0] == "meta/info.json" else f"{missing[0]} is missing{more}"
-        raise IncompleteDatasetError(f"{flag}={root} is not a complete LeRobot dataset ({what}); remake it with"
-                                     " pipelines/make_demos.py")
+        raise IncompleteDatasetError(f"{flag}={root} is not a complete LeRobot dataset ({missing[0]} is missing{more});"
+                                     " remake it with pipelines/make_demos.py")
     return root
