@@ -220,7 +220,7 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "partial_stage": (trained_checkpoints["vins"], ["--n-collect", "150"], "whole episodes"),
         "partial_last_stage": (trained_checkpoints["vins"], ["--env-steps", "450"], "multiple of --n-collect"),
         "bootstrap_without_discount": (trained_checkpoints["vins"], ["--bootstrap-time-limit"], "needs --gamma < 1"),
-        "negative_ns_mu": (trained_checkpoints["vins"], ["--ns-mu", "-1"], "--ns-mu must be >= 0"),
+        "negative_ns_mu": (trained_checkpoints["vins"], ["--ns-mu", "-1"], "--ns-mu must be a number >= 0"),
         "gamma_above_1": (trained_checkpoints["vins"], ["--gamma", "1.5"], "--gamma must be in [0, 1]"),
         "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns-anchor", "zero"], "invalid choice: 'zero'"),
         "clip_without_discount": (trained_checkpoints["vins"], ["--clip-targets"], "--clip-targets needs --gamma < 1"),

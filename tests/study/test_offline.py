@@ -59,7 +59,7 @@ def test_local_pool_and_ray_give_identical_results(tiny_jobs):
     finally:
         ray.shutdown()
     a, b = comparable(Path(local_jobs[0].root)), comparable(Path(ray_jobs[0].root))
-    assert len(a) == 3 + 6  # three job results, six evaluations
+    assert len(a) == 3 + 7  # three job results, seven evaluations (BC; five on vins; w/o NS)
     assert a == b
 
 
