@@ -92,6 +92,8 @@ CASES = [
      "holds an earlier result", ["result"]),
     ("evaluate-into-dataset", "evaluate", ["--policy.path={C}", "--n-episodes", "1", "--out", "{D}"], 2,
      "is a LeRobot dataset", ["D"]),
+    ("evaluate-push-policy-on-pick", "evaluate", ["--policy.path={C}", "--env", "pick", "--out", "{root}/e4"], 2,
+     "the policy was trained on FetchPush-v4", []),
     ("evaluate-bad-perturbation", "evaluate", ["--policy.path={C}", "--perturb", "wind:1"], 2,
      "unknown perturbation kind", []),
     ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),

@@ -135,6 +135,14 @@ def resolve(request: EvalRequest):
         raise EvalError(f"--workers must be >= 1 (default: every core), got {request.workers}")
     if not request.expert:
         check_policy_matches_task(config, task)
+        trained_on = checkpoint_dataset_root(Path(request.policy_path))
+        if trained_on is not None and (trained_on / "meta/info.json").is_file():
+            from lerobot.datasets.utils import load_info
+
+            env_id = load_info(trained_on).get("vins_lerobot", {}).get("env_id")
+            if env_id and env_id != task.env_id:  # Push and Pick share the state layout: the size cannot tell
+                raise EvalError(f"the policy was trained on {env_id} (its dataset {trained_on} says so), not"
+                                f" {task.env_id}; pass the matching --env")
         try:
             policy_config(request.policy_path, request.overrides)
         except ValueError as e:
