@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vins_lerobot.atomic import save_figure
 from vins_lerobot.data.demos import PROVENANCE_KEY
 from vins_lerobot.data.features import (
     ACTION,
@@ -25,7 +26,6 @@ from vins_lerobot.replay.value_map import (
     ValueMap,
     figure_rgb,
     render,
-    save_png,
     value_map,
 )
 
@@ -108,13 +108,14 @@ def log_value_maps(recorder: EpisodeRecorder, t: int, task: FetchTask, state: np
             for title, policy, pre in request.policies]
     fig = render(maps, suptitle=f"{recorder.prefix}, step {t}: V over gripper x-y at z = {state[GRIP_POS][2]:.3f} m")
     recorder.log_image(t, "value_map", figure_rgb(fig))
-    if request.png_prefix is not None:
-        path = Path(f"{request.png_prefix}_{recorder.prefix}_t{t:03d}.png")
-        save_png(fig, path)
-        written.append(path)
-    import matplotlib.pyplot as plt
+    if request.png_prefix is None:
+        import matplotlib.pyplot as plt
 
-    plt.close(fig)
+        plt.close(fig)
+        return maps
+    path = Path(f"{request.png_prefix}_{recorder.prefix}_t{t:03d}.png")
+    save_figure(fig, path)  # closes it
+    written.append(path)
     return maps
 
 

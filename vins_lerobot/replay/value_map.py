@@ -7,7 +7,6 @@ without it, V extrapolates arbitrarily there.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -100,13 +99,3 @@ def render(maps: list[ValueMap], suptitle: str = ""):
 def figure_rgb(fig) -> np.ndarray:
     fig.canvas.draw()
     return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-
-
-def save_png(fig, path: Path) -> None:
-    """Write the figure to `path` via a temporary file, so no half-written PNG is left."""
-    from vins_lerobot.atomic import partial_path
-
-    path = Path(path)
-    partial = partial_path(path)
-    fig.savefig(partial, dpi=110)
-    partial.replace(path)
