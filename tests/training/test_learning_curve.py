@@ -96,6 +96,25 @@ def test_the_stopping_rule_keeps_the_highest_validation_success_and_the_earliest
     assert best_curve_step(rows) == 10000 and best_curve_step([]) is None
 
 
+def test_stopping_at_a_perfect_validation_keeps_the_checkpoint_the_full_run_keeps(train_config, tmp_path):
+    from lerobot.configs.default import EvalConfig
+    from safetensors.torch import load_file
+
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    reach = make_demos(DemoConfig(task="reach", n=10, seed=3, out=tmp_path / "reach"), progress=False).out
+    runs = {}
+    for stop in (True, False):
+        cfg = train_config("bc", reach, tmp_path / f"stop_{stop}", steps=600)
+        cfg.eval_freq, cfg.eval = 150, EvalConfig(n_episodes=5, batch_size=5)
+        runs[stop] = train(cfg, progress=False, stop_at_ceiling=stop)
+    stopped, full = runs[True], runs[False]
+    assert full.steps == 600 and stopped.best_step == full.best_step  # this Reach run reaches 100% before 600
+    assert stopped.steps == stopped.best_step < 600
+    best = [load_file(r.output_dir / "checkpoints" / "best" / "pretrained_model" / "model.safetensors") for r in runs.values()]
+    assert best[0].keys() == best[1].keys() and all(torch.equal(best[0][k], best[1][k]) for k in best[0])
+
+
 @pytest.mark.parametrize("flags, message", [(["--eval_freq=-5"], "--eval_freq must be >= 0"),
                                             (["--eval_freq=10", "--eval.n_episodes=0"], "--eval.n_episodes must be >= 1")])
 def test_a_learning_curve_that_cannot_be_evaluated_is_one_clear_error(flags, message, push_demos, tmp_path):

@@ -197,7 +197,8 @@ def plan(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profil
 
 def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, profile: Profile, seed: int):
     """Train one policy on a study dataset into run_dir (from scratch) by the profile's stopping rule; returns
-    the TrainResult (its best_step is the checkpoint checkpoints/best names, None without the rule)."""
+    the TrainResult (its best_step is the checkpoint checkpoints/best names, None without the rule). Training
+    ends early at a validation success of 100%, where the rule's choice is already fixed."""
     import torch
     from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
@@ -218,7 +219,7 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
         num_workers=0, eval_freq=profile.eval_freq, seed=seed,
         eval=EvalConfig(n_episodes=profile.eval_episodes, batch_size=min(10, profile.eval_episodes)),
     )
-    return train(cfg, progress=False)
+    return train(cfg, progress=False, stop_at_ceiling=True)
 
 
 def episode_outcomes(out_dir: Path) -> dict:
@@ -278,7 +279,8 @@ def run_job(job: Job) -> dict:
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "git_commit": git_commit(),
               "train_seconds": trained.seconds if trained else 0.0,
               "train_losses": trained.last_logs if trained else {},
-              "best_step": trained.best_step if trained else None, "seconds": {**seconds, **eval_seconds},
+              "best_step": trained.best_step if trained else None, "trained_steps": trained.steps if trained else 0,
+              "seconds": {**seconds, **eval_seconds},
               "methods": methods, "perturbed": perturbed}
     write_json(job.result_path, result)
     return result

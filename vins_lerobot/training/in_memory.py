@@ -201,11 +201,13 @@ def report_value_range(policy, data: dict, raw: dict) -> None:
         logging.warning("%s", warning)
 
 
-def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
+def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False) -> TrainResult:
     """Train `cfg.policy` on `cfg.dataset` into `cfg.output_dir` (LeRobot's checkpoint layout).
 
     With `cfg.eval_freq` > 0, the policy is also evaluated every `eval_freq` steps on `cfg.eval.n_episodes`
-    validation episodes, into `learning_curve.csv` / `.png` (see `learning_curve.py`).
+    validation episodes, into `learning_curve.csv` / `.png` (see `learning_curve.py`). With `stop_at_ceiling`,
+    training ends at the first validation success of 100%: the stopping rule keeps the earliest best step, so
+    no later step could be chosen and checkpoints/best is the one the full run would keep.
     """
     from tqdm import tqdm
 
@@ -295,6 +297,9 @@ def train(cfg: TrainPipelineConfig, progress: bool = True) -> TrainResult:
                 last_saved = checkpoint_dir
                 if evaluated and best_curve_step(curve.rows) == step:
                     update_best_checkpoint(checkpoint_dir)
+            if evaluated and stop_at_ceiling and row["success_rate"] >= 1.0:
+                logging.info("step %d: validation success is 100%%, no later step can be kept: stopping", step)
+                break
     finally:
         bar.close()
         if curve is not None:
