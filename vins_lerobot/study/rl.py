@@ -18,7 +18,7 @@ RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from 
 RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_si", "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
-# The study's VINS+RL (results/rl_variants.md): search around BC (around a = 0 starts from the weak w/o-BC
+# The study's VINS+RL (docs/rl.md, "The study's variant"): search around BC (around a = 0 starts from the weak w/o-BC
 # policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
 # V_target, and clip the targets to [-1/(1-gamma), 0] as HER does: with TD alone success fell towards BC's
 # level; unclipped, the NS and TD targets chased each other down (V on the demos -148 by 1e5 env steps on
