@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.envs.fetch import get_task, make_env
-from vins_lerobot.eval.evaluate import BATCH_ENVS, evaluation_seeds
-from vins_lerobot.eval.rollout import load_policy, run_episodes
+from vins_lerobot.eval.evaluate import BATCH_ENVS
+from vins_lerobot.eval.rollout import run_episodes
+from vins_lerobot.seeds import evaluation_seeds
 
 
 def bare_rate(task, seeds) -> float:

@@ -10,10 +10,10 @@ import time
 
 import numpy as np
 
-from vins_lerobot.data.demos import reset_seeds
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import TASKS, get_task, make_env
 from vins_lerobot.experts import make_expert
+from vins_lerobot.seeds import reset_seeds
 
 
 def measure(task: str, episodes: int, noise: float, seed: int) -> dict:

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.data.demos import DemoConfig, make_demos, reset_seeds
+from vins_lerobot.data.demos import DemoConfig, make_demos
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import make_env
 from vins_lerobot.experts import make_expert
+from vins_lerobot.seeds import reset_seeds
 
 
 def bare_rollouts(task: str, n: int, seed: int) -> tuple[int, float]:

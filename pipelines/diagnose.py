@@ -16,21 +16,21 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     a = p.parse_args(argv)
+    from vins_lerobot.checkpoints import CheckpointError, check_checkpoint
     from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
-    from vins_lerobot.eval.evaluate import EvalError, check_checkpoint
 
     try:  # both complete before any work: LeRobot would look for a missing file on the Hub
         config = check_checkpoint(a.policy_path)
         require_complete_dataset(a.dataset_root)
         from lerobot.datasets.utils import load_info
 
+        from vins_lerobot.checkpoints import check_policy_matches_task
         from vins_lerobot.envs.fetch import get_task
-        from vins_lerobot.eval.evaluate import check_policy_matches_task
 
         env_id = load_info(a.dataset_root).get("vins_lerobot", {}).get("env_id")
         if env_id:
             check_policy_matches_task(config, get_task(env_id))
-    except (EvalError, IncompleteDatasetError) as e:
+    except (CheckpointError, IncompleteDatasetError) as e:
         p.error(str(e))
     if a.json is not None and a.json.exists() and not a.overwrite:
         p.error(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")

@@ -45,18 +45,13 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.eval.evaluate import (
-        EVAL_SEED_STREAM,
-        VALIDATION_SEED_STREAM,
-        EvalError,
-        EvalRequest,
-        evaluate,
-    )
+    from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate
     from vins_lerobot.eval.perturb import (
         DEFAULT_DURATION,
         DEFAULT_STEP,
         parse_perturbation,
     )
+    from vins_lerobot.seeds import EVAL_SEED_STREAM, VALIDATION_SEED_STREAM
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")

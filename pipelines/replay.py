@@ -73,7 +73,7 @@ def main(argv=None) -> int:
             if a.episode is not None:
                 parse_episodes(a.episode, dataset.meta.total_episodes)  # range-checked before any work
         elif a.policy_path is not None:
-            from vins_lerobot.eval.evaluate import checkpoint_dataset_root
+            from vins_lerobot.checkpoints import checkpoint_dataset_root
 
             root = checkpoint_dataset_root(a.policy_path)
             if root is not None and (root / "meta/info.json").is_file():
@@ -84,17 +84,17 @@ def main(argv=None) -> int:
             task = get_task(a.env)
         if task is None:
             raise ReplayError("pass --env: the policy's dataset is not found to tell its task")
-        from vins_lerobot.eval.evaluate import EvalError, check_policy_matches_task
+        from vins_lerobot.checkpoints import CheckpointError, check_policy_matches_task
 
         for config in configs:
             try:
                 check_policy_matches_task(config, task)
-            except EvalError as e:
+            except CheckpointError as e:
                 raise ReplayError(str(e)) from None
     except ReplayError as e:
         p.error(str(e))
 
-    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.checkpoints import load_policy
 
     loaded = [load_policy(path) for path in paths]
     maps = None

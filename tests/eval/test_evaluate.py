@@ -11,9 +11,10 @@ import pytest
 
 from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.fetch import make_env
-from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, evaluation_seeds, resolve, wilson_interval
+from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, resolve, wilson_interval
 from vins_lerobot.eval.oracle import simulate_candidates
 from vins_lerobot.eval.rollout import classify
+from vins_lerobot.seeds import evaluation_seeds
 
 ROOT = Path(__file__).resolve().parents[2]
 

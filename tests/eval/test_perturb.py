@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, get_task, make_env
-from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, evaluation_seeds, resolve
+from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, resolve
 from vins_lerobot.eval.perturb import Perturbation, directions, parse_perturbation
 from vins_lerobot.eval.rollout import run_episodes
 from vins_lerobot.experts.scripted import make_expert
+from vins_lerobot.seeds import evaluation_seeds
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = evaluation_seeds(4, set())

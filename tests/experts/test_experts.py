@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from vins_lerobot.data.demos import reset_seeds
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import make_env
 from vins_lerobot.experts import make_expert
+from vins_lerobot.seeds import reset_seeds
 
 
 @pytest.mark.parametrize("task", ["reach", "push", "pick"])

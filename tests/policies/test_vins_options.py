@@ -6,7 +6,7 @@ import math
 import torch
 
 from tests.policies.test_policies import act, checkpoint, env_observations
-from vins_lerobot.eval.rollout import load_policy
+from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.policies.vins.modeling_vins import DynamicsModel
 from vins_lerobot.training.in_memory import train
 

@@ -59,7 +59,7 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
                          str(out / "checkpoints/last/pretrained_model"), "--n-episodes", "2", "--workers", "1",
                          "--no-progress", "--out", str(out / "eval")], capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-2000:]
-    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.checkpoints import load_policy
 
     policy, _, _ = load_policy(out / "checkpoints/last/pretrained_model")
     assert policy.config.use_bc_prior is False and policy.config.alpha == 1.0
@@ -70,7 +70,7 @@ def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run,
     result = train_rl(trained_checkpoints["vins"], out, "--env-steps", "100", "--around-bc", "--gamma", "0.98",
                       "--bootstrap-time-limit", "--ns-mu", "1", "--ns-anchor", "mc_return", "--clip-targets")
     assert result.returncode == 0, result.stderr[-3000:]
-    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.checkpoints import load_policy
 
     policy, _, _ = load_policy(out / "checkpoints/last/pretrained_model")
     assert policy.config.use_bc_prior is True and policy.config.gamma == 0.98
@@ -84,7 +84,7 @@ def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run,
 
 
 def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints):
-    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.checkpoints import load_policy
     from vins_lerobot.rl.vins_rl import make_optimizer, update
 
     policy, _, _ = load_policy(trained_checkpoints["vins"])
@@ -107,9 +107,9 @@ def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints
 def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_actions(trained_checkpoints, tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from vins_lerobot.checkpoints import load_policy
     from vins_lerobot.data.demos import DemoConfig, make_demos
     from vins_lerobot.data.features import ACTION, EXECUTED_ACTION
-    from vins_lerobot.eval.rollout import load_policy
     from vins_lerobot.rl.vins_rl import demo_transitions
 
     noisy = make_demos(DemoConfig(task="push", n=2, seed=3, noise=0.3, out=tmp_path / "noisy"), progress=False).out

@@ -14,10 +14,10 @@ from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
 from vins_lerobot.envs.fetch import FPS, TASKS, get_task, make_env
 from vins_lerobot.experts import make_expert
+from vins_lerobot.seeds import reset_seeds
 
 PROVENANCE_KEY = "vins_lerobot"  # the key of our record in meta/info.json
 DEFAULT_DATASETS_DIR = Path("datasets")
-SEED_RANGE = 2**31 - 1
 _VERSIONED_PACKAGES = ("lerobot_policy_vins", "lerobot", "mujoco", "gymnasium", "gymnasium-robotics", "numpy")
 
 
@@ -98,17 +98,6 @@ def validate(cfg: DemoConfig) -> None:
     if out.exists() and not (out / "meta" / "info.json").is_file():
         raise DemoError(f"{out} is not a LeRobot dataset (no meta/info.json): --overwrite replaces only a dataset;"
                         " move it away or choose another --out")
-
-
-def reset_seeds(seed: int):
-    """Distinct env.reset seeds drawn from `seed`: different seeds give different initial states."""
-    rng = np.random.default_rng(seed)
-    seen: set[int] = set()
-    while True:
-        s = int(rng.integers(SEED_RANGE))
-        if s not in seen:
-            seen.add(s)
-            yield s
 
 
 def package_versions() -> dict[str, str]:

@@ -12,9 +12,9 @@ from pathlib import Path
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.data.check import require_complete_dataset
 from vins_lerobot.data.features import DONE
-from vins_lerobot.eval.rollout import load_policy
 from vins_lerobot.training.in_memory import (
     frame_rewards,
     load_training_tensors,

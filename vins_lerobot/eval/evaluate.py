@@ -13,15 +13,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vins_lerobot.atomic import write_json, write_text
-from vins_lerobot.data.demos import dataset_seeds, reset_seeds
+from vins_lerobot.checkpoints import (
+    CheckpointError,
+    check_checkpoint,
+    check_policy_matches_task,
+    checkpoint_dataset_root,
+    load_policy,
+    policy_config,
+)
+from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.fetch import get_task
 from vins_lerobot.eval.perturb import Perturbation
-from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, load_policy, policy_config, run_episodes
+from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, run_episodes
+from vins_lerobot.seeds import EVAL_SEED_STREAM, evaluation_seeds
 
-# Evaluation seeds come from their own stream, minus any seed a dataset used: the same list for every
-# method evaluated on a task, so comparisons are paired.
-EVAL_SEED_STREAM = 20_200_410
-VALIDATION_SEED_STREAM = 7_777  # for tuning and investigation: never tune on the evaluation seeds
 BATCH_ENVS = 10  # episodes stepped together; fixed, so results do not depend on the number of workers
 
 
@@ -54,58 +59,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def checkpoint_dataset_root(policy_path: Path) -> Path | None:
-    train_config = policy_path / "train_config.json"
-    if not train_config.is_file():
-        return None
-    root = json.loads(train_config.read_text()).get("dataset", {}).get("root")
-    return Path(root) if root else None
-
-
-def evaluation_seeds(n: int, exclude: set[int], stream: int = EVAL_SEED_STREAM) -> list[int]:
-    seeds = []
-    for s in reset_seeds(stream):
-        if s not in exclude:
-            seeds.append(s)
-        if len(seeds) == n:
-            return seeds
-    return seeds
-
-
-def check_checkpoint(path: Path) -> dict:
-    """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
-    file on the Hugging Face Hub instead)."""
-    path = Path(path)
-    if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
-        raise EvalError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
-                        " pass a checkpoints/<step>/pretrained_model folder")
-    try:
-        config = json.loads((path / "config.json").read_text())
-    except json.JSONDecodeError as e:
-        raise EvalError(f"{path / 'config.json'} is not valid JSON ({e}); the checkpoint is damaged") from None
-    for processor in ("policy_preprocessor.json", "policy_postprocessor.json"):
-        if not (path / processor).is_file():
-            raise EvalError(f"--policy.path={path} lacks {processor} (its normaliser); the checkpoint is incomplete")
-        steps = json.loads((path / processor).read_text()).get("steps", [])
-        for state in [s["state_file"] for s in steps if s.get("state_file")]:
-            if not (path / state).is_file():
-                raise EvalError(f"--policy.path={path} lacks {state} (its normaliser's statistics); the checkpoint"
-                                " is incomplete")
-    return config
-
-
-def check_policy_matches_task(config: dict, task) -> None:
-    """A policy trained on another task (another state size or action) is refused before any rollout."""
-    from lerobot.utils.constants import ACTION
-
-    state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
-    if state_shape and state_shape[0] != task.state_dim:
-        raise EvalError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
-                        f" it was trained on another task; pass the matching --env")
-    if config.get("output_features", {}).get(ACTION, {}).get("shape", [4])[0] != 4:
-        raise EvalError("the policy's action is not the 4-dim Fetch action")
-
-
 def resolve(request: EvalRequest):
     """Checks that need no rollout; returns (task, seeds, dataset root or None)."""
     if request.n_episodes <= 0:
@@ -119,7 +72,10 @@ def resolve(request: EvalRequest):
     else:
         if request.policy_path is None:
             raise EvalError("pass --policy.path (a pretrained_model folder) or --expert")
-        config = check_checkpoint(Path(request.policy_path))
+        try:
+            config = check_checkpoint(Path(request.policy_path))
+        except CheckpointError as e:
+            raise EvalError(str(e)) from None
         root = request.dataset_root or checkpoint_dataset_root(Path(request.policy_path))
     if root is not None and not (Path(root) / "meta/info.json").is_file():
         raise EvalError(f"cannot read the demonstration seeds: no dataset at {root}; pass --dataset.root")
@@ -134,7 +90,10 @@ def resolve(request: EvalRequest):
     if request.workers is not None and request.workers < 1:
         raise EvalError(f"--workers must be >= 1 (default: every core), got {request.workers}")
     if not request.expert:
-        check_policy_matches_task(config, task)
+        try:
+            check_policy_matches_task(config, task)
+        except CheckpointError as e:
+            raise EvalError(str(e)) from None
         trained_on = checkpoint_dataset_root(Path(request.policy_path))
         if trained_on is not None and (trained_on / "meta/info.json").is_file():
             from lerobot.datasets.utils import load_info

@@ -24,9 +24,9 @@ from vins_lerobot.envs.fetch import (
     TABLE_Y,
     FetchTask,
 )
+from vins_lerobot.seeds import DIRECTION_SEED_STREAM
 
 PERTURB_KINDS = ("gripper", "object")
-DIRECTION_SEED_STREAM = 31_415  # the perturbations' directions: a stream of their own, keyed by the episode seed
 DEFAULT_STEP = 10  # mid-course for Push (pushing) and Pick (grasping or carrying) with our experts
 DEFAULT_DURATION = 5
 TABLE_MARGIN = 0.03  # m: a displaced object stays this far inside the table's edge

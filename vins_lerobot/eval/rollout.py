@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -53,36 +50,6 @@ def observation_batch(observations: list[dict]) -> dict[str, torch.Tensor]:
         OBS_GOAL: torch.as_tensor(np.stack([o["desired_goal"] for o in observations]), dtype=torch.float32),
         OBS_ACHIEVED_GOAL: torch.as_tensor(np.stack([o["achieved_goal"] for o in observations]), dtype=torch.float32),
     }
-
-
-def policy_config(path: str | Path, overrides: dict | None = None):
-    """The checkpoint's policy config with eval-time `overrides`, checked by the config's own rules (a ValueError
-    naming the option) without loading any weights."""
-    import dataclasses
-
-    from lerobot.configs.policies import PreTrainedConfig
-
-    import vins_lerobot.policies  # noqa: F401
-
-    config = PreTrainedConfig.from_pretrained(path)
-    for key in overrides or {}:
-        if not any(f.name == key for f in dataclasses.fields(config)):
-            raise ValueError(f"a {config.type} policy has no option '{key}'")
-    return dataclasses.replace(config, **(overrides or {})) if overrides else config
-
-
-def load_policy(path: str | Path, overrides: dict | None = None):
-    """A trained policy and its processors from a `pretrained_model` folder (safetensors only).
-
-    `overrides` sets eval-time config fields (e.g. {"use_bc_prior": False, "alpha": 1.0}).
-    """
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
-
-    config = policy_config(path, overrides)
-    with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
-        policy = get_policy_class(config.type).from_pretrained(path, config=config)
-    preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(path))
-    return policy, preprocessor, postprocessor
 
 
 @torch.no_grad()
@@ -147,4 +114,4 @@ def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: li
                 env.close()
 
 
-__all__ = ["GRIP_POS", "OUTCOMES", "EpisodeRecord", "classify", "load_policy", "observation_batch", "run_episodes"]
+__all__ = ["GRIP_POS", "OUTCOMES", "EpisodeRecord", "classify", "observation_batch", "run_episodes"]

@@ -10,6 +10,7 @@ import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
+from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.processor import (
     AddBatchDimensionProcessorStep,
     DeviceProcessorStep,
@@ -129,6 +130,20 @@ def check_policy_config(policy_name: str, config: Any, expected: type) -> None:
             f"a {policy_name} policy cannot be built from a '{getattr(config, 'type', type(config).__name__)}'"
             f" config: this checkpoint is of another policy type; load it with its own type"
         )
+
+
+class FetchPolicy(PreTrainedPolicy):
+    """What every policy here does first: refuse a config of another type, check the features and resolve the
+    state dims' names (`config.state_names`). Subclasses build their networks after this."""
+
+    config_class = FetchPolicyConfig
+    name = "fetch"  # not registered: only the subclasses' configs are
+
+    def __init__(self, config: FetchPolicyConfig, dataset_meta=None):
+        check_policy_config(self.name, config, self.config_class)
+        super().__init__(config)
+        config.validate_features()
+        config.resolve_state_names(dataset_meta)
 
 
 def mlp(in_dim: int, out_dim: int, hidden_dim: int, n_hidden_layers: int, layer_norm: bool = False) -> nn.Sequential:

@@ -11,15 +11,7 @@ import torch
 
 from vins_lerobot.atomic import save_figure
 from vins_lerobot.data.demos import PROVENANCE_KEY
-from vins_lerobot.data.features import (
-    ACTION,
-    OBS_ACHIEVED_GOAL,
-    OBS_GOAL,
-    OBS_IMAGE,
-    OBS_STATE,
-    REWARD,
-    SUCCESS,
-)
+from vins_lerobot.data.features import ACTION, OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS
 from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, FetchTask, get_task, make_env
 from vins_lerobot.replay.recording import EpisodeRecorder, Frame, recording_file
 from vins_lerobot.replay.value_map import (
@@ -228,11 +220,11 @@ def policy_title(policy, path: Path) -> str:
 
 
 def checkpoint_config(path: Path) -> dict:
-    from vins_lerobot.eval.evaluate import EvalError, check_checkpoint
+    from vins_lerobot.checkpoints import CheckpointError, check_checkpoint
 
     try:
         return check_checkpoint(path)
-    except EvalError as e:
+    except CheckpointError as e:
         raise ReplayError(str(e)) from None
 
 

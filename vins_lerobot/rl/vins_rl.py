@@ -25,8 +25,8 @@ from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import EPISODE_STEPS, FetchTask, get_task, make_env  # 50 steps: a time limit
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
+from vins_lerobot.seeds import RL_SEED_STREAM
 
-RL_SEED_STREAM = 31_337  # reset seeds of the collected episodes; demo and evaluation seeds are excluded
 BUFFER_FILE = "replay_buffer.safetensors"
 CURVE_FILE = "learning_curve.json"
 OPTIONS_FILE = "rl_options.json"
@@ -68,8 +68,8 @@ class RLConfig:
 
 def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     """Every check that needs no rollout; returns the task and the demonstrations' root."""
-    from vins_lerobot.eval.evaluate import (
-        EvalError,
+    from vins_lerobot.checkpoints import (
+        CheckpointError,
         check_checkpoint,
         check_policy_matches_task,
         checkpoint_dataset_root,
@@ -106,7 +106,7 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         raise RLError(f"--eval-freq must be a multiple of --n-collect ({cfg.n_collect}), got {cfg.eval_freq}")
     try:
         config = check_checkpoint(cfg.policy_path)
-    except EvalError as e:
+    except CheckpointError as e:
         raise RLError(str(e)) from None
     if config.get("type") != "vins":
         raise RLError(f"VINS+RL starts from a vins checkpoint (its V and M); {cfg.policy_path} is a"
@@ -120,7 +120,7 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     task = get_task(cfg.task or env_id or "")
     try:
         check_policy_matches_task(config, task)
-    except EvalError as e:
+    except CheckpointError as e:
         raise RLError(str(e)) from None
     out = Path(cfg.output_dir)
     if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
@@ -302,9 +302,9 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     from lerobot.utils.train_utils import load_training_state
     from tqdm import tqdm
 
+    from vins_lerobot.checkpoints import load_policy
     from vins_lerobot.data.demos import dataset_seeds
-    from vins_lerobot.eval.evaluate import evaluation_seeds
-    from vins_lerobot.eval.rollout import load_policy
+    from vins_lerobot.seeds import evaluation_seeds
 
     torch.set_num_threads(1)
     task, root = validate(cfg)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.atomic import write_json
-from vins_lerobot.study.offline import REGIMES, TASK_TITLES, dataset_path, git_commit
+from vins_lerobot.study.offline import REGIMES, TASK_TITLES, TrainingJob, dataset_path, git_commit
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
 # method -> (policy type, config fields). "vins" is the default; the others say what they change.
@@ -34,7 +34,7 @@ DEFAULT_CURVE_METHODS = ["bc", "vins"]
 
 
 @dataclass(frozen=True)
-class CurveJob:
+class CurveJob(TrainingJob):
     task: str
     n_demos: int
     regime: str
@@ -48,12 +48,8 @@ class CurveJob:
     extra: dict = field(hash=False, compare=False, default_factory=dict)
 
     @property
-    def dataset(self) -> str:
-        return f"{self.task}_{self.n_demos}_{self.regime}"
-
-    @property
-    def result_path(self) -> Path:
-        return Path(self.root) / "raw" / self.dataset / self.method / f"seed{self.seed}.json"
+    def trained(self) -> str:
+        return self.method
 
 
 def plan_curves(root: Path, methods: list[str], seeds: int, datasets=CURVE_DATASETS, regimes=tuple(REGIMES),
@@ -82,7 +78,7 @@ def run_curve_job(job: CurveJob) -> dict:
         raise FileNotFoundError(f"no LeRobot dataset at {data}; rerun the curves, which make it first")
     policy_type, fields = CURVE_METHODS[job.method]
     config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
-    run_dir = Path(job.root) / "runs" / job.dataset / job.method / f"seed{job.seed}"
+    run_dir = job.run_dir
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)),

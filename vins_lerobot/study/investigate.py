@@ -70,7 +70,8 @@ def run_dir_of(root, dataset: str, name: str, seed: int) -> Path:
 
 
 def run_probe(job: ProbeJob) -> dict:
-    from vins_lerobot.eval.evaluate import VALIDATION_SEED_STREAM, EvalRequest, evaluate
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+    from vins_lerobot.seeds import VALIDATION_SEED_STREAM
 
     task, n, regime = job.dataset.split("_")
     if job.kind == "train":

@@ -107,8 +107,35 @@ FULL = Profile(seeds=10, trials=2000, oracle_trials=2000, k_oracle=64, perturb_s
 PROFILES = {"quick": QUICK, "standard": STANDARD, "full": FULL}
 
 
+class TrainingJob:
+    """What the study's training jobs share: their dataset's name and their folders, keyed by `trained` (the
+    variant or method a job trains) and the training seed."""
+
+    task: str
+    n_demos: int
+    regime: str
+    seed: int
+    root: str
+
+    @property
+    def trained(self) -> str:
+        raise NotImplementedError
+
+    @property
+    def dataset(self) -> str:
+        return f"{self.task}_{self.n_demos}_{self.regime}"
+
+    @property
+    def result_path(self) -> Path:
+        return Path(self.root) / "raw" / self.dataset / self.trained / f"seed{self.seed}.json"
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.root) / "runs" / self.dataset / self.trained / f"seed{self.seed}"
+
+
 @dataclass(frozen=True)
-class Job:
+class Job(TrainingJob):
     task: str
     n_demos: int
     regime: str
@@ -119,12 +146,8 @@ class Job:
     part: str = "tables"  # "tables" (Tables 1-2, perturbations) or "demos" (a demo-count curve point)
 
     @property
-    def dataset(self) -> str:
-        return f"{self.task}_{self.n_demos}_{self.regime}"
-
-    @property
-    def result_path(self) -> Path:
-        return Path(self.root) / "raw" / self.dataset / self.variant / f"seed{self.seed}.json"
+    def trained(self) -> str:
+        return self.variant
 
     def methods(self) -> list[str]:
         if self.variant == "expert":
@@ -249,7 +272,7 @@ def run_job(job: Job) -> dict:
     evaluated, on its own checkpoint when that is still there; otherwise the job is trained again."""
     profile = Profile(**job.profile)
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
-    run_dir = Path(job.root) / "runs" / job.dataset / job.variant / f"seed{job.seed}"
+    run_dir = job.run_dir
     previous = json.loads(job.result_path.read_text()) if job.result_path.exists() else None
     if previous is not None and job.variant != "expert":
         checkpoint = Path(next(iter(previous["methods"].values()))["policy_path"]) if previous["methods"] else None

@@ -76,9 +76,9 @@ def vins_checkpoint(job: RLJob) -> Path:
 def run_rl_job(job: RLJob) -> dict:
     from vins_lerobot.data.demos import dataset_seeds
     from vins_lerobot.envs.fetch import get_task
-    from vins_lerobot.eval.evaluate import evaluation_seeds
     from vins_lerobot.rl.baselines import BaselineConfig, run_baseline
     from vins_lerobot.rl.vins_rl import RLConfig, train_rl
+    from vins_lerobot.seeds import evaluation_seeds
 
     n, regime = job.n_demos, RL_REGIME
     data = dataset_path(Path(job.root), job.task, n, regime)

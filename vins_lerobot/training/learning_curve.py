@@ -23,13 +23,10 @@ from vins_lerobot.data.demos import PROVENANCE_KEY, dataset_seeds
 from vins_lerobot.data.features import OBS_GOAL, OBS_STATE, REWARD
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import get_task, make_env
-from vins_lerobot.eval.evaluate import (
-    BATCH_ENVS,
-    VALIDATION_SEED_STREAM,
-    evaluation_seeds,
-)
+from vins_lerobot.eval.evaluate import BATCH_ENVS
 from vins_lerobot.eval.rollout import run_episodes
 from vins_lerobot.experts import make_expert
+from vins_lerobot.seeds import VALIDATION_SEED_STREAM, evaluation_seeds
 from vins_lerobot.training.in_memory import monte_carlo_returns
 
 CURVE_CSV = "learning_curve.csv"

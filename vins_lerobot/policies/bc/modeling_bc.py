@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import torch
-from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
 from vins_lerobot.policies.bc.configuration_bc import BcConfig
-from vins_lerobot.policies.common import check_policy_config, current, mlp, one_torch_thread
-from vins_lerobot.policies.vins.losses import bc_loss
+from vins_lerobot.policies.common import FetchPolicy, current, mlp, one_torch_thread
+
+
+def bc_loss(pi_s: Tensor, a: Tensor) -> Tensor:
+    """Behavioural cloning: L_bc = mean ||pi_BC(s) - a||^2 / m (MSE on the expert's actions)."""
+    return torch.mean((pi_s - a) ** 2)
 
 
 class BCActor(nn.Module):
@@ -23,15 +26,12 @@ class BCActor(nn.Module):
         return torch.tanh(self.net(torch.cat([state, goal], dim=-1)))
 
 
-class BcPolicy(PreTrainedPolicy):
+class BcPolicy(FetchPolicy):
     config_class = BcConfig
     name = "bc"
 
     def __init__(self, config: BcConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        check_policy_config("bc", config, BcConfig)
-        super().__init__(config)
-        config.validate_features()
-        config.resolve_state_names(dataset_meta)
+        super().__init__(config, dataset_meta)
         self.actor = BCActor(config.state_dim, config.goal_dim, config.action_dim, config.hidden_dim,
                              config.n_hidden_layers)
 

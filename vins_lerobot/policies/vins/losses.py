@@ -1,4 +1,5 @@
-"""Every VINS loss, in the paper's notation (Luo, Xu, Ma, ICLR 2020, Algorithm 2), in one place.
+"""Every VINS loss, in the paper's notation (Luo, Xu, Ma, ICLR 2020, Algorithm 2), in one place (L_bc is BC's own,
+defined with the BC policy and imported here).
 
 Shapes: batch first; values V are (B,), states (B, D), actions (B, m).
 """
@@ -8,10 +9,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-
-def bc_loss(pi_s: Tensor, a: Tensor) -> Tensor:
-    """Behavioural cloning: mean ||pi_BC(s) - a||^2 / m (MSE on the expert's actions)."""
-    return torch.mean((pi_s - a) ** 2)
+from vins_lerobot.policies.bc.modeling_bc import bc_loss  # noqa: F401  L_bc: BC's own loss trains VINS's prior
 
 
 def model_loss(m_sa: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tensor:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 
 import torch
-from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
@@ -14,7 +13,7 @@ from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.bc.modeling_bc import BCActor
 from vins_lerobot.policies.common import (
     MAKE_DEMOS_HINT,
-    check_policy_config,
+    FetchPolicy,
     current,
     mlp,
     one_torch_thread,
@@ -60,19 +59,17 @@ def _indices(names: list[str], state_names: list[str], what: str) -> list[int]:
     return idx
 
 
-class VinsPolicy(PreTrainedPolicy):
+class VinsPolicy(FetchPolicy):
     config_class = VinsConfig
     name = "vins"
 
     def __init__(self, config: VinsConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        check_policy_config("vins", config, VinsConfig)
-        super().__init__(config)
-        config.validate_features()
+        super().__init__(config, dataset_meta)
         if dataset_meta is not None:
             missing = [k for k in (REWARD, DONE) if k not in dataset_meta.features]
             if missing:
                 raise ValueError(f"VINS trains its value function on {missing}, which the dataset lacks; {MAKE_DEMOS_HINT}")
-        state_names = config.resolve_state_names(dataset_meta)
+        state_names = config.state_names
         c = config
         self.bc = BCActor(c.state_dim, c.goal_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
         model_idx = None if c.model_state_names is None else _indices(c.model_state_names, state_names, "model_state_names")

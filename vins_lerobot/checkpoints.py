@@ -1,0 +1,85 @@
+"""Trained checkpoints (LeRobot's `pretrained_model` folders): checked complete and matching a task before any
+work (LeRobot would look for a missing file on the Hugging Face Hub instead), then loaded with their processors."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is incomplete, damaged or made for another task; the message names the file or the fix."""
+
+
+def check_checkpoint(path: Path) -> dict:
+    """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
+    file on the Hugging Face Hub instead)."""
+    path = Path(path)
+    if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
+        raise CheckpointError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
+                        " pass a checkpoints/<step>/pretrained_model folder")
+    try:
+        config = json.loads((path / "config.json").read_text())
+    except json.JSONDecodeError as e:
+        raise CheckpointError(f"{path / 'config.json'} is not valid JSON ({e}); the checkpoint is damaged") from None
+    for processor in ("policy_preprocessor.json", "policy_postprocessor.json"):
+        if not (path / processor).is_file():
+            raise CheckpointError(f"--policy.path={path} lacks {processor} (its normaliser); the checkpoint is incomplete")
+        steps = json.loads((path / processor).read_text()).get("steps", [])
+        for state in [s["state_file"] for s in steps if s.get("state_file")]:
+            if not (path / state).is_file():
+                raise CheckpointError(f"--policy.path={path} lacks {state} (its normaliser's statistics); the checkpoint"
+                                " is incomplete")
+    return config
+
+
+def check_policy_matches_task(config: dict, task) -> None:
+    """A policy trained on another task (another state size or action) is refused before any rollout."""
+    from lerobot.utils.constants import ACTION
+
+    state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
+    if state_shape and state_shape[0] != task.state_dim:
+        raise CheckpointError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
+                        f" it was trained on another task; pass the matching --env")
+    if config.get("output_features", {}).get(ACTION, {}).get("shape", [4])[0] != 4:
+        raise CheckpointError("the policy's action is not the 4-dim Fetch action")
+
+
+def checkpoint_dataset_root(policy_path: Path) -> Path | None:
+    train_config = policy_path / "train_config.json"
+    if not train_config.is_file():
+        return None
+    root = json.loads(train_config.read_text()).get("dataset", {}).get("root")
+    return Path(root) if root else None
+
+
+def policy_config(path: str | Path, overrides: dict | None = None):
+    """The checkpoint's policy config with eval-time `overrides`, checked by the config's own rules (a ValueError
+    naming the option) without loading any weights."""
+    import dataclasses
+
+    from lerobot.configs.policies import PreTrainedConfig
+
+    import vins_lerobot.policies  # noqa: F401
+
+    config = PreTrainedConfig.from_pretrained(path)
+    for key in overrides or {}:
+        if not any(f.name == key for f in dataclasses.fields(config)):
+            raise ValueError(f"a {config.type} policy has no option '{key}'")
+    return dataclasses.replace(config, **(overrides or {})) if overrides else config
+
+
+def load_policy(path: str | Path, overrides: dict | None = None):
+    """A trained policy and its processors from a `pretrained_model` folder (safetensors only).
+
+    `overrides` sets eval-time config fields (e.g. {"use_bc_prior": False, "alpha": 1.0}).
+    """
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    config = policy_config(path, overrides)
+    with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
+        policy = get_policy_class(config.type).from_pretrained(path, config=config)
+    preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(path))
+    return policy, preprocessor, postprocessor
