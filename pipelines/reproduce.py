@@ -84,9 +84,10 @@ def run_rl(a, p) -> int:
     failed = run_all(run_rl_job, todo, a, lambda j: f"{j.task} {j.method} seed {j.seed}",
                      lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
                                f" {r['curve'][-1]['env_steps']} env steps")
-    meta = (f"git commit {git_commit()}, VINS+RL variants {VINS_RL_VARIANTS}, {seeds} seed(s) of each VINS+RL and {baseline_seeds} of"
-            f" each baseline, {a.rl_eval_episodes} evaluation episodes, command"
-            f" `python pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}`")
+    meta = (f"written at git commit {git_commit()} by `python pipelines/reproduce.py"
+            f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` from every result in {a.out / 'rl' / 'raw'} (the"
+            f" seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
+            f" episodes per point")
     if work != a.out:
         import shutil
 
@@ -173,7 +174,7 @@ def main(argv=None) -> int:
     p.add_argument("--rl-eval-freq", type=int, default=5000)
     p.add_argument("--rl-eval-episodes", type=int, default=50)
     p.add_argument("--rl-methods", nargs="+", default=None, metavar="METHOD",
-                   help="a subset of vins_rl vins_rl_si sac_her sac_her_demos (default: all four)")
+                   help="a subset of vins_rl vins_rl_self_imitation sac_her sac_her_demos (default: all four)")
     p.add_argument("--rl-baseline-seeds", type=int, default=None, help="seeds of the SAC baselines (default: --seeds)")
     p.add_argument("--rl-set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                    help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"

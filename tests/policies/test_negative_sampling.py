@@ -53,11 +53,11 @@ def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambd
     tensors = load_training_tensors(LeRobotDataset("local/fetch_push_6", root=push_demos.out), policy.config)
     data = normalised_tensors(tensors, result.preprocessor)
     s, g = data[policy.config.state_key][:, 0], data[policy.config.goal_key][:, 0]
-    g_mc = monte_carlo_returns(frame_rewards(tensors), tensors["episode_index"], 1.0)
+    mc_return = monte_carlo_returns(frame_rewards(tensors), tensors["episode_index"], 1.0)
     torch.manual_seed(0)
     with torch.no_grad():
         s_tilde, dist = policy.perturb(s)
-        residual = policy.value(s_tilde, g) - (g_mc - policy.config.ns_lambda * dist)
+        residual = policy.value(s_tilde, g) - (mc_return - policy.config.ns_lambda * dist)
     # An absolute target, unlike V_target's: V(s~) lands on G(s) - lambda ||s - s~|| on average.
     assert abs(residual.mean().item()) < 0.25 * (policy.config.ns_lambda * dist).mean().item(), residual.mean()
 
@@ -111,12 +111,12 @@ def test_interpolated_states_lie_between_s_and_s_next_with_interpolated_targets(
     r = torch.tensor([-1.0, -1.0, 0.0])
     terminal = torch.tensor([False, False, True])
     real_next = torch.tensor([True, False, True])
-    g_mc = torch.tensor([-4.0, -1.0, 0.0])
+    mc_return = torch.tensor([-4.0, -1.0, 0.0])
     torch.manual_seed(0)
-    s2, s_next2, g2, r2, term2, g_mc2 = policy.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
+    s2, s_next2, g2, r2, term2, mc_return2 = policy.interpolate(s, s_next, g, r, terminal, real_next, mc_return)
     assert s2.shape == (6, 25) and torch.equal(s2[:3], s) and torch.equal(s_next2, torch.cat([s_next, s_next]))
     b = s2[3:, 0]  # s = 0, s' = 1: the state itself is b
     assert torch.all((0 <= b) & (b <= 1)) and b[1] == 0  # no interpolation past an episode's end
     assert torch.allclose(s2[3:], b[:, None].expand(3, 25))
-    assert torch.allclose(r2[3:], (1 - b) * r) and torch.allclose(g_mc2[3:], g_mc - b * r)
+    assert torch.allclose(r2[3:], (1 - b) * r) and torch.allclose(mc_return2[3:], mc_return - b * r)
     assert torch.equal(term2, torch.cat([terminal, terminal])) and torch.equal(g2, torch.cat([g, g]))

@@ -85,23 +85,30 @@ def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run,
 
 def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints):
     from vins_lerobot.checkpoints import load_policy
-    from vins_lerobot.rl.vins_rl import make_optimizer, update
+    from vins_lerobot.rl.vins_rl import make_optimizer, rl_update
 
     policy, _, _ = load_policy(trained_checkpoints["vins"])
     d = policy.config.state_dim
     batch = {"s": torch.randn(8, d), "s_next": torch.randn(8, d), "g": torch.randn(8, policy.config.goal_dim),
              "a": torch.rand(8, policy.config.action_dim), "r": -torch.ones(8), "terminal": torch.zeros(8, dtype=torch.bool)}
     optimizer = make_optimizer(policy)
-    assert "ns_loss" not in update(policy, optimizer, batch) and "bc_loss" not in update(policy, optimizer, batch)
-    logs = update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)
+    bc_before = [p.detach().clone() for p in policy.bc.parameters()]
+    assert "ns_loss" not in rl_update(policy, optimizer, batch) and "bc_loss" not in rl_update(policy, optimizer, batch)
+    assert all(torch.equal(a, b) for a, b in zip(bc_before, policy.bc.parameters(), strict=True))  # Algorithm 3: BC is left
+    logs = rl_update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)
     assert logs["ns_loss"] > 0 and all(torch.isfinite(torch.tensor(v)) for v in logs.values())
     # Anchored to the demonstration's return instead of V_target(s): a different target, so a different L_ns.
     torch.manual_seed(0)
-    target_anchor = update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)["ns_loss"]
+    target_anchor = rl_update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)["ns_loss"]
     torch.manual_seed(0)
-    far_below = update(policy, optimizer, batch, demo_batch={**batch, "g_mc": torch.full((8,), -1e3)}, ns_mu=1.0)
+    far_below = rl_update(policy, optimizer, batch, demo_batch={**batch, "mc_return": torch.full((8,), -1e3)}, ns_mu=1.0)
     assert far_below["ns_loss"] > 100 * target_anchor
-    assert update(policy, optimizer, batch, bc_batch={**batch, "a_label": batch["a"]})["bc_loss"] >= 0
+    bc_before = [p.detach().clone() for p in policy.bc.parameters()]
+    with torch.no_grad():
+        expected = torch.mean((policy.bc(batch["s"], batch["g"]) - batch["a"]) ** 2).item()
+    with_bc = make_optimizer(policy, train_bc=True)  # --bc-on-successes
+    assert rl_update(policy, with_bc, batch, bc_batch={**batch, "a_label": batch["a"]})["bc_loss"] == pytest.approx(expected)
+    assert not all(torch.equal(a, b) for a, b in zip(bc_before, policy.bc.parameters(), strict=True))  # pi_BC stepped
 
 
 def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_actions(trained_checkpoints, tmp_path):
@@ -120,7 +127,7 @@ def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_acti
     assert not torch.allclose(demos["a_label"], demos["a"])  # the noise M must see, and pi_BC must not learn
     buffer = ReplayBuffer(len(demos["s"]) + 3, policy.config.state_dim, policy.config.goal_dim, policy.config.action_dim)
     buffer.add(**demos)
-    own = {k: v[:3] for k, v in demos.items() if k not in ("a_label", "g_mc")}
+    own = {k: v[:3] for k, v in demos.items() if k not in ("a_label", "mc_return")}
     buffer.add(**own)  # an agent's episode: it imitates what it executed
     assert torch.equal(buffer.data["a_label"][-3:], own["a"])
 

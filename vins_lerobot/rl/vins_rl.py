@@ -166,19 +166,19 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
     return {"s": states[:, 0], "s_next": states[:, 1], "g": data[c.goal_key][:, 0],
             "a": data.get(EXECUTED_ACTION, data[ACTION]), "a_label": data[ACTION], "r": table[REWARD].reshape(-1).float(),
             "terminal": data[DONE].reshape(-1).bool() | pad, "imitate": torch.ones(len(states), dtype=torch.bool),
-            "g_mc": monte_carlo_returns(table[REWARD], table["episode_index"], c.gamma)}
+            "mc_return": monte_carlo_returns(table[REWARD], table["episode_index"], c.gamma)}
 
 
-def update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
-           ns_mu: float = 0.0, v_min: float | None = None,
-           bc_batch: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
+              ns_mu: float = 0.0, v_min: float | None = None,
+              bc_batch: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
     """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M.
     With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states; with v_min, the TD targets
     and L_ns anchors are clipped to [v_min, 0]; with bc_batch, pi_BC takes an L_bc step on it."""
     from vins_lerobot.policies.vins import losses
 
-    _, l_td = policy.td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"], v_min)
-    l_ns = (policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("g_mc"), v_min=v_min)
+    _, l_td = policy.value_and_td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"], v_min)
+    l_ns = (policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("mc_return"), v_min=v_min)
             if ns_mu > 0 else None)
     l_value = losses.value_loss(l_td, l_ns, ns_mu)
     l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
@@ -335,7 +335,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                               demos["a"].shape[1])
         buffer.add(**demos)
     if cfg.ns_anchor == "mc_return":
-        demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["g_mc"]
+        demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["mc_return"]
     else:
         demo_returns = None
     v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
@@ -370,9 +370,9 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             for _ in range(cfg.n_inner):
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if cfg.ns_mu > 0 else None
                 if demo_returns is not None:
-                    demo_batch["g_mc"] = demo_returns[demo_batch["index"]]
+                    demo_batch["mc_return"] = demo_returns[demo_batch["index"]]
                 bc_batch = buffer.sample(cfg.batch_size, among=imitate) if imitate is not None else None
-                logs = update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min, bc_batch)
+                logs = rl_update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min, bc_batch)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
             run_updates += cfg.n_inner

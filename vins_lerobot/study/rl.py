@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import write_json
+from vins_lerobot.atomic import save_figure, write_json, write_text
 from vins_lerobot.study.offline import QUICK, dataset_path, train_policy
 
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
-RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_si", "SAC + HER": "sac_her",
+RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation", "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos"}
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 # The study's VINS+RL (docs/rl.md, "The study's variant"): search around BC (around a = 0 starts from the weak w/o-BC
@@ -26,7 +26,7 @@ CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamma": 0.98, "bootstrap_time_limit": True,
                    "clip_targets": True}
 # The same, plus an extension beyond the paper: pi_BC also learns from the agent's episodes that end at the goal.
-VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_si": {**VINS_RL_OPTIONS, "bc_on_successes": True}}
+VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_self_imitation": {**VINS_RL_OPTIONS, "bc_on_successes": True}}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
@@ -159,8 +159,7 @@ def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
                 lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
             lines.append("")
     table = Path(out) / "rl_table.md"
-    table.parent.mkdir(parents=True, exist_ok=True)
-    table.write_text("\n".join(lines))
+    write_text(table, "\n".join(lines))
     fig, axes = plt.subplots(1, len(RL_TASKS), figsize=(6 * len(RL_TASKS), 4), squeeze=False)
     colors = {method: f"C{i}" for i, method in enumerate(RL_METHODS.values())}  # one colour per method on every panel
     for ax, task in zip(axes[0], RL_TASKS, strict=True):
@@ -185,6 +184,5 @@ def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
             ax.legend(fontsize=8)
     fig.tight_layout()
     png = Path(out) / "rl_curves.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    save_figure(fig, png)
     return [table, png]

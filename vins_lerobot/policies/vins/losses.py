@@ -50,9 +50,9 @@ def monte_carlo_return(rewards: Tensor, pad: Tensor, gamma: float) -> Tensor:
     return (rewards * discounts * (~pad.bool())).sum(dim=1)
 
 
-def monte_carlo_value_loss(v_s: Tensor, g_mc: Tensor) -> Tensor:
+def monte_carlo_value_loss(v_s: Tensor, mc_return: Tensor) -> Tensor:
     """Monte-Carlo regression on demonstration states: L_mc = (G(s) - V(s))^2 (not in the paper; an option)."""
-    return torch.mean((g_mc.detach() - v_s) ** 2)
+    return torch.mean((mc_return.detach() - v_s) ** 2)
 
 
 def value_loss(l_td: Tensor, l_ns: Tensor | None, mu: float) -> Tensor:

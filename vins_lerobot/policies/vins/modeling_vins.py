@@ -110,25 +110,25 @@ class VinsPolicy(FetchPolicy):
         l_bc = losses.bc_loss(self.bc(s, g), batch[ACTION])
         l_model = self.model_loss(s, a_exec, s_next, mask=real_next)
 
-        g_mc = None
+        mc_return = None
         if c.needs_mc_return:
             pad_r = batch.get(f"{REWARD}_is_pad")
             if pad_r is None or rewards.shape[1] != c.horizon:
                 raise ValueError(f"ns_anchor=mc_return needs the next {c.horizon} rewards of each frame with"
                                  f" {REWARD}_is_pad (reward_delta_indices), as LeRobot's loader and"
                                  " pipelines/train.py stack them")
-            g_mc = losses.monte_carlo_return(rewards, pad_r.reshape(len(s), -1), c.gamma)
+            mc_return = losses.monte_carlo_return(rewards, pad_r.reshape(len(s), -1), c.gamma)
         if c.interpolate_states:
-            s, s_next, g, r, terminal, g_mc = self.interpolate(s, s_next, g, r, terminal, real_next, g_mc)
+            s, s_next, g, r, terminal, mc_return = self.interpolate(s, s_next, g, r, terminal, real_next, mc_return)
 
-        v_s, l_td = self.td_loss(s, g, r, s_next, terminal, c.value_clip)
+        v_s, l_td = self.value_and_td_loss(s, g, r, s_next, terminal, c.value_clip)
         l_ns = None
         if c.negative_sampling:
-            l_ns = self.ns_loss(s, g, anchor=g_mc if c.ns_anchor == "mc_return" else None,
+            l_ns = self.ns_loss(s, g, anchor=mc_return if c.ns_anchor == "mc_return" else None,
                                 v_min=c.value_clip)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
         if c.mc_value_weight > 0:
-            l_mc = losses.monte_carlo_value_loss(v_s, g_mc)
+            l_mc = losses.monte_carlo_value_loss(v_s, mc_return)
             l_value = l_value + c.mc_value_weight * l_mc
 
         loss = l_bc + l_model + l_value
@@ -145,8 +145,8 @@ class VinsPolicy(FetchPolicy):
         predicted = self.model.predicted_indices
         return losses.model_loss(self.model(s, a)[:, predicted], s_next[:, predicted], mask=mask)
 
-    def td_loss(self, s: Tensor, g: Tensor, r: Tensor, s_next: Tensor, terminal: Tensor,
-                v_min: float | None = None) -> tuple[Tensor, Tensor]:
+    def value_and_td_loss(self, s: Tensor, g: Tensor, r: Tensor, s_next: Tensor, terminal: Tensor,
+                          v_min: float | None = None) -> tuple[Tensor, Tensor]:
         """V(s) and L_td, bootstrapped from the target network (target clipped to [v_min, 0] if given)."""
         v_s = self.value(s, g)
         with torch.no_grad():
@@ -161,14 +161,14 @@ class VinsPolicy(FetchPolicy):
                 anchor = self.value_target(s, g)
         return losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, self.config.ns_lambda, v_min)
 
-    def interpolate(self, s, s_next, g, r, terminal, real_next, g_mc):
+    def interpolate(self, s, s_next, g, r, terminal, real_next, mc_return):
         """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
         b = torch.rand(s.shape[0], 1, device=s.device, dtype=s.dtype) * real_next[:, None]  # b = 0 past the end
         s_b = s + b * (s_next - s)
         cat = torch.cat
-        g_mc_b = None if g_mc is None else cat([g_mc.reshape(-1), g_mc.reshape(-1) - b[:, 0] * r])  # G_t - b r_t
+        mc_return_b = None if mc_return is None else cat([mc_return.reshape(-1), mc_return.reshape(-1) - b[:, 0] * r])  # G_t - b r_t
         return (cat([s, s_b]), cat([s_next, s_next]), cat([g, g]), cat([r, (1 - b[:, 0]) * r]),
-                cat([terminal, terminal]), g_mc_b)
+                cat([terminal, terminal]), mc_return_b)
 
     def perturb(self, s: Tensor) -> tuple[Tensor, Tensor]:
         """s~ = s + sigma * N(0, I) on the perturbed dims; returns s~ and ||s - s~||."""
