@@ -147,6 +147,26 @@ PROFILE_FLAGS = ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "eval_
                  "perturb_trials", "demo_seeds", "demo_trials")
 
 
+SHARED_FLAGS = {"out", "work_dir", "workers", "ray_address"}
+MODE_FLAGS = {  # what each part of the study reads; any other flag given would be silently ignored
+    "study": SHARED_FLAGS | {"quick", "full", "datasets", "regimes", "demo_counts", "tables_only", *PROFILE_FLAGS},
+    "rl": SHARED_FLAGS | {"rl", "seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
+                          "rl_baseline_seeds", "rl_extra"},
+    "curves": SHARED_FLAGS | {"curves", "seeds", "steps", "trials", "datasets", "regimes", "curve_methods",
+                              "curve_eval_freq"},
+}
+MODE_NAMES = {"study": "the offline study (no --rl or --curves)", "rl": "--rl", "curves": "--curves"}
+
+
+def refuse_ignored_flags(a, p, mode: str) -> None:
+    """A flag the chosen part does not read is an error, not a silent no-op."""
+    for action in p._actions:
+        if action.dest in MODE_FLAGS[mode] or action.dest == "help":
+            continue
+        if getattr(a, action.dest) != action.default:
+            p.error(f"{action.option_strings[0]} has no effect with {MODE_NAMES[mode]}; drop it")
+
+
 def main(argv=None) -> int:
     from vins_lerobot.study.offline import PAPER_DATASETS, PROFILES, REGIMES
 
@@ -184,6 +204,7 @@ def main(argv=None) -> int:
                    help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
     p.add_argument("--curve-eval-freq", type=int, default=5000, help="training steps between curve points")
     a = p.parse_args(argv)
+    refuse_ignored_flags(a, p, "curves" if a.curves else "rl" if a.rl else "study")
     if a.out is None:
         a.out = Path("results") / "quick" if a.quick else Path("results")
     if a.curves:

@@ -39,12 +39,14 @@ def check_policy_matches_task(config: dict, task) -> None:
     """A policy trained on another task (another state size or action) is refused before any rollout."""
     from lerobot.utils.constants import ACTION
 
+    from vins_lerobot.envs.fetch import ACTION_DIM
+
     state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
     if state_shape and state_shape[0] != task.state_dim:
         raise CheckpointError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
                         f" it was trained on another task; pass the matching --env")
-    if config.get("output_features", {}).get(ACTION, {}).get("shape", [4])[0] != 4:
-        raise CheckpointError("the policy's action is not the 4-dim Fetch action")
+    if config.get("output_features", {}).get(ACTION, {}).get("shape", [ACTION_DIM])[0] != ACTION_DIM:
+        raise CheckpointError(f"the policy's action is not the {ACTION_DIM}-dim Fetch action")
 
 
 def checkpoint_dataset_root(policy_path: Path) -> Path | None:

@@ -140,6 +140,11 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--rl", "--seeds", "0"], "must be positive"),  # an explicit 0 never falls back to the default
     (["--rl", "--rl-baseline-seeds", "0"], "must be positive"),
     (["--curves", "--seeds", "0"], "must be positive"),
+    # A flag the chosen part does not read is refused, never silently ignored.
+    (["--rl", "--trials", "50"], "--trials has no effect with --rl"),
+    (["--rl", "--tables-only"], "--tables-only has no effect with --rl"),
+    (["--curves", "--rl"], "--rl has no effect with --curves"),
+    (["--rl-env-steps", "1000"], "--rl-env-steps has no effect with the offline study"),
 ])
 def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
     proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],

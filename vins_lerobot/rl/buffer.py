@@ -28,8 +28,8 @@ class ReplayBuffer:
 
     def add(self, **block: torch.Tensor) -> None:
         n = len(block["s"])
-        block.setdefault("imitate", torch.zeros(n, dtype=torch.bool))  # buffers saved before the field existed
-        block.setdefault("a_label", block["a"])  # the agent's own episodes, and buffers saved before the field
+        block.setdefault("imitate", torch.zeros(n, dtype=torch.bool))  # unmarked: not for self-imitation
+        block.setdefault("a_label", block["a"])  # the agent's own episodes: pi_BC would learn what was executed
         if self.size + n > self.capacity:
             raise ValueError(f"replay buffer full: {self.size} + {n} > capacity {self.capacity}")
         for key in FIELDS:

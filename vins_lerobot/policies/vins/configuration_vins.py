@@ -133,6 +133,3 @@ class VinsConfig(FetchPolicyConfig):
             raise ValueError(f"horizon must be >= 1 step, got {self.horizon}")
         if not 0 <= self.gamma <= 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
-
-    def get_optimizer_preset(self):
-        return super().get_optimizer_preset()  # per-part learning rates come as param groups
