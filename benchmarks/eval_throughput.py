@@ -6,7 +6,6 @@ All rows run in this process on one core, side by side, with the evaluator's bat
 Targets: BC >= 0.7x and VINS >= 0.5x the bare env rate.
 """
 
-import argparse
 import time
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import numpy as np
 import torch
 
 from vins_lerobot.checkpoints import load_policy
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.eval.evaluate import BATCH_ENVS
 from vins_lerobot.eval.rollout import run_episodes
@@ -48,7 +48,7 @@ def policy_rate(path: Path, task, seeds) -> float:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--bc", type=Path, required=True)
     p.add_argument("--vins", type=Path, required=True)
     p.add_argument("--env", default="push")

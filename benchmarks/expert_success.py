@@ -5,11 +5,11 @@ Usage: python benchmarks/expert_success.py [--env push] [--episodes 1000] [--noi
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import TASKS, get_task, make_env
 from vins_lerobot.experts import make_expert
@@ -34,7 +34,7 @@ def measure(task: str, episodes: int, noise: float, seed: int) -> dict:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--env", default="all", choices=["all", *TASKS])
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--noise", type=float, default=0.0)

@@ -6,7 +6,6 @@ Usage: python benchmarks/make_demos.py [--env push] [--n 200] [--repeats 2]
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import tempfile
 import time
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.data.demos import DemoConfig, make_demos
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.fetch import make_env
@@ -43,7 +43,7 @@ def written_rollouts(task: str, n: int, seed: int, root: Path) -> tuple[int, flo
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--env", default="push")
     p.add_argument("--n", type=int, default=200)
     p.add_argument("--repeats", type=int, default=2)

@@ -1,13 +1,12 @@
 """Env steps/s and updates/s of VINS+RL (`pipelines/train_rl.py`'s loop), next to bare env stepping and the
 SAC + HER baseline at the same update ratio, and the projected time of 1e5 env steps.
 
-    python benchmarks/rl_throughput.py --vins <vins pretrained_model> [--env-steps 5000]
+    python benchmarks/rl_throughput.py --vins <vins pretrained_model> [--env_steps 5000]
 
 Every row runs in this process on one core, one after the other. Target: 1e5 env steps with the
 default stages (N_inner 500 per 1,000 env steps) in under an hour.
 """
 
-import argparse
 import tempfile
 import time
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.rl.baselines import BaselineConfig, make_agent
 from vins_lerobot.rl.vins_rl import RLConfig, train_rl
@@ -41,11 +41,11 @@ def sac_rate(task, steps: int) -> float:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--vins", type=Path, required=True, help="a vins pretrained_model")
     p.add_argument("--env", default="push")
-    p.add_argument("--env-steps", type=int, default=5000, help="VINS+RL env steps to time (a multiple of 1,000)")
-    p.add_argument("--sac-steps", type=int, default=2000)
+    p.add_argument("--env_steps", type=int, default=5000, help="VINS+RL env steps to time (a multiple of 1,000)")
+    p.add_argument("--sac_steps", type=int, default=2000)
     a = p.parse_args()
     torch.set_num_threads(1)
     task = get_task(a.env)

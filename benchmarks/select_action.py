@@ -8,13 +8,14 @@ setting) and without that guard; and one thread set by the caller. Target: the s
 threads on a loaded machine <= 2 ms a call, as with one thread.
 """
 
-import argparse
 import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
 
 import torch
+
+from vins_lerobot.cli import ArgumentParser
 
 
 def spin(stop) -> None:
@@ -32,7 +33,7 @@ def latency_ms(select, batch, calls: int) -> float:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--dataset", type=Path, default=Path("datasets/fetch_push_200"))
     p.add_argument("--calls", type=int, default=500)
     a = p.parse_args()

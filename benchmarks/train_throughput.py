@@ -10,7 +10,6 @@ loop and >= 30x stock lerobot-train; bounding V costs <= 5% (bounded / paper-lit
 select_action <= 2 ms a call at the default k on one thread.
 """
 
-import argparse
 import os
 import subprocess
 import sys
@@ -28,6 +27,7 @@ from lerobot.configs.train import TrainPipelineConfig  # noqa: E402
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.policies.factory import make_policy, make_pre_post_processors  # noqa: E402
 
+from vins_lerobot.cli import ArgumentParser  # noqa: E402
 from vins_lerobot.envs.fetch import make_env  # noqa: E402
 from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E402
@@ -93,7 +93,7 @@ def select_action_latency_ms(root: Path, calls: int = 500) -> float:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--dataset", type=Path, default=Path("datasets/fetch_push_200"))
     p.add_argument("--steps", type=int, default=600)
     p.add_argument("--batch", type=int, default=256)

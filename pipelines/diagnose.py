@@ -4,13 +4,14 @@
     python pipelines/diagnose.py --policy.path=<vins pretrained_model> --dataset.root=datasets/fetch_push_heldout
 """
 
-import argparse
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import ArgumentParser
+
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--policy.path", dest="policy_path", type=Path, required=True)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True)
     p.add_argument("--json", type=Path, default=None, help="also write the numbers here")

@@ -1,6 +1,6 @@
 """Roll a trained policy out in MuJoCo and report its success rate.
 
-    python pipelines/evaluate.py --policy.path=outputs/vins_push/checkpoints/last/pretrained_model --env push --n-episodes 2000
+    python pipelines/evaluate.py --policy.path=outputs/vins_push/checkpoints/last/pretrained_model --env push --eval.n_episodes 2000
     python pipelines/evaluate.py --policy.path=... --perturb gripper:0.1      # pushed off course at step 10 (~6.5 cm)
     python pipelines/evaluate.py --policy.path=... --perturb object:0.06      # the block moved 6 cm at step 10
     python pipelines/evaluate.py --expert --env push --perturb object:0.06    # the scripted expert, same episodes
@@ -12,6 +12,7 @@ import os
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import TASKS
 
 
@@ -30,18 +31,18 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
     from vins_lerobot.eval.evaluate import EvalError
 
     if (out / "meta" / "info.json").is_file():
-        raise EvalError(f"--out {out} is a LeRobot dataset; write the evaluation elsewhere")
+        raise EvalError(f"--output_dir {out} is a LeRobot dataset; write the evaluation elsewhere")
     earlier = [name for name in ("summary.json", "records.jsonl") if (out / name).exists()]
     if earlier and not overwrite:
-        raise EvalError(f"--out {out} holds an earlier result ({', '.join(earlier)}); pass --overwrite to replace it"
-                        " or choose another --out")
+        raise EvalError(f"--output_dir {out} holds an earlier result ({', '.join(earlier)}); pass --overwrite to replace it"
+                        " or choose another --output_dir")
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".write-probe-{os.getpid()}"
         probe.write_text("")
         probe.unlink()
     except OSError as e:
-        raise EvalError(f"--out {out} is not writable ({e.strerror}); choose another --out") from None
+        raise EvalError(f"--output_dir {out} is not writable ({e.strerror}); choose another --output_dir") from None
 
 
 def main(argv=None) -> int:
@@ -53,27 +54,27 @@ def main(argv=None) -> int:
     )
     from vins_lerobot.seeds import EVAL_SEED_STREAM, VALIDATION_SEED_STREAM
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
     p.add_argument("--expert", action="store_true", help="roll out the task's scripted expert instead (reference)")
     p.add_argument("--perturb", default=None, metavar="KIND:METRES",
                    help="disturb every episode mid-course: gripper:M (a push of M metres commanded over"
-                        " --perturb-duration steps) or object:M (the object moved M metres); 0 = none")
-    p.add_argument("--perturb-step", type=int, default=DEFAULT_STEP, help="the env step the perturbation starts at")
-    p.add_argument("--perturb-duration", type=int, default=DEFAULT_DURATION, help="steps of the gripper push")
+                        " --perturb_duration steps) or object:M (the object moved M metres); 0 = none")
+    p.add_argument("--perturb_step", type=int, default=DEFAULT_STEP, help="the env step the perturbation starts at")
+    p.add_argument("--perturb_duration", type=int, default=DEFAULT_DURATION, help="steps of the gripper push")
     p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
-    p.add_argument("--n-episodes", type=int, default=500)
-    p.add_argument("--oracle-model", action="store_true", help="vins: score candidates with the true simulator")
+    p.add_argument("--eval.n_episodes", dest="n_episodes", type=int, default=500, help="evaluation episodes")
+    p.add_argument("--oracle_model", action="store_true", help="vins: score candidates with the true simulator")
     p.add_argument("--set", dest="overrides", type=parse_override, action="append", default=[], metavar="KEY=VALUE",
                    help="eval-time policy option, e.g. --set use_bc_prior=false --set alpha=1 --set n_candidates=32")
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="the demonstrations, for their seeds (default: the checkpoint's training dataset)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: <policy.path>/../eval_<env>)")
+    p.add_argument("--output_dir", dest="out", type=Path, default=None, help="output folder (default: <policy.path>/../eval_<env>)")
     p.add_argument("--validation", action="store_true",
                    help="use the validation seed stream (for tuning; the default stream is for reporting)")
-    p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --out")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --output_dir")
+    p.add_argument("--no_progress", action="store_true")
     a = p.parse_args(argv)
     if (a.policy_path is None) == (not a.expert):
         p.error("pass either --policy.path (a pretrained_model folder) or --expert")

@@ -3,10 +3,11 @@
     python pipelines/investigate.py --datasets push_100_clean push_100_noisy --seeds 2 --trials 100
 """
 
-import argparse
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
+
+from vins_lerobot.cli import ArgumentParser
 
 
 def main(argv=None) -> int:
@@ -14,15 +15,15 @@ def main(argv=None) -> int:
     from vins_lerobot.study.investigate import plan_probes, run_probe, write_report
     from vins_lerobot.study.offline import QUICK, git_commit
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--work-dir", type=Path, default=Path("results"), help="the study's folder (its datasets and runs)")
+    p = ArgumentParser(description=__doc__)
+    p.add_argument("--work_dir", type=Path, default=Path("results"), help="the study's folder (its datasets and runs)")
     p.add_argument("--out", type=Path, default=Path("results"))
     p.add_argument("--datasets", nargs="+", default=["push_100_clean", "push_100_noisy"])
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--trials", type=int, default=100)
     p.add_argument("--steps", type=int, default=QUICK.steps)
     p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--ray-address", default=None)
+    p.add_argument("--ray_address", default=None)
     a = p.parse_args(argv)
     for d in a.datasets:
         if not (a.work_dir / "datasets" / f"fetch_{d}").is_dir():

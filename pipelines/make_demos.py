@@ -8,7 +8,7 @@ import signal
 import sys
 from pathlib import Path
 
-from vins_lerobot.cli import Interrupted, raise_interrupted
+from vins_lerobot.cli import ArgumentParser, Interrupted, raise_interrupted
 from vins_lerobot.data.demos import (
     PROVENANCE_KEY,
     DemoConfig,
@@ -47,7 +47,7 @@ def non_negative_float(text: str) -> float:
 
 
 def parse_args(argv=None) -> tuple[argparse.ArgumentParser, DemoConfig]:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--env", choices=sorted(TASKS), default="push", help="Fetch task (default: push)")
     p.add_argument("--n", type=positive_int, default=200, help="successful episodes to keep (default: 200)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="draws the reset seeds and the noise (default: 0)")
@@ -56,9 +56,9 @@ def parse_args(argv=None) -> tuple[argparse.ArgumentParser, DemoConfig]:
     p.add_argument("--noise", type=non_negative_float, default=0.0, metavar="SIGMA",
                    help="gaussian noise std on the executed action; the clean action is the label")
     p.add_argument("--video", action="store_true", help="also record the camera as a video feature (MUJOCO_GL=egl)")
-    p.add_argument("--keep-failures", action="store_true", help="keep unsuccessful episodes too")
-    p.add_argument("--max-attempts", type=positive_int, default=None, help="attempt budget (default: 2 n + 20)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--keep_failures", action="store_true", help="keep unsuccessful episodes too")
+    p.add_argument("--max_attempts", type=positive_int, default=None, help="attempt budget (default: 2 n + 20)")
+    p.add_argument("--no_progress", action="store_true", help="no progress bar")
     p.add_argument("--defaults", action="store_true",
                    help="make the default datasets (" + ", ".join(f"{e} {n}" for e, n in DEFAULT_SET)
                    + ") under datasets/, skipping those already there")

@@ -1,18 +1,18 @@
 """Record a dataset's episodes, or a policy's rollouts, as a Rerun recording (.rrd); value maps of V.
 
     python pipelines/replay.py --dataset.root datasets/fetch_push_200 --episode 3 --out replay.rrd
-    python pipelines/replay.py --policy.path=<checkpoint> --env push --seed 123 --out rollout.rrd --value-map
-    python pipelines/replay.py --policy.path=<vins> --value-map-vs=<vins w/o NS> --env push --seed 123 --out vs.rrd
+    python pipelines/replay.py --policy.path=<checkpoint> --env push --seed 123 --out rollout.rrd --value_map
+    python pipelines/replay.py --policy.path=<vins> --value_map_vs=<vins w/o NS> --env push --seed 123 --out vs.rrd
 
 Open a recording with `rerun replay.rrd` (the viewer comes with rerun-sdk), or pass --spawn.
 """
 
-import argparse
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import TASKS
 
 
@@ -29,18 +29,18 @@ def main(argv=None) -> int:
         require_value_function,
     )
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="a dataset made by make_demos (with --episode: what to replay; else the value maps' overlay)")
     p.add_argument("--episode", nargs="+", default=None, help="episode indices (3, '1 4 7', '1,4,7') or 'all'")
     p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
     p.add_argument("--env", choices=sorted(TASKS), default=None, help="the rollouts' task (default: the policy's dataset's)")
     p.add_argument("--seed", type=int, nargs="+", default=[0], help="reset seeds of the rollouts")
-    p.add_argument("--value-map", action="store_true", help="add maps of V over gripper x-y (needs a vins policy)")
-    p.add_argument("--value-map-vs", type=Path, default=None, metavar="PATH",
-                   help="a second vins checkpoint (e.g. w/o negative sampling), mapped side by side; implies --value-map")
-    p.add_argument("--value-map-every", type=int, default=10, help="a map every N steps (default 10)")
-    p.add_argument("--value-map-size", type=int, default=48, help="grid points per axis (default 48)")
+    p.add_argument("--value_map", action="store_true", help="add maps of V over gripper x-y (needs a vins policy)")
+    p.add_argument("--value_map_vs", type=Path, default=None, metavar="PATH",
+                   help="a second vins checkpoint (e.g. w/o negative sampling), mapped side by side; implies --value_map")
+    p.add_argument("--value_map_every", type=int, default=10, help="a map every N steps (default 10)")
+    p.add_argument("--value_map_size", type=int, default=48, help="grid points per axis (default 48)")
     p.add_argument("--out", type=Path, required=True, help="the .rrd file to write; PNGs go beside it")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer when done")
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
         if any(seed < 0 for seed in a.seed):
             raise ReplayError(f"--seed must be env reset seeds >= 0, got {a.seed}")
         if a.value_map_every < 1 or a.value_map_size < 2:
-            raise ReplayError("--value-map-every must be >= 1 and --value-map-size >= 2")
+            raise ReplayError("--value_map_every must be >= 1 and --value_map_size >= 2")
         if a.episode is None and a.policy_path is None:
             raise ReplayError("nothing to replay: pass --dataset.root with --episode, or --policy.path")
         if a.episode is not None and a.dataset_root is None:
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
         configs = [checkpoint_config(x) for x in paths]
         if want_map:
             if a.policy_path is None:
-                raise ReplayError("--value-map needs --policy.path (a vins checkpoint: its V is mapped)")
+                raise ReplayError("--value_map needs --policy.path (a vins checkpoint: its V is mapped)")
             for path, config in zip(paths, configs, strict=True):
                 require_value_function(config, path)
         dataset = task = None

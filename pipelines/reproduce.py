@@ -4,7 +4,7 @@
                                                       # demo-count curves, perturbations (results/)
     python pipelines/reproduce.py --quick             # smoke test: 3 seeds x 100 episodes, 3000 steps
     python pipelines/reproduce.py --full              # the paper's protocol: 10 seeds x 2000 episodes
-    python pipelines/reproduce.py --ray-address auto  # spread the jobs over a Ray cluster
+    python pipelines/reproduce.py --ray_address auto  # spread the jobs over a Ray cluster
     python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
     python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
 
@@ -19,6 +19,7 @@ import time
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import TASKS
 
 
@@ -65,11 +66,11 @@ def run_rl(a, p) -> int:
     seeds = 3 if a.seeds is None else a.seeds  # an explicit 0 is refused below, never replaced
     baseline_seeds = seeds if a.rl_baseline_seeds is None else a.rl_baseline_seeds
     if min(seeds, baseline_seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
-        p.error("--seeds, --rl-baseline-seeds, --rl-env-steps, --rl-eval-freq, --rl-eval-episodes and --rl-demos"
+        p.error("--seeds, --rl_baseline_seeds, --rl_env_steps, --rl_eval_freq, --rl_eval_episodes and --rl_demos"
                 " must be positive")
     unknown = sorted(set(a.rl_methods or []) - set(RL_METHODS.values()))
     if unknown:
-        p.error(f"unknown --rl-methods {unknown}; choose from {sorted(RL_METHODS.values())}")
+        p.error(f"unknown --rl_methods {unknown}; choose from {sorted(RL_METHODS.values())}")
     work = a.work_dir or a.out
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
                    a.rl_methods, baseline_seeds)
@@ -77,7 +78,7 @@ def run_rl(a, p) -> int:
     if stale:
         more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
         p.error(f"{stale[0]}{more} holds VINS+RL results made with other options than {VINS_RL_VARIANTS};"
-                " move them away or pick another --work-dir")
+                " move them away or pick another --work_dir")
     make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
     todo = [j for j in jobs if not j.result_path.exists()]
     print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
@@ -114,11 +115,11 @@ def run_curves(a, p) -> int:
     methods = a.curve_methods or DEFAULT_CURVE_METHODS
     unknown = sorted(set(methods) - set(CURVE_METHODS))
     if unknown:
-        p.error(f"unknown --curve-methods {unknown}; choose from {sorted(CURVE_METHODS)}")
+        p.error(f"unknown --curve_methods {unknown}; choose from {sorted(CURVE_METHODS)}")
     seeds, steps, freq, episodes = [default if value is None else value for value, default in
-                                    ((a.seeds, 2), (a.steps, 50_000), (a.curve_eval_freq, 5000), (a.trials, 100))]
+                                    ((a.seeds, 2), (a.steps, 50_000), (a.eval_freq, 5000), (a.eval_episodes, 100))]
     if min(seeds, steps, freq, episodes) <= 0:
-        p.error("--seeds, --steps, --curve-eval-freq and --trials must be positive")
+        p.error("--seeds, --steps, --eval_freq and --eval_episodes must be positive")
     datasets = a.datasets or CURVE_DATASETS
     work = (a.work_dir or a.out) / "curves"
     make_study_datasets(work, datasets, a.regimes)
@@ -152,8 +153,8 @@ MODE_FLAGS = {  # what each part of the study reads; any other flag given would 
     "study": SHARED_FLAGS | {"quick", "full", "datasets", "regimes", "demo_counts", "tables_only", *PROFILE_FLAGS},
     "rl": SHARED_FLAGS | {"rl", "seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
                           "rl_baseline_seeds", "rl_extra"},
-    "curves": SHARED_FLAGS | {"curves", "seeds", "steps", "trials", "datasets", "regimes", "curve_methods",
-                              "curve_eval_freq"},
+    "curves": SHARED_FLAGS | {"curves", "seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes",
+                              "curve_methods"},
 }
 MODE_NAMES = {"study": "the offline study (no --rl or --curves)", "rl": "--rl", "curves": "--curves"}
 
@@ -170,39 +171,38 @@ def refuse_ignored_flags(a, p, mode: str) -> None:
 def main(argv=None) -> int:
     from vins_lerobot.study.offline import PAPER_DATASETS, PROFILES, REGIMES
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     which = p.add_mutually_exclusive_group()
     which.add_argument("--quick", action="store_true", help="smoke test: 3 seeds x 100 episodes, 3000 steps, last checkpoint")
     which.add_argument("--full", action="store_true", help="10 seeds x 2000 episodes")
     p.add_argument("--out", type=Path, default=None,
                    help="tables, charts, raw results (default: results; with --quick, results/quick)")
-    p.add_argument("--work-dir", type=Path, default=None, help="datasets, checkpoints, per-job results (default: --out)")
+    p.add_argument("--work_dir", type=Path, default=None, help="datasets, checkpoints, per-job results (default: --out)")
     p.add_argument("--datasets", type=dataset_spec, nargs="+", default=None, metavar="TASK:N",
                    help="default: reach:10 pick:100 pick:200 push:100 push:200")
     p.add_argument("--regimes", nargs="+", choices=sorted(REGIMES), default=["clean", "noisy"])
     for name in PROFILE_FLAGS:
-        p.add_argument(f"--{name.replace('_', '-')}", type=int, default=None, help="override the profile")
-    p.add_argument("--demo-counts", type=int, nargs="*", default=None, metavar="N",
+        p.add_argument(f"--{name}", type=int, default=None, help="override the profile")
+    p.add_argument("--demo_counts", type=int, nargs="*", default=None, metavar="N",
                    help="the demo-count curves' extra points (default 10 25 50; none: no curves)")
-    p.add_argument("--tables-only", action="store_true",
+    p.add_argument("--tables_only", action="store_true",
                    help="rewrite the tables and figures from the finished jobs, running none")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: every core)")
-    p.add_argument("--ray-address", default=None, help="run the jobs on this Ray cluster ('auto', or host:port)")
+    p.add_argument("--ray_address", default=None, help="run the jobs on this Ray cluster ('auto', or host:port)")
     p.add_argument("--rl", action="store_true", help="the RL comparison instead (Push and Pick, clean demos)")
-    p.add_argument("--rl-demos", type=int, default=100, help="demonstrations per task the agents start from")
-    p.add_argument("--rl-env-steps", type=int, default=100_000)
-    p.add_argument("--rl-eval-freq", type=int, default=5000)
-    p.add_argument("--rl-eval-episodes", type=int, default=50)
-    p.add_argument("--rl-methods", nargs="+", default=None, metavar="METHOD",
+    p.add_argument("--rl_demos", type=int, default=100, help="demonstrations per task the agents start from")
+    p.add_argument("--rl_env_steps", type=int, default=100_000)
+    p.add_argument("--rl_eval_freq", type=int, default=5000)
+    p.add_argument("--rl_eval_episodes", type=int, default=50)
+    p.add_argument("--rl_methods", nargs="+", default=None, metavar="METHOD",
                    help="a subset of vins_rl vins_rl_self_imitation sac_her sac_her_demos (default: all four)")
-    p.add_argument("--rl-baseline-seeds", type=int, default=None, help="seeds of the SAC baselines (default: --seeds)")
-    p.add_argument("--rl-set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
+    p.add_argument("--rl_baseline_seeds", type=int, default=None, help="seeds of the SAC baselines (default: --seeds)")
+    p.add_argument("--rl_set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                    help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"
                         " offline_steps")
     p.add_argument("--curves", action="store_true", help="learning curves (validation success, V's bias) instead")
-    p.add_argument("--curve-methods", nargs="+", default=None, metavar="METHOD",
+    p.add_argument("--curve_methods", nargs="+", default=None, metavar="METHOD",
                    help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
-    p.add_argument("--curve-eval-freq", type=int, default=5000, help="training steps between curve points")
     a = p.parse_args(argv)
     refuse_ignored_flags(a, p, "curves" if a.curves else "rl" if a.rl else "study")
     if a.out is None:
@@ -243,7 +243,7 @@ def run_study(a, profile, datasets) -> int:
     if stale:
         more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
         print(f"reproduce.py: error: {stale[0]}{more} holds results of another profile than {asdict(profile)};"
-              " move them away or pick another --out / --work-dir", file=sys.stderr)
+              " move them away or pick another --out / --work_dir", file=sys.stderr)
         return 2
     work.mkdir(parents=True, exist_ok=True)
     a.out.mkdir(parents=True, exist_ok=True)

@@ -1,14 +1,14 @@
 """VINS+RL: keep improving V and M of a vins checkpoint with environment interaction (Algorithm 3).
 
-    python pipelines/train_rl.py --policy.path=<vins checkpoint> --env push --env-steps 100000 --output_dir outputs/rl_push
+    python pipelines/train_rl.py --policy.path=<vins checkpoint> --env push --env_steps 100000 --output_dir outputs/rl_push
 
 Rerun the same command to resume a killed run from its last checkpoint.
 """
 
-import argparse
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import TASKS
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 
@@ -16,35 +16,35 @@ from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 def main(argv=None) -> int:
     from vins_lerobot.rl.vins_rl import RLConfig, RLError, train_rl, validate
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a vins pretrained_model folder")
     p.add_argument("--output_dir", type=Path, required=True)
     p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
-    p.add_argument("--env-steps", type=int, default=100_000)
-    p.add_argument("--around-bc", action="store_true", help="search around the BC action (default: around a = 0)")
+    p.add_argument("--env_steps", type=int, default=100_000)
+    p.add_argument("--around_bc", action="store_true", help="search around the BC action (default: around a = 0)")
     p.add_argument("--alpha", type=float, default=None, help="search radius (default: 1 around 0, the checkpoint's around BC)")
-    p.add_argument("--n-collect", type=int, default=1000, help="n_t: env steps per stage (whole batches of episodes)")
-    p.add_argument("--n-inner", type=int, default=500, help="N_inner: updates of V and M per stage")
-    p.add_argument("--batch-size", type=int, default=256)
-    p.add_argument("--eval-freq", type=int, default=5000, help="env steps between evaluations and checkpoints")
-    p.add_argument("--eval-episodes", type=int, default=50)
-    p.add_argument("--n-envs", type=int, default=10, help="episodes collected in lockstep")
+    p.add_argument("--n_collect", type=int, default=1000, help="n_t: env steps per stage (whole batches of episodes)")
+    p.add_argument("--n_inner", type=int, default=500, help="N_inner: updates of V and M per stage")
+    p.add_argument("--batch_size", type=int, default=256)
+    p.add_argument("--eval_freq", type=int, default=5000, help="env steps between evaluations and checkpoints")
+    p.add_argument("--eval.n_episodes", dest="eval_episodes", type=int, default=50, help="episodes per evaluation")
+    p.add_argument("--n_envs", type=int, default=10, help="episodes collected in lockstep")
     p.add_argument("--gamma", type=float, default=None, help="TD discount in the RL phase (default: the checkpoint's)")
-    p.add_argument("--bootstrap-time-limit", action="store_true",
+    p.add_argument("--bootstrap_time_limit", action="store_true",
                    help="treat the 50-step time limit as a cut, not a terminal state: bootstrap V past it (needs --gamma < 1)")
-    p.add_argument("--ns-mu", type=float, default=0.0,
+    p.add_argument("--ns_mu", type=float, default=0.0,
                    help="keep mu x L_ns on demonstration states during RL (default 0: the paper's TD only)")
-    p.add_argument("--ns-anchor", choices=NS_ANCHORS, default="target",
+    p.add_argument("--ns_anchor", choices=NS_ANCHORS, default="target",
                    help="anchor of L_ns during RL: V_target(s) (moves with TD) or the demonstration's discounted return")
-    p.add_argument("--clip-targets", action="store_true",
+    p.add_argument("--clip_targets", action="store_true",
                    help="clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does (needs --gamma < 1)")
-    p.add_argument("--bc-on-successes", action="store_true",
+    p.add_argument("--bc_on_successes", action="store_true",
                    help="also fit the BC prior to the demonstrations and the agent's episodes that end at the goal"
-                        " (self-imitation, not in the paper; needs --around-bc)")
+                        " (self-imitation, not in the paper; needs --around_bc)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="the demonstrations (default: the checkpoint's training dataset)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no_progress", action="store_true")
     a = p.parse_args(argv)
     cfg = RLConfig(policy_path=a.policy_path, output_dir=a.output_dir, task=a.env, env_steps=a.env_steps,
                    around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,

@@ -1,7 +1,9 @@
-"""What every command-line stage shares: Ctrl-C and SIGTERM end in one line, not a traceback."""
+"""What every command-line stage shares: LeRobot's flag spelling, and Ctrl-C and SIGTERM ending in one line, not a
+traceback."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
@@ -32,3 +34,32 @@ def run_cli(main: Callable[[], int], kept: str) -> int:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(e.code if isinstance(e, Interrupted) else 130)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with LeRobot's flag style: options are spelled with underscores and dotted groups
+    (`--policy.path`, `--eval.n_episodes`, `--output_dir`); a dashed spelling of an option (`--output-dir`) is
+    read as the same option, as transformers' HfArgumentParser does, so the two never mean different things."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *names, **kwargs):
+        dashed = [n for n in names if n.startswith("--") and "-" in n[2:]]
+        if dashed:
+            raise ValueError(f"{dashed[0]}: spell options with underscores ({dashed[0][:2] + dashed[0][2:].replace('-', '_')})")
+        return super().add_argument(*names, **kwargs)
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else list(args)
+        known = {s for action in self._actions for s in action.option_strings}
+        return super().parse_known_args([self._underscored(a, known) for a in args], namespace)
+
+    @staticmethod
+    def _underscored(arg: str, known: set[str]) -> str:
+        if not arg.startswith("--"):
+            return arg
+        name, eq, value = arg.partition("=")
+        spelled = "--" + name[2:].replace("-", "_")
+        return spelled + eq + value if spelled in known else arg

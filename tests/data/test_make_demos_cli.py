@@ -15,7 +15,7 @@ SCRIPT = ROOT / "pipelines" / "make_demos.py"
 
 
 def run_cli(*args, **kwargs):
-    return subprocess.run([sys.executable, str(SCRIPT), "--no-progress", *args], capture_output=True,
+    return subprocess.run([sys.executable, str(SCRIPT), "--no_progress", *args], capture_output=True,
                           text=True, cwd=kwargs.pop("cwd", ROOT), **kwargs)
 
 

@@ -79,12 +79,12 @@ def test_wilson_interval():
 
 
 def run_cli(args):
-    return subprocess.run([sys.executable, str(ROOT / "pipelines/evaluate.py"), "--no-progress", *args],
+    return subprocess.run([sys.executable, str(ROOT / "pipelines/evaluate.py"), "--no_progress", *args],
                           capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
 
 
 def test_cli_prints_rates_and_writes_files(trained_checkpoints, tmp_path):
-    result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "4", "--out", str(tmp_path / "e")])
+    result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "4", "--output_dir", str(tmp_path / "e")])
     assert result.returncode == 0, result.stderr[-2000:]
     assert "95% CI" in result.stdout and "episodes/s" in result.stdout and "outcomes:" in result.stdout
     assert (tmp_path / "e/summary.json").is_file() and (tmp_path / "e/records.jsonl").is_file()
@@ -92,13 +92,13 @@ def test_cli_prints_rates_and_writes_files(trained_checkpoints, tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--policy.path=/nonexistent"], "not a policy checkpoint"),
-    (["--n-episodes", "0"], "--n-episodes must be positive"),
+    (["--eval.n_episodes", "0"], "--eval.n_episodes must be positive"),
     (["--env", "reach"], "trained on another task"),
-    (["--oracle-model"], "needs a vins policy"),
+    (["--oracle_model"], "needs a vins policy"),
 ])
 def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, message):
     base = [] if any(a.startswith("--policy.path") for a in args) else [f"--policy.path={trained_checkpoints['bc']}"]
-    result = run_cli(base + args + ["--out", str(tmp_path / "e")])
+    result = run_cli(base + args + ["--output_dir", str(tmp_path / "e")])
     assert result.returncode == 2
     assert message in result.stderr.strip().splitlines()[-1]
     assert "Traceback" not in result.stderr
@@ -107,15 +107,15 @@ def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, m
 
 def test_cli_keeps_an_earlier_result_and_datasets_unless_told(trained_checkpoints, push_demos, tmp_path):
     out = tmp_path / "e"
-    assert run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "3", "--out", str(out)]).returncode == 0
+    assert run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "3", "--output_dir", str(out)]).returncode == 0
     before = (out / "summary.json").read_text()
-    again = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "1", "--out", str(out)])
+    again = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "1", "--output_dir", str(out)])
     assert again.returncode == 2 and "holds an earlier result" in again.stderr.strip().splitlines()[-1]
     assert (out / "summary.json").read_text() == before
-    replaced = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "1", "--out", str(out),
+    replaced = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "1", "--output_dir", str(out),
                         "--overwrite"])
     assert replaced.returncode == 0 and json.loads((out / "summary.json").read_text())["n_episodes"] == 1
-    into_dataset = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "1", "--out",
+    into_dataset = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "1", "--output_dir",
                             str(push_demos.out)])
     assert into_dataset.returncode == 2 and "is a LeRobot dataset" in into_dataset.stderr.strip().splitlines()[-1]
     assert not (push_demos.out / "summary.json").exists()
@@ -123,7 +123,7 @@ def test_cli_keeps_an_earlier_result_and_datasets_unless_told(trained_checkpoint
 
 def test_cli_refuses_an_unwritable_out_before_any_episode(trained_checkpoints, tmp_path):
     (tmp_path / "file").write_text("x")
-    result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--n-episodes", "500", "--out",
+    result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "500", "--output_dir",
                       str(tmp_path / "file" / "e")])
     assert result.returncode == 2 and "is not writable" in result.stderr.strip().splitlines()[-1]
 

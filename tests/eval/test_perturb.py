@@ -110,13 +110,13 @@ def test_a_perturbation_outside_the_episode_or_without_an_object_is_refused(trai
 @pytest.mark.parametrize("args, words", [
     (["--perturb", "wind:1"], "unknown perturbation kind"),
     (["--perturb", "object:-1"], "magnitude must be a distance >= 0"),
-    (["--perturb", "gripper:0.1", "--perturb-step", "60"], "outside the 50-step episode"),
-    (["--perturb", "gripper:0.1", "--perturb-step", "-1"], "outside the 50-step episode"),
+    (["--perturb", "gripper:0.1", "--perturb_step", "60"], "outside the 50-step episode"),
+    (["--perturb", "gripper:0.1", "--perturb_step", "-1"], "outside the 50-step episode"),
 ])
 def test_evaluate_cli_refuses_bad_perturbations_before_any_episode(trained_checkpoints, tmp_path, args, words):
     out = tmp_path / "eval"
     cmd = [sys.executable, str(ROOT / "pipelines/evaluate.py"), f"--policy.path={trained_checkpoints['vins']}",
-           "--n-episodes", "2", "--out", str(out), *args]
+           "--eval.n_episodes", "2", "--output_dir", str(out), *args]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert words in proc.stderr.strip().splitlines()[-1]

@@ -75,7 +75,7 @@ def test_the_camera_stream_is_recorded_when_the_dataset_has_one(tmp_path):
 def test_a_vins_rollout_records_its_search_and_value_maps(trained_checkpoints, tmp_path):
     out = tmp_path / "rollout.rrd"
     result = replay("--policy.path", trained_checkpoints["vins"], "--env", "push", "--seed", "123", "--out", out,
-                    "--value-map", "--value-map-every", "20", "--value-map-size", "8")
+                    "--value_map", "--value_map_every", "20", "--value_map_size", "8")
     assert result.returncode == 0, result.stderr[-2000:]
     prefix = "/rollout_seed_123"
     names = entities(out)
@@ -117,8 +117,8 @@ def test_with_and_without_negative_sampling_side_by_side(trained_checkpoints, pu
     no_ns = train(small_train_config("vins", push_demos.out, tmp_path / "no_ns", steps=50, negative_sampling=False),
                   progress=False).output_dir / "checkpoints/last/pretrained_model"
     out = tmp_path / "vs.rrd"
-    result = replay("--policy.path", trained_checkpoints["vins"], "--value-map-vs", no_ns, "--env", "push",
-                    "--seed", "3", "--out", out, "--value-map-every", "100", "--value-map-size", "6")
+    result = replay("--policy.path", trained_checkpoints["vins"], "--value_map_vs", no_ns, "--env", "push",
+                    "--seed", "3", "--out", out, "--value_map_every", "100", "--value_map_size", "6")
     assert result.returncode == 0, result.stderr[-2000:]
     png = tmp_path / "vs_rollout_seed_3_t000.png"
     assert png.is_file()
@@ -135,7 +135,7 @@ def test_bad_input_exits_2_before_any_work(case, push_demos, trained_checkpoints
     args = {
         "episode_out_of_range": (["--dataset.root", push_demos.out, "--episode", "6"], "out of range"),
         "not_a_dataset": (["--dataset.root", tmp_path, "--episode", "0"], "is not a LeRobot dataset"),
-        "bc_value_map": (["--policy.path", trained_checkpoints["bc"], "--env", "push", "--value-map"],
+        "bc_value_map": (["--policy.path", trained_checkpoints["bc"], "--env", "push", "--value_map"],
                          "needs a policy with a value function"),
         "out_exists": (["--dataset.root", push_demos.out, "--episode", "0"], "pass --overwrite"),
         "nothing_to_replay": ([], "nothing to replay"),

@@ -15,8 +15,8 @@ from safetensors.torch import load_file
 from vins_lerobot.rl.buffer import ReplayBuffer
 
 ROOT = Path(__file__).resolve().parents[2]
-SMALL = ["--env", "push", "--env-steps", "400", "--n-collect", "100", "--n-inner", "10", "--batch-size", "32",
-         "--eval-freq", "100", "--eval-episodes", "4", "--n-envs", "2", "--no-progress"]
+SMALL = ["--env", "push", "--env_steps", "400", "--n_collect", "100", "--n_inner", "10", "--batch_size", "32",
+         "--eval_freq", "100", "--eval.n_episodes", "4", "--n_envs", "2", "--no_progress"]
 
 
 def train_rl(policy_path, out, *extra):
@@ -56,8 +56,8 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
     assert len(load_file(str(buffers[0]))["s"]) == n_demo_frames + 400
     # The checkpoint loads in the evaluator, with the RL search (around a = 0, alpha 1) in its config.
     ev = subprocess.run([sys.executable, str(ROOT / "pipelines/evaluate.py"), "--policy.path",
-                         str(out / "checkpoints/last/pretrained_model"), "--n-episodes", "2", "--workers", "1",
-                         "--no-progress", "--out", str(out / "eval")], capture_output=True, text=True, timeout=600)
+                         str(out / "checkpoints/last/pretrained_model"), "--eval.n_episodes", "2", "--workers", "1",
+                         "--no_progress", "--out", str(out / "eval")], capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-2000:]
     from vins_lerobot.checkpoints import load_policy
 
@@ -67,8 +67,8 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
 
 def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run, trained_checkpoints, tmp_path):
     out = tmp_path / "variant"
-    result = train_rl(trained_checkpoints["vins"], out, "--env-steps", "100", "--around-bc", "--gamma", "0.98",
-                      "--bootstrap-time-limit", "--ns-mu", "1", "--ns-anchor", "mc_return", "--clip-targets")
+    result = train_rl(trained_checkpoints["vins"], out, "--env_steps", "100", "--around_bc", "--gamma", "0.98",
+                      "--bootstrap_time_limit", "--ns_mu", "1", "--ns_anchor", "mc_return", "--clip_targets")
     assert result.returncode == 0, result.stderr[-3000:]
     from vins_lerobot.checkpoints import load_policy
 
@@ -106,7 +106,7 @@ def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints
     bc_before = [p.detach().clone() for p in policy.bc.parameters()]
     with torch.no_grad():
         expected = torch.mean((policy.bc(batch["s"], batch["g"]) - batch["a"]) ** 2).item()
-    with_bc = make_optimizer(policy, train_bc=True)  # --bc-on-successes
+    with_bc = make_optimizer(policy, train_bc=True)  # --bc_on_successes
     assert rl_update(policy, with_bc, batch, bc_batch={**batch, "a_label": batch["a"]})["bc_loss"] == pytest.approx(expected)
     assert not all(torch.equal(a, b) for a, b in zip(bc_before, policy.bc.parameters(), strict=True))  # pi_BC stepped
 
@@ -143,7 +143,7 @@ def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints)
 
 def test_self_imitation_fits_bc_to_the_demos_and_the_episodes_that_end_at_the_goal(trained_checkpoints, tmp_path):
     out = tmp_path / "self_imitation"
-    result = train_rl(trained_checkpoints["vins"], out, "--env-steps", "200", "--around-bc", "--bc-on-successes")
+    result = train_rl(trained_checkpoints["vins"], out, "--env_steps", "200", "--around_bc", "--bc_on_successes")
     assert result.returncode == 0, result.stderr[-3000:]
     before = load_file(str(trained_checkpoints["vins"] / "model.safetensors"))
     after = last_weights(out)
@@ -180,10 +180,10 @@ def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_
 def test_resuming_with_other_options_is_refused_and_leaves_the_run_alone(full_run, trained_checkpoints):
     out = full_run[0]
     before = curve(out)
-    result = train_rl(trained_checkpoints["vins"], out, "--ns-mu", "1", "--seed", "3")
+    result = train_rl(trained_checkpoints["vins"], out, "--ns_mu", "1", "--seed", "3")
     assert result.returncode == 2, result.stderr[-2000:]
     last = result.stderr.strip().splitlines()[-1]
-    assert "started with other options" in last and "--ns-mu 0.0 -> 1.0" in last and "--seed 0 -> 3" in last
+    assert "started with other options" in last and "--ns_mu 0.0 -> 1.0" in last and "--seed 0 -> 3" in last
     assert curve(out) == before
     # A run saved before an option existed resumes: the missing option counts as its default.
     saved = out / "checkpoints/last/training_state/rl_options.json"
@@ -221,17 +221,17 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
         "bc_checkpoint": (trained_checkpoints["bc"], [], "starts from a vins checkpoint"),
-        "zero_steps": (trained_checkpoints["vins"], ["--env-steps", "0"], "--env-steps must be positive"),
+        "zero_steps": (trained_checkpoints["vins"], ["--env_steps", "0"], "--env_steps must be positive"),
         "wrong_env": (trained_checkpoints["vins"], ["--env", "reach"], "another task"),
         "not_a_checkpoint": (tmp_path, [], "is not a policy checkpoint"),
-        "partial_stage": (trained_checkpoints["vins"], ["--n-collect", "150"], "whole episodes"),
-        "partial_last_stage": (trained_checkpoints["vins"], ["--env-steps", "450"], "multiple of --n-collect"),
-        "bootstrap_without_discount": (trained_checkpoints["vins"], ["--bootstrap-time-limit"], "needs --gamma < 1"),
-        "negative_ns_mu": (trained_checkpoints["vins"], ["--ns-mu", "-1"], "--ns-mu must be a number >= 0"),
+        "partial_stage": (trained_checkpoints["vins"], ["--n_collect", "150"], "whole episodes"),
+        "partial_last_stage": (trained_checkpoints["vins"], ["--env_steps", "450"], "multiple of --n_collect"),
+        "bootstrap_without_discount": (trained_checkpoints["vins"], ["--bootstrap_time_limit"], "needs --gamma < 1"),
+        "negative_ns_mu": (trained_checkpoints["vins"], ["--ns_mu", "-1"], "--ns_mu must be a number >= 0"),
         "gamma_above_1": (trained_checkpoints["vins"], ["--gamma", "1.5"], "--gamma must be in [0, 1]"),
-        "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns-anchor", "zero"], "invalid choice: 'zero'"),
-        "clip_without_discount": (trained_checkpoints["vins"], ["--clip-targets"], "--clip-targets needs --gamma < 1"),
-        "self_imitation_around_zero": (trained_checkpoints["vins"], ["--bc-on-successes"], "needs --around-bc"),
+        "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns_anchor", "zero"], "invalid choice: 'zero'"),
+        "clip_without_discount": (trained_checkpoints["vins"], ["--clip_targets"], "--clip_targets needs --gamma < 1"),
+        "self_imitation_around_zero": (trained_checkpoints["vins"], ["--bc_on_successes"], "needs --around_bc"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

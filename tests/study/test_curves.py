@@ -39,11 +39,11 @@ def test_the_curves_table_averages_seeds_and_checks_flatness_from_the_rule_s_len
 @pytest.mark.slow
 def test_curves_run_end_to_end_and_refuse_an_unknown_method(tmp_path):
     cli = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--curves", "--out", str(tmp_path)]
-    bad = subprocess.run(cli + ["--curve-methods", "dqn"], capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and "unknown --curve-methods ['dqn']" in bad.stderr
+    bad = subprocess.run(cli + ["--curve_methods", "dqn"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "unknown --curve_methods ['dqn']" in bad.stderr
     assert not (tmp_path / "curves").exists()
-    ok = subprocess.run(cli + ["--datasets", "push:2", "--regimes", "clean", "--curve-methods", "vins", "--seeds", "1",
-                               "--steps", "20", "--curve-eval-freq", "10", "--trials", "2", "--workers", "1"],
+    ok = subprocess.run(cli + ["--datasets", "push:2", "--regimes", "clean", "--curve_methods", "vins", "--seeds", "1",
+                               "--steps", "20", "--eval_freq", "10", "--eval_episodes", "2", "--workers", "1"],
                         capture_output=True, text=True, timeout=600)
     assert ok.returncode == 0, ok.stderr[-2000:]
     result = json.loads((tmp_path / "curves/raw/push_2_clean/vins/seed0.json").read_text())

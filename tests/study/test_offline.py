@@ -14,9 +14,9 @@ from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_j
 ROOT = Path(__file__).resolve().parents[2]
 TINY = Profile(seeds=2, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32, eval_freq=0, perturb_seeds=0,
                demo_counts=())
-TINY_ARGS = ["--regimes", "clean", "--seeds", "2", "--trials", "3", "--oracle-trials", "1", "--k-oracle", "2",
-             "--steps", "10", "--eval-freq", "5", "--eval-episodes", "2", "--perturb-demos", "3", "--perturb-seeds",
-             "2", "--perturb-trials", "2", "--demo-counts", "2", "--demo-seeds", "2", "--demo-trials", "2",
+TINY_ARGS = ["--regimes", "clean", "--seeds", "2", "--trials", "3", "--oracle_trials", "1", "--k_oracle", "2",
+             "--steps", "10", "--eval_freq", "5", "--eval_episodes", "2", "--perturb_demos", "3", "--perturb_seeds",
+             "2", "--perturb_trials", "2", "--demo_counts", "2", "--demo_seeds", "2", "--demo_trials", "2",
              "--workers", "1"]
 
 
@@ -132,19 +132,19 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
 
 @pytest.mark.parametrize("args, words", [
     (["--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
-    (["--demo-seeds", "1"], "--demo-seeds 1: a 95% interval"),
-    (["--perturb-seeds", "1"], "--perturb-seeds 1: pick 0 (none) or 2..--seeds"),
-    (["--steps", "12000", "--eval-freq", "5000"], "not a multiple of --eval-freq"),
+    (["--demo_seeds", "1"], "--demo_seeds 1: a 95% interval"),
+    (["--perturb_seeds", "1"], "--perturb_seeds 1: pick 0 (none) or 2..--seeds"),
+    (["--steps", "12000", "--eval_freq", "5000"], "not a multiple of --eval_freq"),
     (["--trials", "0"], "--trials must be >= 1"),
-    (["--demo-counts", "0"], "must be positive"),
+    (["--demo_counts", "0"], "must be positive"),
     (["--rl", "--seeds", "0"], "must be positive"),  # an explicit 0 never falls back to the default
-    (["--rl", "--rl-baseline-seeds", "0"], "must be positive"),
+    (["--rl", "--rl_baseline_seeds", "0"], "must be positive"),
     (["--curves", "--seeds", "0"], "must be positive"),
     # A flag the chosen part does not read is refused, never silently ignored.
     (["--rl", "--trials", "50"], "--trials has no effect with --rl"),
-    (["--rl", "--tables-only"], "--tables-only has no effect with --rl"),
+    (["--rl", "--tables_only"], "--tables_only has no effect with --rl"),
     (["--curves", "--rl"], "--rl has no effect with --curves"),
-    (["--rl-env-steps", "1000"], "--rl-env-steps has no effect with the offline study"),
+    (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with the offline study"),
 ])
 def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
     proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],

@@ -142,7 +142,7 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
                     raise ExpertFailedError(
                         f"the {task.name} expert succeeded in only {successes} of {attempts} attempts"
                         f" (noise {cfg.noise:g}); it cannot reach --n {cfg.n} within {budget} attempts."
-                        " Lower --noise, or pass --keep-failures to keep failed episodes. Nothing was written."
+                        " Lower --noise, or pass --keep_failures to keep failed episodes. Nothing was written."
                     )
                 noise_rng = np.random.default_rng([seed, 1])
                 episode = rollout(env, expert, seed, cfg.noise, noise_rng, render=cfg.video)

@@ -62,10 +62,10 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
 def resolve(request: EvalRequest):
     """Checks that need no rollout; returns (task, seeds, dataset root or None)."""
     if request.n_episodes <= 0:
-        raise EvalError(f"--n-episodes must be positive, got {request.n_episodes}")
+        raise EvalError(f"--eval.n_episodes must be positive, got {request.n_episodes}")
     if request.expert:
         if request.oracle or request.overrides:
-            raise EvalError("the scripted expert takes no --oracle-model or --set options")
+            raise EvalError("the scripted expert takes no --oracle_model or --set options")
         root = request.dataset_root  # optional: its seeds are left out, as for the policies trained on it
         if root is None and request.task is None:
             raise EvalError("--expert needs --env (or --dataset.root, whose task it then uses)")
@@ -107,7 +107,7 @@ def resolve(request: EvalRequest):
         except ValueError as e:
             raise EvalError(f"--set: {e}") from None
         if request.oracle and config.get("type") != "vins":
-            raise EvalError("--oracle-model needs a vins policy (it scores candidates with V)")
+            raise EvalError("--oracle_model needs a vins policy (it scores candidates with V)")
     if request.perturbation is not None:
         try:
             request.perturbation.check(task)

@@ -230,7 +230,7 @@ def checkpoint_config(path: Path) -> dict:
 
 def require_value_function(config: dict, path: Path) -> None:
     if config.get("type") != "vins":
-        raise ReplayError(f"--value-map needs a policy with a value function (type vins); {path} is a"
+        raise ReplayError(f"--value_map needs a policy with a value function (type vins); {path} is a"
                           f" {config.get('type')!r} policy")
 
 

@@ -30,7 +30,7 @@ from vins_lerobot.seeds import RL_SEED_STREAM
 BUFFER_FILE = "replay_buffer.safetensors"
 CURVE_FILE = "learning_curve.json"
 OPTIONS_FILE = "rl_options.json"
-# What a resumed run must share with the run it continues (--env-steps may grow).
+# What a resumed run must share with the run it continues (--env_steps may grow).
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
                   "bc_on_successes")
@@ -76,34 +76,35 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     )
 
     if cfg.env_steps <= 0:
-        raise RLError(f"--env-steps must be positive, got {cfg.env_steps}")
+        raise RLError(f"--env_steps must be positive, got {cfg.env_steps}")
     for name in ("n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes", "n_envs"):
         if getattr(cfg, name) <= 0:
-            raise RLError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+            raise RLError(f"--{'eval.n_episodes' if name == 'eval_episodes' else name} must be positive, got"
+                          f" {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
     if not math.isfinite(cfg.ns_mu) or cfg.ns_mu < 0:
-        raise RLError(f"--ns-mu must be a number >= 0, got {cfg.ns_mu}")
+        raise RLError(f"--ns_mu must be a number >= 0, got {cfg.ns_mu}")
     if cfg.alpha is not None and (not math.isfinite(cfg.alpha) or cfg.alpha <= 0):
         raise RLError(f"--alpha must be a search radius > 0, got {cfg.alpha}")
     if cfg.ns_anchor == "mc_return" and cfg.ns_mu <= 0:
-        raise RLError("--ns-anchor mc_return anchors the L_ns term, which --ns-mu 0 turns off; pass --ns-mu (e.g. 1)")
+        raise RLError("--ns_anchor mc_return anchors the L_ns term, which --ns_mu 0 turns off; pass --ns_mu (e.g. 1)")
     if cfg.ns_anchor not in NS_ANCHORS:
-        raise RLError(f"--ns-anchor must be one of {NS_ANCHORS}, got {cfg.ns_anchor!r}")
+        raise RLError(f"--ns_anchor must be one of {NS_ANCHORS}, got {cfg.ns_anchor!r}")
     if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
-        raise RLError("--bootstrap-time-limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
+        raise RLError("--bootstrap_time_limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
                       " has no finite value); e.g. --gamma 0.98")
     if cfg.clip_targets and (cfg.gamma is None or cfg.gamma >= 1):
-        raise RLError("--clip-targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
+        raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.bc_on_successes and not cfg.around_bc:
-        raise RLError("--bc-on-successes trains the BC prior the search starts from; it needs --around-bc")
+        raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
     if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
-        raise RLError(f"--n-collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
+        raise RLError(f"--n_collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
                       f" (whole episodes per stage), got {cfg.n_collect}")
     if cfg.env_steps % cfg.n_collect:
-        raise RLError(f"--env-steps must be a multiple of --n-collect ({cfg.n_collect}), got {cfg.env_steps}")
+        raise RLError(f"--env_steps must be a multiple of --n_collect ({cfg.n_collect}), got {cfg.env_steps}")
     if cfg.eval_freq % cfg.n_collect:
-        raise RLError(f"--eval-freq must be a multiple of --n-collect ({cfg.n_collect}), got {cfg.eval_freq}")
+        raise RLError(f"--eval_freq must be a multiple of --n_collect ({cfg.n_collect}), got {cfg.eval_freq}")
     try:
         config = check_checkpoint(cfg.policy_path)
     except CheckpointError as e:

@@ -84,17 +84,17 @@ class Profile:
         """A ValueError naming the problem before any work: every interval needs two seeds."""
         for name in ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "batch_size", "eval_episodes"):
             if getattr(self, name) < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+                raise ValueError(f"--{name} must be >= 1, got {getattr(self, name)}")
         if self.seeds < 2:
             raise ValueError(f"--seeds {self.seeds}: a 95% interval over training seeds needs at least 2")
         if self.perturb_seeds and not 2 <= self.perturb_seeds <= self.seeds:
-            raise ValueError(f"--perturb-seeds {self.perturb_seeds}: pick 0 (none) or 2..--seeds ({self.seeds})")
+            raise ValueError(f"--perturb_seeds {self.perturb_seeds}: pick 0 (none) or 2..--seeds ({self.seeds})")
         if self.demo_counts and self.demo_seeds < 2:
-            raise ValueError(f"--demo-seeds {self.demo_seeds}: a 95% interval over training seeds needs at least 2")
+            raise ValueError(f"--demo_seeds {self.demo_seeds}: a 95% interval over training seeds needs at least 2")
         if min(self.eval_freq, self.perturb_trials, self.demo_trials) < 0 or any(n < 1 for n in self.demo_counts):
-            raise ValueError("--eval-freq, --perturb-trials, --demo-trials and --demo-counts must be positive")
+            raise ValueError("--eval_freq, --perturb_trials, --demo_trials and --demo_counts must be positive")
         if self.eval_freq and self.steps % self.eval_freq:
-            raise ValueError(f"--steps {self.steps} is not a multiple of --eval-freq {self.eval_freq}: the stopping"
+            raise ValueError(f"--steps {self.steps} is not a multiple of --eval_freq {self.eval_freq}: the stopping"
                              " rule validates at the last step too")
 
 
