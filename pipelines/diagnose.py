@@ -35,6 +35,12 @@ def main(argv=None) -> int:
         p.error(str(e))
     if a.json is not None and a.json.exists() and not a.overwrite:
         p.error(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")
+    if a.json is not None:
+        from vins_lerobot.atomic import unwritable
+
+        reason = unwritable(a.json)
+        if reason:
+            p.error(f"--json {a.json} cannot be written ({reason}); choose another path")
     from vins_lerobot.eval.diagnose import diagnose, format_report
 
     try:

@@ -11,7 +11,7 @@ from vins_lerobot.cli import ArgumentParser
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.study.executor import run_jobs
+    from vins_lerobot.study.executor import run_and_report
     from vins_lerobot.study.investigate import plan_probes, run_probe, write_report
     from vins_lerobot.study.offline import QUICK, git_commit
 
@@ -32,13 +32,9 @@ def main(argv=None) -> int:
     failed = 0
     for phase in plan_probes(a.work_dir, a.datasets, a.seeds, a.trials, profile):
         jobs = [j for j in phase if not j.result_path.exists()]
-        for i, (job, result, error) in enumerate(run_jobs(run_probe, jobs, a.workers, a.ray_address), 1):
-            if error is not None:
-                failed += 1
-                print(f"[{i}/{len(jobs)}] FAILED {job.dataset} {job.kind} {job.name} seed {job.seed}: {error!r}", flush=True)
-            else:
-                print(f"[{i}/{len(jobs)}] {job.dataset} {job.kind} {job.name} seed {job.seed}:"
-                      f" {result['summary']['success_rate']:.0%}", flush=True)
+        failed += run_and_report(run_probe, jobs, a.workers, a.ray_address,
+                                 lambda j: f"{j.dataset} {j.kind} {j.name} seed {j.seed}",
+                                 lambda r: f"{r['summary']['success_rate']:.0%}")
     meta = f"git commit {git_commit()}, profile {asdict(profile)}, {a.trials} trials, command `python pipelines/investigate.py {' '.join(sys.argv[1:])}`"
     print(f"wrote {write_report(a.work_dir, a.out, meta)}")
     return 1 if failed else 0

@@ -38,16 +38,10 @@ def parse_set(text: str) -> tuple[str, int]:
 
 
 def run_all(fn, todo: list, a, name, summary) -> int:
-    """Run the jobs (local pool or Ray), a line each as they finish; returns how many failed."""
-    from vins_lerobot.study.executor import run_jobs
+    """The study's jobs on --workers local processes or the --ray_address cluster; returns how many failed."""
+    from vins_lerobot.study.executor import run_and_report
 
-
-    failed = 0
-    for i, (job, result, error) in enumerate(run_jobs(fn, todo, a.workers, a.ray_address), 1):
-        failed += error is not None
-        text = f"FAILED {name(job)}: {error!r}" if error is not None else f"{name(job)}: {summary(result)}"
-        print(f"[{i}/{len(todo)}] {text}", flush=True)
-    return failed
+    return run_and_report(fn, todo, a.workers, a.ray_address, name, summary)
 
 
 def run_rl(a, p) -> int:

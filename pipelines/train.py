@@ -59,10 +59,11 @@ def with_defaults(argv: list[str]) -> list[str]:
         extra.append(f"--dataset.repo_id=local/{Path(root).name}")
     out = _value(argv, "output_dir")
     if resume and out and _value(argv, "config_path") is None:
-        config = Path(out) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-        if not config.is_file():
-            raise SystemExit(f"error: --resume: no checkpoint at {config}; train into --output_dir={out} first")
-        extra.append(f"--config_path={config}")
+        from vins_lerobot.checkpoints import check_resumable
+
+        last = Path(out) / "checkpoints" / "last"
+        check_resumable(last)  # a CheckpointError naming what is missing or damaged
+        extra.append(f"--config_path={last / 'pretrained_model' / 'train_config.json'}")
     return extra + argv
 
 
@@ -85,10 +86,15 @@ def main() -> int:
     from lerobot.configs import parser
     from lerobot.configs.train import TrainPipelineConfig
 
+    from vins_lerobot.checkpoints import CheckpointError
     from vins_lerobot.training.in_memory import TrainingError, train
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    sys.argv = [sys.argv[0], *with_defaults(sys.argv[1:])]
+    try:
+        sys.argv = [sys.argv[0], *with_defaults(sys.argv[1:])]
+    except CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
     @parser.wrap()
     def run(cfg: TrainPipelineConfig):

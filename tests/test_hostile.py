@@ -40,10 +40,25 @@ def world(tmp_path_factory, push_demos, trained_checkpoints):
     from vins_lerobot.data.demos import DemoConfig, make_demos
 
     reach = make_demos(DemoConfig(task="reach", n=2, seed=1, out=root / "reach"), progress=False).out
+    shutil.copytree(d, root / "truncated_data")
+    parquet = root / "truncated_data/data/chunk-000/file-000.parquet"
+    parquet.write_bytes(parquet.read_bytes()[: parquet.stat().st_size // 2])
+    run = c.parents[2]  # the vins run: checkpoints/last/{pretrained_model,training_state}
+    for name in ("run_no_state", "run_truncated_state"):
+        shutil.copytree(run, root / name, symlinks=True)
+    shutil.rmtree(root / "run_no_state/checkpoints/last/training_state")
+    state = root / "run_truncated_state/checkpoints/last/training_state/optimizer_state.safetensors"
+    state.write_bytes(state.read_bytes()[:-100])
+    shutil.copytree(c, root / "truncated_model")
+    model = root / "truncated_model/model.safetensors"
+    model.write_bytes(model.read_bytes()[:-100])
+    shutil.copytree(c, root / "bad_train_config")
+    (root / "bad_train_config/train_config.json").write_text("{not json")
     result = root / "result"
     result.mkdir()
     (result / "summary.json").write_text('{"n_episodes": 2000}')
-    return {"D": d, "C": c, "root": root, "notes": notes, "result": result, "reach": reach}
+    return {"D": d, "C": c, "root": root, "notes": notes, "result": result, "reach": reach,
+            "run_truncated_state": root / "run_truncated_state"}
 
 
 CASES = [
@@ -96,6 +111,20 @@ CASES = [
      "the policy was trained on FetchPush-v4", []),
     ("evaluate-bad-perturbation", "evaluate", ["--policy.path={C}", "--perturb", "wind:1"], 2,
      "unknown perturbation kind", []),
+    ("train-truncated-parquet", "train", ["--policy.type=bc", "--dataset.root={root}/truncated_data",
+                                          "--output_dir={root}/o7"], 2, "file-000.parquet is not a readable parquet", []),
+    ("train-absent-episodes", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o8",
+                                        "--dataset.episodes=[99]"], 2, "has episodes 0..5, not [99]", ["D"]),
+    ("train-resume-no-training-state", "train", ["--resume=true", "--output_dir={root}/run_no_state"], 2,
+     "training_state is missing", []),
+    ("train-resume-truncated-state", "train", ["--resume=true", "--output_dir={root}/run_truncated_state"], 2,
+     "optimizer_state.safetensors is truncated or damaged", ["run_truncated_state"]),
+    ("evaluate-truncated-model", "evaluate", ["--policy.path={root}/truncated_model", "--output_dir", "{root}/e5"], 2,
+     "model.safetensors is truncated or damaged", []),
+    ("evaluate-bad-train-config", "evaluate", ["--policy.path={root}/bad_train_config", "--output_dir", "{root}/e6"],
+     2, "train_config.json is not valid JSON", []),
+    ("diagnose-json-unwritable", "diagnose", ["--policy.path={C}", "--dataset.root={D}", "--json", "/proc/vins.json"],
+     2, "cannot be written", []),
     ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),
     ("reproduce-1-seed", "reproduce", ["--seeds", "1", "--out", "{root}/s"], 2, "needs at least 2", []),
 ]
@@ -150,3 +179,17 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
         assert not (tmp_path / "r.rrd").exists() and not list(tmp_path.glob("*.png"))
     if name == "evaluate":
         assert not (tmp_path / "e/summary.json").exists()
+
+
+def test_a_valid_250_character_name_is_written_in_full(tmp_path):
+    """The hidden temporary sibling of a long name must not push it past the 255-character limit."""
+    from vins_lerobot.atomic import write_text
+
+    out = tmp_path / ("d" * 250)
+    result = subprocess.run(cli("make_demos") + ["--env", "reach", "--n", "1", "--out", str(out), "--no_progress"],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert (out / "meta" / "info.json").is_file() and [p.name for p in tmp_path.iterdir()] == [out.name]
+    write_text(tmp_path / ("r" * 250 + ".md"), "x")
+    assert (tmp_path / ("r" * 250 + ".md")).read_text() == "x"
+

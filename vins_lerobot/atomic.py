@@ -7,11 +7,37 @@ import json
 import os
 from pathlib import Path
 
+NAME_MAX = 255  # the longest file name most filesystems take
+
+
+def fitting(name: str, extra: int) -> str:
+    """`name`, or a shortened one unique to it (a hash in place of its tail), so that `extra` more characters
+    still make a valid file name: a valid long target name never fails for its hidden sibling's sake."""
+    if len(name) + extra <= NAME_MAX:
+        return name
+    import hashlib
+
+    tag = "~" + hashlib.sha1(name.encode()).hexdigest()[:10]
+    return name[: NAME_MAX - extra - len(tag)] + tag
+
 
 def partial_path(path: Path) -> Path:
     """`dir/.name.partial<suffix>`: beside the target (same filesystem, so the rename is atomic), hidden."""
     path = Path(path)
-    return path.with_name(f".{path.stem}.partial{path.suffix}")
+    return path.with_name(f".{fitting(path.stem, len('..partial') + len(path.suffix))}.partial{path.suffix}")
+
+
+def unwritable(path: Path) -> str | None:
+    """Why `path` could not be written (the OS's reason), or None: found by writing and removing its hidden
+    sibling, before any work."""
+    partial = partial_path(path)
+    try:
+        partial.parent.mkdir(parents=True, exist_ok=True)
+        partial.write_text("")
+        partial.unlink()
+    except OSError as e:
+        return e.strerror or e.__class__.__name__
+    return None
 
 
 def write_text(path: Path, text: str) -> None:

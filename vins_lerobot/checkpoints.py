@@ -13,6 +13,54 @@ class CheckpointError(ValueError):
     """A checkpoint that is incomplete, damaged or made for another task; the message names the file or the fix."""
 
 
+def check_safetensors(path: Path, what: str) -> None:
+    """A safetensors file whose header parses and whose size is what the header says (a truncated or damaged
+    file is named here, not deep inside torch)."""
+    try:
+        with open(path, "rb") as f:
+            n = int.from_bytes(f.read(8), "little")
+            header = json.loads(f.read(n))
+        end = max((v["data_offsets"][1] for k, v in header.items() if k != "__metadata__"), default=0)
+        complete = path.stat().st_size == 8 + n + end
+    except (OSError, ValueError, KeyError, TypeError, IndexError):
+        complete = False
+    if not complete:
+        raise CheckpointError(f"{path} is truncated or damaged ({what}); use another checkpoint or train again")
+
+
+def read_json(path: Path) -> dict:
+    """A checkpoint's JSON file, or an error naming it (missing, or not JSON)."""
+    if not Path(path).is_file():
+        raise CheckpointError(f"{path} is missing; the checkpoint is incomplete")
+    try:
+        return json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise CheckpointError(f"{path} is not valid JSON ({e}); the checkpoint is damaged") from None
+
+
+def check_resumable(last: Path) -> None:
+    """checkpoints/last is complete enough for --resume: its configs, weights, optimizer and RNG state are all
+    there and readable (LeRobot would otherwise fail midway with a traceback)."""
+    pretrained, state = last / "pretrained_model", last / "training_state"
+    if not (pretrained / "train_config.json").is_file():
+        raise CheckpointError(f"--resume: no checkpoint at {pretrained / 'train_config.json'}; train into this"
+                              " --output_dir first")
+    if not state.is_dir():
+        raise CheckpointError(f"--resume: {state} is missing (the optimizer and RNG state); resume from a complete"
+                              " checkpoint or train again")
+    for name in ("train_config.json", "config.json"):
+        read_json(pretrained / name)
+    check_safetensors(pretrained / "model.safetensors", "the weights")
+    for name in ("training_step.json", "optimizer_param_groups.json"):
+        if not (state / name).is_file():
+            raise CheckpointError(f"--resume: {state / name} is missing; resume from a complete checkpoint")
+        read_json(state / name)
+    for name in ("optimizer_state.safetensors", "rng_state.safetensors"):
+        if not (state / name).is_file():
+            raise CheckpointError(f"--resume: {state / name} is missing; resume from a complete checkpoint")
+        check_safetensors(state / name, "the training state")
+
+
 def check_checkpoint(path: Path) -> dict:
     """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
     file on the Hugging Face Hub instead)."""
@@ -20,10 +68,10 @@ def check_checkpoint(path: Path) -> dict:
     if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
         raise CheckpointError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
                         " pass a checkpoints/<step>/pretrained_model folder")
-    try:
-        config = json.loads((path / "config.json").read_text())
-    except json.JSONDecodeError as e:
-        raise CheckpointError(f"{path / 'config.json'} is not valid JSON ({e}); the checkpoint is damaged") from None
+    config = read_json(path / "config.json")
+    check_safetensors(path / "model.safetensors", "the weights")
+    if (path / "train_config.json").is_file():  # where the checkpoint's dataset is read from
+        read_json(path / "train_config.json")
     for processor in ("policy_preprocessor.json", "policy_postprocessor.json"):
         if not (path / processor).is_file():
             raise CheckpointError(f"--policy.path={path} lacks {processor} (its normaliser); the checkpoint is incomplete")

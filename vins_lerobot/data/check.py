@@ -42,6 +42,12 @@ def missing_dataset_files(root: Path) -> list[str]:
         for key in video_keys:
             for chunk, file in zip(table[f"videos/{key}/chunk_index"], table[f"videos/{key}/file_index"], strict=True):
                 expected.add(info["video_path"].format(video_key=key, chunk_index=chunk, file_index=file))
+    for name in sorted(n for n in expected if n.endswith(".parquet") and (root / n).is_file()):
+        try:
+            pq.ParquetFile(root / name)  # reads the footer only: a truncated file has none
+        except Exception as e:
+            raise IncompleteDatasetError(f"{root / name} is not a readable parquet file ({e.__class__.__name__});"
+                                         " remake the dataset with pipelines/make_demos.py") from None
     return missing + sorted(name for name in expected if not (root / name).is_file())
 
 

@@ -18,17 +18,23 @@ from pathlib import Path
 
 import numpy as np
 
+from vins_lerobot.atomic import fitting
 from vins_lerobot.data.rollout import Episode
 
 PARTIAL_TAG = ".partial-"
 
 
+def hidden_prefix(root: Path) -> str:
+    """`.<name>`, shortened where a tag after it would pass the file-name limit."""
+    return "." + fitting(root.name, 1 + len(PARTIAL_TAG) + 10)
+
+
 def partial_path(root: Path) -> Path:
-    return root.parent / f".{root.name}{PARTIAL_TAG}{os.getpid()}"
+    return root.parent / f"{hidden_prefix(root)}{PARTIAL_TAG}{os.getpid()}"
 
 
 def lock_path(root: Path) -> Path:
-    return root.parent / f".{root.name}.lock"
+    return root.parent / f"{hidden_prefix(root)}.lock"
 
 
 def acquire_lock(root: Path) -> Path:
@@ -52,7 +58,7 @@ def acquire_lock(root: Path) -> Path:
 
 def remove_stale_partials(root: Path) -> None:
     """Delete temporary folders left beside `root` by runs that were killed."""
-    for path in root.parent.glob(f".{root.name}{PARTIAL_TAG}*"):
+    for path in root.parent.glob(f"{hidden_prefix(root)}{PARTIAL_TAG}*"):
         pid = path.name.rsplit(PARTIAL_TAG, 1)[-1]
         if pid.isdigit() and not _pid_alive(int(pid)):
             shutil.rmtree(path, ignore_errors=True)
@@ -171,7 +177,7 @@ class EpisodeWriter:
         if self.root.exists() and not self.overwrite:
             raise FileExistsError(f"{self.root} appeared while this run wrote; it is kept, and this run's dataset"
                                   " discarded")
-        backup = self.root.parent / f".{self.root.name}.replaced-{os.getpid()}"
+        backup = self.root.parent / f"{hidden_prefix(self.root)}.replaced-{os.getpid()}"
         if self.root.exists():
             os.rename(self.root, backup)
         os.rename(self.tmp, self.root)

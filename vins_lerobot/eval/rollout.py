@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from vins_lerobot.data.features import OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_STATE
-from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, FetchTask, make_env
+from vins_lerobot.envs.fetch import OBJECT_POS, FetchTask, make_env
 
 # Below this height the block has fallen off the table (the table top is at z ~0.4 m).
 OFF_TABLE_Z = 0.3
@@ -114,4 +114,4 @@ def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: li
                 env.close()
 
 
-__all__ = ["GRIP_POS", "OUTCOMES", "EpisodeRecord", "classify", "observation_batch", "run_episodes"]
+__all__ = ["OUTCOMES", "EpisodeRecord", "classify", "observation_batch", "run_episodes"]

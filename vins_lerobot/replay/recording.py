@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from vins_lerobot.atomic import fitting
 from vins_lerobot.envs.fetch import ACTION_NAMES
 
 TIMELINE = "frame"
@@ -41,7 +42,7 @@ def recording_file(out: Path):
     """A RecordingStream saving to `out`, written beside it and renamed into place only when complete."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{out.name}.partial")
+    partial = out.with_name(f".{fitting(out.name, len('..partial'))}.partial")
     rec = rr.RecordingStream(APP_ID)
     rec.save(str(partial))
     try:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import write_json
+from vins_lerobot.atomic import save_figure, write_json, write_text
 from vins_lerobot.study.offline import REGIMES, TASK_TITLES, TrainingJob, dataset_path, git_commit
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
@@ -164,11 +164,8 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
                 cells.append(text)
             lines.append(f"| {step} | " + " | ".join(cells) + " |")
         lines.append("")
-    out_dir.mkdir(parents=True, exist_ok=True)
     md = out_dir / "learning_curves.md"
-    partial = md.with_name(".learning_curves.md.partial")
-    partial.write_text("\n".join(lines))
-    partial.replace(md)
+    write_text(md, "\n".join(lines))
     png = out_dir / "learning_curves.png"
     _plot_grid(table, datasets, methods, png)
     return md, png
@@ -230,7 +227,4 @@ def _plot_grid(table: dict, datasets: list[str], methods: list[str], out: Path) 
             ax.grid(alpha=0.3)
         ax_s.legend(fontsize=7)
     fig.tight_layout()
-    partial = out.with_name(f".{out.stem}.partial.png")
-    fig.savefig(partial, dpi=100)
-    plt.close(fig)
-    partial.replace(out)
+    save_figure(fig, out, dpi=100)

@@ -37,6 +37,17 @@ def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: 
             yield futures[future], None if error else future.result(), error
 
 
+def run_and_report(fn: Callable, jobs: list, workers: int | None, ray_address: str | None,
+                   name: Callable[[Any], str], summary: Callable[[Any], str]) -> int:
+    """Run the jobs (local pool or Ray), printing a line for each as it finishes; returns how many failed."""
+    failed = 0
+    for i, (job, result, error) in enumerate(run_jobs(fn, jobs, workers, ray_address), 1):
+        failed += error is not None
+        text = f"FAILED {name(job)}: {error!r}" if error is not None else f"{name(job)}: {summary(result)}"
+        print(f"[{i}/{len(jobs)}] {text}", flush=True)
+    return failed
+
+
 def _run_ray(fn: Callable, jobs: list, address: str):
     import ray
 

@@ -11,7 +11,7 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from vins_lerobot.atomic import write_json
+from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.policies.vins.configuration_vins import DEFAULT_VALUE_STATE_NAMES
 from vins_lerobot.study.offline import Profile, dataset_path, train_policy
 
@@ -136,5 +136,5 @@ def write_report(root: Path, out: Path, meta: dict) -> Path:
                          f"{outcome['never_moved_object']} | {outcome['moved_not_to_goal']} | {outcome['knocked_off_table']} |")
         lines.append("")
     path = Path(out) / "investigation.md"
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path

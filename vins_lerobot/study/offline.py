@@ -117,9 +117,7 @@ class TrainingJob:
     seed: int
     root: str
 
-    @property
-    def trained(self) -> str:
-        raise NotImplementedError
+    trained: str  # a property of each subclass
 
     @property
     def dataset(self) -> str:

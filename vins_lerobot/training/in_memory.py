@@ -127,6 +127,19 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     return out
 
 
+def check_episodes(cfg: TrainPipelineConfig, root: Path) -> None:
+    """--dataset.episodes must name episodes the dataset has (LeRobot's own error names none of them)."""
+    import json
+
+    if cfg.dataset.episodes is None:
+        return
+    total = json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
+    absent = [e for e in cfg.dataset.episodes if not 0 <= e < total]
+    if absent or not cfg.dataset.episodes:
+        raise TrainingError(f"--dataset.episodes: {root} has episodes 0..{total - 1}, not {absent or '[]'}; pick"
+                            " from those")
+
+
 def check_training_flags(cfg: TrainPipelineConfig) -> None:
     """Sizes that cannot train fail before any work, with the flag named."""
     for flag, value in (("--steps", cfg.steps), ("--batch_size", cfg.batch_size), ("--save_freq", cfg.save_freq)):
@@ -215,6 +228,7 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
     root = check_dataset_root(cfg)
+    check_episodes(cfg, root)
     check_training_flags(cfg)
     check_learning_curve_flags(cfg)
     check_output_dir_writable(Path(cfg.output_dir))
