@@ -8,7 +8,6 @@
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -36,13 +35,11 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
     if earlier and not overwrite:
         raise EvalError(f"--output_dir {out} holds an earlier result ({', '.join(earlier)}); pass --overwrite to replace it"
                         " or choose another --output_dir")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise EvalError(f"--output_dir {out} is not writable ({e.strerror}); choose another --output_dir") from None
+    from vins_lerobot.atomic import unwritable
+
+    reason = unwritable(out / "summary.json")
+    if reason:
+        raise EvalError(f"--output_dir {out} is not writable ({reason}); choose another --output_dir")
 
 
 def main(argv=None) -> int:
