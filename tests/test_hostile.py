@@ -3,6 +3,7 @@ work, and leaves what is on disk as it was. Each row: command, expected exit cod
 line, files that must be unchanged."""
 
 import hashlib
+import json
 import shutil
 import subprocess
 import sys
@@ -52,6 +53,9 @@ def world(tmp_path_factory, push_demos, trained_checkpoints):
     shutil.copytree(c, root / "truncated_model")
     model = root / "truncated_model/model.safetensors"
     model.write_bytes(model.read_bytes()[:-100])
+    shutil.copytree(c, root / "act_config")
+    config = json.loads((root / "act_config/config.json").read_text())
+    (root / "act_config/config.json").write_text(json.dumps({**config, "type": "act"}))
     shutil.copytree(c, root / "bad_train_config")
     (root / "bad_train_config/train_config.json").write_text("{not json")
     result = root / "result"
@@ -125,6 +129,12 @@ CASES = [
      2, "train_config.json is not valid JSON", []),
     ("diagnose-json-unwritable", "diagnose", ["--policy.path={C}", "--dataset.root={D}", "--json", "/proc/vins.json"],
      2, "cannot be written", []),
+    ("evaluate-another-policy-type", "evaluate", ["--policy.path={root}/act_config", "--output_dir", "{root}/e7"], 2,
+     "names a 'act' policy", []),
+    ("diagnose-another-policy-type", "diagnose", ["--policy.path={root}/act_config", "--dataset.root={D}"], 2,
+     "names a 'act' policy", []),
+    ("replay-another-policy-type", "replay", ["--policy.path={root}/act_config", "--env", "push", "--seed", "1",
+                                              "--out", "{root}/r3.rrd"], 2, "names a 'act' policy", []),
     ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),
     ("reproduce-1-seed", "reproduce", ["--seeds", "1", "--out", "{root}/s"], 2, "needs at least 2", []),
 ]

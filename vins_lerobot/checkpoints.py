@@ -8,6 +8,8 @@ import io
 import json
 from pathlib import Path
 
+POLICY_TYPES = ("bc", "vins")  # the policies this project trains, evaluates and replays
+
 
 class CheckpointError(ValueError):
     """A checkpoint that is incomplete, damaged or made for another task; the message names the file or the fix."""
@@ -69,6 +71,9 @@ def check_checkpoint(path: Path) -> dict:
         raise CheckpointError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
                         " pass a checkpoints/<step>/pretrained_model folder")
     config = read_json(path / "config.json")
+    if config.get("type") not in POLICY_TYPES:
+        raise CheckpointError(f"{path / 'config.json'} names a {config.get('type')!r} policy; these tools run the"
+                              f" project's {' and '.join(POLICY_TYPES)} checkpoints")
     check_safetensors(path / "model.safetensors", "the weights")
     if (path / "train_config.json").is_file():  # where the checkpoint's dataset is read from
         read_json(path / "train_config.json")
