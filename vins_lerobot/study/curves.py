@@ -60,7 +60,6 @@ def plan_curves(root: Path, methods: list[str], seeds: int, datasets=CURVE_DATAS
 
 
 def run_curve_job(job: CurveJob) -> dict:
-    import os
 
     import torch
     from lerobot.configs.default import DatasetConfig, EvalConfig
@@ -72,7 +71,6 @@ def run_curve_job(job: CurveJob) -> dict:
     from vins_lerobot.training.learning_curve import read_curve
 
     torch.set_num_threads(1)
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
     if not (data / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"no LeRobot dataset at {data}; rerun the curves, which make it first")

@@ -11,7 +11,6 @@ with every episode's outcome (for paired differences); finished jobs are skipped
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import time
@@ -231,7 +230,6 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     if not (data / "meta" / "info.json").is_file():  # LeRobotDataset would go to the Hugging Face Hub instead
         raise FileNotFoundError(f"no LeRobot dataset at {data}; make it with pipelines/make_demos.py or rerun the study")
     torch.set_num_threads(1)
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
     config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
     cfg = TrainPipelineConfig(

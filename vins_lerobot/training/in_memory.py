@@ -225,7 +225,6 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     from tqdm import tqdm
 
     cfg.validate()
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
     root = check_dataset_root(cfg)
     check_episodes(cfg, root)
