@@ -135,6 +135,13 @@ CASES = [
      "names a 'act' policy", []),
     ("replay-another-policy-type", "replay", ["--policy.path={root}/act_config", "--env", "push", "--seed", "1",
                                               "--out", "{root}/r3.rrd"], 2, "names a 'act' policy", []),
+    ("train-hidden-dim-0", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o9",
+                                     "--policy.hidden_dim=0"], 2, "hidden_dim must be a width >= 1", []),
+    ("train-steps-0", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o10", "--steps=0"], 2,
+     "--steps must be a whole number >= 1", []),
+    ("train-no-dataset", "train", ["--policy.type=bc", "--output_dir={root}/o11"], 2, "`dataset`", []),
+    ("train-resume-no-checkpoint", "train", ["--resume=true", "--output_dir={root}/never_trained"], 2,
+     "--resume: no checkpoint", []),
     ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),
     ("reproduce-1-seed", "reproduce", ["--seeds", "1", "--out", "{root}/s"], 2, "needs at least 2", []),
 ]

@@ -69,6 +69,15 @@ class FetchPolicyConfig(PreTrainedConfig):
     push_to_hub: bool = False  # local checkpoints only; set with a repo_id to publish
     device: str | None = "cpu"  # small MLPs: the CPU is fast enough and deterministic
 
+    def __post_init__(self):
+        super().__post_init__()
+        if not isinstance(self.hidden_dim, int) or self.hidden_dim < 1:
+            raise ValueError(f"hidden_dim must be a width >= 1, got {self.hidden_dim}")
+        if not isinstance(self.n_hidden_layers, int) or self.n_hidden_layers < 0:
+            raise ValueError(f"n_hidden_layers must be >= 0, got {self.n_hidden_layers}")
+        if not self.lr > 0 or not self.min_std > 0:
+            raise ValueError(f"lr and min_std must be > 0, got lr={self.lr}, min_std={self.min_std}")
+
     @property
     def observation_delta_indices(self) -> list | None:
         return None

@@ -121,6 +121,8 @@ class VinsConfig(FetchPolicyConfig):
         if unknown or self.search_action_names == []:
             raise ValueError(f"search_action_names must be a non-empty subset of {ACTION_NAMES}, got"
                              f" {self.search_action_names}")
+        if not (self.value_lr > 0 and self.model_lr > 0):
+            raise ValueError(f"value_lr and model_lr must be > 0, got {self.value_lr} and {self.model_lr}")
         if not self.search_margin >= 0:
             raise ValueError(f"search_margin must be >= 0, got {self.search_margin}")
         if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight) < 0:
