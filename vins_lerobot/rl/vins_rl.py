@@ -31,6 +31,13 @@ BUFFER_FILE = "replay_buffer.safetensors"
 CURVE_FILE = "learning_curve.json"
 OPTIONS_FILE = "rl_options.json"
 # What a resumed run must share with the run it continues (--env_steps may grow).
+FLAG_OF = {"task": "--env", "eval_episodes": "--eval.n_episodes"}  # RLConfig fields spelled otherwise on the CLI
+
+
+def flag(field: str) -> str:
+    return FLAG_OF.get(field, f"--{field}")
+
+
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
                   "bc_on_successes")
@@ -79,8 +86,7 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         raise RLError(f"--env_steps must be positive, got {cfg.env_steps}")
     for name in ("n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes", "n_envs"):
         if getattr(cfg, name) <= 0:
-            raise RLError(f"--{'eval.n_episodes' if name == 'eval_episodes' else name} must be positive, got"
-                          f" {getattr(cfg, name)}")
+            raise RLError(f"{flag(name)} must be positive, got {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
     if not math.isfinite(cfg.ns_mu) or cfg.ns_mu < 0:
@@ -130,7 +136,7 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     if saved.is_file():
         before, now = json.loads(saved.read_text()), resume_options(cfg, task)
         defaults = {k: f.default for k, f in RLConfig.__dataclass_fields__.items()}  # options newer than the run
-        changed = [f"--{k.replace('_', '-')} {before.get(k, defaults[k])} -> {now[k]}" for k in RESUME_OPTIONS
+        changed = [f"{flag(k)} {before.get(k, defaults[k])} -> {now[k]}" for k in RESUME_OPTIONS
                    if before.get(k, defaults[k]) != now[k]]
         if changed:
             raise RLError(f"--output_dir {out} holds a run started with other options ({', '.join(changed)});"
