@@ -3,8 +3,11 @@ interrupted write leaves the previous file as it was. Every file the project wri
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 NAME_MAX = 255  # the longest file name most filesystems take
@@ -27,6 +30,30 @@ def partial_path(path: Path) -> Path:
     return path.with_name(f".{fitting(path.stem, len('..partial') + len(path.suffix))}.partial{path.suffix}")
 
 
+def _remove(path: Path) -> None:
+    if path.is_symlink() or path.is_file():
+        path.unlink()
+    elif path.is_dir():
+        shutil.rmtree(path)
+
+
+@contextlib.contextmanager
+def writing(path: Path) -> Iterator[Path]:
+    """The hidden sibling to write `path` (a file, a folder or a link) into: renamed into place when the block
+    ends, removed if it raises or is interrupted, so `path` is never seen half-written."""
+    path = Path(path)
+    partial = partial_path(path)
+    _remove(partial)
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        yield partial
+        if path.is_dir() and not path.is_symlink():  # a folder is replaced whole
+            shutil.rmtree(path)
+        os.replace(partial, path)
+    finally:
+        _remove(partial)  # nothing is left after the rename
+
+
 def unwritable(path: Path) -> str | None:
     """Why `path` could not be written (the OS's reason), or None: found by writing and removing its hidden
     sibling, before any work."""
@@ -41,11 +68,8 @@ def unwritable(path: Path) -> str | None:
 
 
 def write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = partial_path(path)
-    partial.write_text(text)
-    os.replace(partial, path)
+    with writing(path) as partial:
+        partial.write_text(text)
 
 
 def write_json(path: Path, data, indent: int | None = 1) -> None:
@@ -56,21 +80,17 @@ def save_figure(fig, path: Path, dpi: int = 110) -> None:
     """Save a matplotlib figure (and close it)."""
     import matplotlib.pyplot as plt
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = partial_path(path)
-    fig.savefig(partial, dpi=dpi)
-    plt.close(fig)
-    os.replace(partial, path)
+    try:
+        with writing(path) as partial:
+            fig.savefig(partial, dpi=dpi)
+    finally:
+        plt.close(fig)
 
 
 def point_symlink(link: Path, target: str) -> None:
     """Make `link` point to `target` (relative), replacing any previous link in one rename."""
-    link = Path(link)
-    partial = link.with_name(f".{link.name}.partial")
-    partial.unlink(missing_ok=True)
-    partial.symlink_to(target)
-    os.replace(partial, link)
+    with writing(link) as partial:
+        partial.symlink_to(target)
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import contextlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 
-from vins_lerobot.atomic import fitting
+from vins_lerobot.atomic import writing
 from vins_lerobot.envs.fetch import ACTION_NAMES
 
 TIMELINE = "frame"
@@ -40,20 +39,14 @@ class Frame:
 @contextlib.contextmanager
 def recording_file(out: Path):
     """A RecordingStream saving to `out`, written beside it and renamed into place only when complete."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{fitting(out.name, len('..partial'))}.partial")
-    rec = rr.RecordingStream(APP_ID)
-    rec.save(str(partial))
-    try:
-        yield rec
-        rec.flush()
-        rec.disconnect()
-        os.replace(partial, out)
-    finally:
-        if partial.exists():  # an error or an interrupt: leave nothing half-written
-            rec.disconnect()
-            partial.unlink()
+    with writing(out) as partial:
+        rec = rr.RecordingStream(APP_ID)
+        rec.save(str(partial))
+        try:
+            yield rec
+            rec.flush()
+        finally:
+            rec.disconnect()  # an error or an interrupt: `writing` removes the partial file
 
 
 def value_colors(values: np.ndarray) -> np.ndarray:

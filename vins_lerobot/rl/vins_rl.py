@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import time
 from dataclasses import asdict, dataclass
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vins_lerobot.atomic import save_figure, write_csv
+from vins_lerobot.atomic import save_figure, write_csv, writing
 from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import EPISODE_STEPS, FetchTask, get_task, make_env  # 50 steps: a time limit
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
@@ -274,19 +273,16 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
 
     final = output_dir / "checkpoints" / f"{env_steps:07d}"  # fixed width: the same names when resumed with another total
     previous = (output_dir / "checkpoints" / "last").resolve() if (output_dir / "checkpoints" / "last").exists() else None
-    partial = final.with_name(f".{final.name}.partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    pretrained = partial / "pretrained_model"
-    policy.save_pretrained(pretrained)
-    preprocessor.save_pretrained(pretrained)
-    postprocessor.save_pretrained(pretrained)
-    shutil.copy(train_config, pretrained / "train_config.json")  # evaluate.py reads the demos' seeds from it
-    save_training_state(partial, env_steps, optimizer)
-    buffer.save(partial / "training_state" / BUFFER_FILE)
-    (partial / "training_state" / CURVE_FILE).write_text(json.dumps(curve))
-    (partial / "training_state" / OPTIONS_FILE).write_text(json.dumps(options))
-    shutil.rmtree(final, ignore_errors=True)
-    os.replace(partial, final)
+    with writing(final) as partial:
+        pretrained = partial / "pretrained_model"
+        policy.save_pretrained(pretrained)
+        preprocessor.save_pretrained(pretrained)
+        postprocessor.save_pretrained(pretrained)
+        shutil.copy(train_config, pretrained / "train_config.json")  # evaluate.py reads the demos' seeds from it
+        save_training_state(partial, env_steps, optimizer)
+        buffer.save(partial / "training_state" / BUFFER_FILE)
+        (partial / "training_state" / CURVE_FILE).write_text(json.dumps(curve))
+        (partial / "training_state" / OPTIONS_FILE).write_text(json.dumps(options))
     update_last_checkpoint(final)
     if previous is not None and previous != final.resolve():
         (previous / "training_state" / BUFFER_FILE).unlink(missing_ok=True)

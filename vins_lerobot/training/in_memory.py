@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -177,14 +176,10 @@ def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, opt
                                postprocessor) -> None:
     """LeRobot's save_checkpoint into a hidden sibling, renamed into place when every file is written: a kill
     mid-save leaves no half checkpoint (the hidden one is replaced by the next save)."""
-    import shutil
+    from vins_lerobot.atomic import writing
 
-    partial = checkpoint_dir.with_name(f".{checkpoint_dir.name}.partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
-    if checkpoint_dir.exists():
-        shutil.rmtree(checkpoint_dir)
-    os.replace(partial, checkpoint_dir)
+    with writing(checkpoint_dir) as partial:
+        save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
 
 
 def update_best_checkpoint(checkpoint_dir: Path) -> None:
