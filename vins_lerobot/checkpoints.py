@@ -54,8 +54,6 @@ def check_resumable(last: Path) -> None:
         read_json(pretrained / name)
     check_safetensors(pretrained / "model.safetensors", "the weights")
     for name in ("training_step.json", "optimizer_param_groups.json"):
-        if not (state / name).is_file():
-            raise CheckpointError(f"--resume: {state / name} is missing; resume from a complete checkpoint")
         read_json(state / name)
     for name in ("optimizer_state.safetensors", "rng_state.safetensors"):
         if not (state / name).is_file():
@@ -69,7 +67,7 @@ def check_checkpoint(path: Path) -> dict:
     path = Path(path)
     if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
         raise CheckpointError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
-                        " pass a checkpoints/<step>/pretrained_model folder")
+                              " pass a checkpoints/<step>/pretrained_model folder")
     config = read_json(path / "config.json")
     if config.get("type") not in POLICY_TYPES:
         raise CheckpointError(f"{path / 'config.json'} names a {config.get('type')!r} policy; these tools run the"
