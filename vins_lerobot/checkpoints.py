@@ -78,11 +78,11 @@ def check_checkpoint(path: Path) -> dict:
     for processor in ("policy_preprocessor.json", "policy_postprocessor.json"):
         if not (path / processor).is_file():
             raise CheckpointError(f"--policy.path={path} lacks {processor} (its normaliser); the checkpoint is incomplete")
-        steps = json.loads((path / processor).read_text()).get("steps", [])
+        steps = read_json(path / processor).get("steps", [])
         for state in [s["state_file"] for s in steps if s.get("state_file")]:
             if not (path / state).is_file():
-                raise CheckpointError(f"--policy.path={path} lacks {state} (its normaliser's statistics); the checkpoint"
-                                " is incomplete")
+                raise CheckpointError(f"--policy.path={path} lacks {state} (its normaliser's statistics); the"
+                                      " checkpoint is incomplete")
     return config
 
 
@@ -95,7 +95,7 @@ def check_policy_matches_task(config: dict, task) -> None:
     state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
     if state_shape and state_shape[0] != task.state_dim:
         raise CheckpointError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
-                        f" it was trained on another task; pass the matching --env")
+                              " it was trained on another task; pass the matching --env")
     if config.get("output_features", {}).get(ACTION, {}).get("shape", [ACTION_DIM])[0] != ACTION_DIM:
         raise CheckpointError(f"the policy's action is not the {ACTION_DIM}-dim Fetch action")
 
