@@ -13,7 +13,7 @@ from vins_lerobot.cli import ArgumentParser
 def main(argv=None) -> int:
     from vins_lerobot.study.executor import run_and_report
     from vins_lerobot.study.investigate import plan_probes, run_probe, write_report
-    from vins_lerobot.study.offline import QUICK, git_commit
+    from vins_lerobot.study.offline import QUICK
 
     p = ArgumentParser(description=__doc__)
     p.add_argument("--work_dir", type=Path, default=Path("results"), help="the study's folder (its datasets and runs)")
@@ -35,7 +35,7 @@ def main(argv=None) -> int:
         failed += run_and_report(run_probe, jobs, a.workers, a.ray_address,
                                  lambda j: f"{j.dataset} {j.kind} {j.name} seed {j.seed}",
                                  lambda r: f"{r['summary']['success_rate']:.0%}")
-    meta = f"git commit {git_commit()}, profile {asdict(profile)}, {a.trials} trials, command `python pipelines/investigate.py {' '.join(sys.argv[1:])}`"
+    meta = f"profile {asdict(profile)}, {a.trials} trials, command `python pipelines/investigate.py {' '.join(sys.argv[1:])}`"
     print(f"wrote {write_report(a.work_dir, a.out, meta)}")
     return 1 if failed else 0
 

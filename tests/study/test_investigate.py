@@ -22,5 +22,6 @@ def test_probes_run_in_two_phases_and_report(tmp_path):
         result = run_probe(job)
         assert result["summary"]["n_episodes"] == 3 and job.result_path.is_file()
     assert k1.result_path != defaults.result_path
-    report = write_report(tmp_path, tmp_path, {"profile": "tiny"}).read_text()
+    report = write_report(tmp_path, tmp_path, "profile tiny").read_text()
+    assert f"probes measured at git commit {result['commit']};" in report  # the numbers' provenance, by the code
     assert "## push_3_clean" in report and f"| {DEFAULTS} | train |" in report and "| k 1 (the BC prior alone) | eval |" in report

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.policies.vins.configuration_vins import DEFAULT_VALUE_STATE_NAMES
-from vins_lerobot.study.offline import Profile, dataset_path, train_policy
+from vins_lerobot.study.offline import Profile, dataset_path, git_commit, train_policy
 
 GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]
 DEFAULTS = "defaults (k 200, alpha 0.1)"
@@ -91,7 +91,7 @@ def run_probe(job: ProbeJob) -> dict:
         overrides = EVAL_VARIANTS[job.name]
     summary = evaluate(EvalRequest(checkpoint, task=task, n_episodes=job.trials, overrides=overrides, workers=1,
                                    seed_stream=VALIDATION_SEED_STREAM), progress=False)
-    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "summary": summary}
+    result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "commit": git_commit(), "summary": summary}
     write_json(job.result_path, result)
     return result
 
@@ -105,19 +105,22 @@ def plan_probes(root: Path, datasets: list[str], seeds: int, trials: int, profil
     return phases
 
 
-def write_report(root: Path, out: Path, meta: dict) -> Path:
+def write_report(root: Path, out: Path, meta: str) -> Path:
     import numpy as np
 
     rows: dict = {}
+    commits: set = set()
     for path in sorted((Path(root) / "investigation").glob("*/*/*/seed*.json")):
         r = json.loads(path.read_text())
         job = r["job"]
+        commits.add(r.get("commit", "unrecorded"))
         rows.setdefault((job["dataset"], job["kind"], job["name"]), {})[job["seed"]] = (
             r["summary"]["success_rate"], r["summary"]["outcomes"])
     order = [("train", n) for n in TRAIN_VARIANTS] + [("eval", n) for n in EVAL_VARIANTS]
     lines = ["# Investigation: which VINS choices matter", "",
              f"Validation seeds (never the reporting ones); success % at any step, mean ± std over training seeds,"
-             f" and the paired difference to the defaults run of the same seed; {meta}.", ""]
+             f" and the paired difference to the defaults run of the same seed; probes measured at git commit"
+             f"{'s' if len(commits) > 1 else ''} {', '.join(sorted(commits))}; {meta}.", ""]
     for dataset in sorted({k[0] for k in rows}):
         lines += [f"## {dataset}", "", "| variant | kind | success % | vs defaults | seeds | never moved |"
                   " moved, not to goal | knocked off |", "|---|---|---|---|---|---|---|---|"]
