@@ -7,6 +7,7 @@
     python pipelines/reproduce.py --ray_address auto  # spread the jobs over a Ray cluster
     python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
     python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
+    python pipelines/reproduce.py --peers             # LeRobot's Diffusion Policy against VINS (results/peers.md)
 
 Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported and the run exits 1.
 """
@@ -138,6 +139,58 @@ def run_curves(a, p) -> int:
     return 0
 
 
+def run_peers(a, p, profile, seeds: int) -> int:
+    from vins_lerobot.study.offline import (
+        PEER_DATASETS,
+        PEER_VARIANTS,
+        git_commit,
+        make_study_datasets,
+        missing_methods,
+        missing_peer_packages,
+        plan_peers,
+        run_job,
+        stale_results,
+    )
+    from vins_lerobot.study.tables import write_peers
+
+    peers = a.peer_methods or list(PEER_VARIANTS)
+    unknown = sorted(set(peers) - set(PEER_VARIANTS))
+    if unknown:
+        p.error(f"unknown --peer_methods {unknown}; choose from {sorted(PEER_VARIANTS)}")
+    missing = missing_peer_packages(peers)
+    if missing:
+        p.error(missing[0])
+    if seeds < 2:
+        p.error(f"--seeds {seeds}: a 95% interval over training seeds needs at least 2")
+    work = a.work_dir or a.out
+    datasets = a.datasets or PEER_DATASETS
+    jobs = plan_peers(work, datasets, a.regimes, profile, seeds, peers)
+    stale = stale_results(jobs)
+    if stale:
+        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
+        p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
+                " another --out / --work_dir")
+    todo = [j for j in jobs if missing_methods(j)]
+    if todo:
+        make_study_datasets(work, datasets, a.regimes)
+    print(f"{len(jobs)} jobs (the peers' and the BC and VINS ones they are compared with), {len(jobs) - len(todo)}"
+          f" already done; profile {asdict(profile)}", flush=True)
+    failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
+                     lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
+    meta = {"git_commit": git_commit(), "profile": asdict(profile), "peer_seeds": seeds,
+            "command": "python pipelines/reproduce.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])}
+    if work != a.out:
+        import shutil
+
+        shutil.copytree(work / "raw", a.out / "raw", dirs_exist_ok=True)
+    for path in write_peers(a.out, meta):
+        print(f"wrote {path}")
+    if failed:
+        print(f"{failed} job(s) failed; rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0
+
+
 PROFILE_FLAGS = ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "eval_freq", "eval_episodes", "perturb_demos", "perturb_seeds",
                  "perturb_trials", "demo_seeds", "demo_trials")
 
@@ -149,8 +202,10 @@ MODE_FLAGS = {  # what each part of the study reads; any other flag given would 
                           "rl_baseline_seeds", "rl_extra"},
     "curves": SHARED_FLAGS | {"curves", "seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes",
                               "curve_methods"},
+    "peers": SHARED_FLAGS | {"peers", "peer_methods", "quick", "full", "datasets", "regimes", *PROFILE_FLAGS},
 }
-MODE_NAMES = {"study": "the offline study (no --rl or --curves)", "rl": "--rl", "curves": "--curves"}
+MODE_NAMES = {"study": "the offline study (no --rl, --curves or --peers)", "rl": "--rl", "curves": "--curves",
+              "peers": "--peers"}
 
 
 def refuse_ignored_flags(a, p, mode: str) -> None:
@@ -197,8 +252,11 @@ def main(argv=None) -> int:
     p.add_argument("--curves", action="store_true", help="learning curves (validation success, V's bias) instead")
     p.add_argument("--curve_methods", nargs="+", default=None, metavar="METHOD",
                    help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
+    p.add_argument("--peers", action="store_true",
+                   help="LeRobot's Diffusion Policy against VINS and BC on Push 100 and Pick 100 (--seeds default 3)")
+    p.add_argument("--peer_methods", nargs="+", default=None, metavar="PEER", help="default: diffusion")
     a = p.parse_args(argv)
-    refuse_ignored_flags(a, p, "curves" if a.curves else "rl" if a.rl else "study")
+    refuse_ignored_flags(a, p, "curves" if a.curves else "rl" if a.rl else "peers" if a.peers else "study")
     if a.out is None:
         a.out = Path("results") / "quick" if a.quick else Path("results")
     if a.curves:
@@ -206,6 +264,11 @@ def main(argv=None) -> int:
     if a.rl:
         return run_rl(a, p)
     profile = PROFILES["full" if a.full else "quick" if a.quick else "standard"]
+    peer_seeds = None
+    if a.peers:  # the peers' own seed count: the profile, shared with the study's BC and VINS jobs, keeps its own
+        from vins_lerobot.study.offline import PEER_SEEDS
+
+        peer_seeds, a.seeds = (PEER_SEEDS if a.seeds is None else a.seeds), None
     overrides = {k: getattr(a, k) for k in PROFILE_FLAGS if getattr(a, k) is not None}
     if a.demo_counts is not None:
         overrides["demo_counts"] = tuple(a.demo_counts)
@@ -216,6 +279,8 @@ def main(argv=None) -> int:
         profile.check()
     except ValueError as e:
         p.error(str(e))
+    if a.peers:
+        return run_peers(a, p, profile, peer_seeds)
     return run_study(a, profile, a.datasets or PAPER_DATASETS)
 
 

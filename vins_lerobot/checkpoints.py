@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 POLICY_TYPES = ("bc", "vins")  # the policies this project trains, evaluates and replays
+PEER_POLICY_TYPES = ("diffusion",)  # stock LeRobot policies the evaluator also runs (the study's peers)
 
 
 class CheckpointError(ValueError):
@@ -61,7 +62,7 @@ def check_resumable(last: Path) -> None:
         check_safetensors(state / name, "the training state")
 
 
-def check_checkpoint(path: Path) -> dict:
+def check_checkpoint(path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict:
     """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
     file on the Hugging Face Hub instead)."""
     path = Path(path)
@@ -69,9 +70,9 @@ def check_checkpoint(path: Path) -> dict:
         raise CheckpointError(f"--policy.path={path} is not a policy checkpoint (no config.json and model.safetensors);"
                               " pass a checkpoints/<step>/pretrained_model folder")
     config = read_json(path / "config.json")
-    if config.get("type") not in POLICY_TYPES:
-        raise CheckpointError(f"{path / 'config.json'} names a {config.get('type')!r} policy; these tools run the"
-                              f" project's {' and '.join(POLICY_TYPES)} checkpoints")
+    if config.get("type") not in types:
+        raise CheckpointError(f"{path / 'config.json'} names a {config.get('type')!r} policy; this tool runs"
+                              f" {', '.join(types)} checkpoints")
     check_safetensors(path / "model.safetensors", "the weights")
     if (path / "train_config.json").is_file():  # where the checkpoint's dataset is read from
         read_json(path / "train_config.json")

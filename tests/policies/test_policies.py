@@ -112,7 +112,7 @@ def test_one_unbatched_dataset_observation_goes_through_the_policys_own_preproce
     policy, pre, post = load_policy(trained_checkpoints[policy_type])
     frame = LeRobotDataset(f"local/{push_demos.out.name}", root=push_demos.out)[7]
     obs = {k: v for k, v in frame.items() if k.startswith("observation.")}
-    assert obs["observation.goal"].dim() == 1
+    assert obs["observation.environment_state"].dim() == 1
     policy.reset()
     action = post(policy.select_action(pre(obs)))
     assert action.shape == (1, 4)

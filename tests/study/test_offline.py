@@ -145,6 +145,10 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--rl", "--tables_only"], "--tables_only has no effect with --rl"),
     (["--curves", "--rl"], "--rl has no effect with --curves"),
     (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with the offline study"),
+    (["--peers", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
+    (["--peers", "--peer_methods", "iql"], "unknown --peer_methods ['iql']; choose from ['diffusion']"),
+    (["--peers", "--demo_counts", "5"], "--demo_counts has no effect with --peers"),
+    (["--peers", "--curves"], "--peers has no effect with --curves"),
 ])
 def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
     proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],

@@ -1,8 +1,8 @@
 """The `fetch` env type for stock `lerobot-eval --env.type=fetch --env.task=FetchPush-v4`.
 
 lerobot-eval maps only a few raw observation keys (`agent_pos` -> observation.state,
-`environment_state` -> observation.environment_state); our policies' preprocessors rename
-observation.environment_state to the goal feature, so the env hands the goal over under that key.
+`environment_state` -> observation.environment_state); the env hands the goal over under the latter, the key our
+datasets give it.
 """
 
 from __future__ import annotations

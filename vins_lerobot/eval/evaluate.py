@@ -14,6 +14,8 @@ from pathlib import Path
 
 from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.checkpoints import (
+    PEER_POLICY_TYPES,
+    POLICY_TYPES,
     CheckpointError,
     check_checkpoint,
     check_policy_matches_task,
@@ -73,7 +75,7 @@ def resolve(request: EvalRequest):
         if request.policy_path is None:
             raise EvalError("pass --policy.path (a pretrained_model folder) or --expert")
         try:
-            config = check_checkpoint(Path(request.policy_path))
+            config = check_checkpoint(Path(request.policy_path), POLICY_TYPES + PEER_POLICY_TYPES)
         except CheckpointError as e:
             raise EvalError(str(e)) from None
         root = request.dataset_root or checkpoint_dataset_root(Path(request.policy_path))

@@ -34,7 +34,7 @@ from lerobot.utils.constants import (
 )
 from torch import Tensor, nn
 
-from vins_lerobot.data.features import OBS_GOAL, OBS_STATE
+from vins_lerobot.data.features import LEGACY_OBS_GOAL, OBS_GOAL, OBS_STATE
 from vins_lerobot.envs.fetch import TASKS
 
 MAKE_DEMOS_HINT = "was it made by pipelines/make_demos.py?"
@@ -98,6 +98,10 @@ class FetchPolicyConfig(PreTrainedConfig):
         return None
 
     def validate_features(self) -> None:
+        if self.goal_key not in self.input_features and LEGACY_OBS_GOAL in self.input_features:
+            raise ValueError(f"the dataset names the goal '{LEGACY_OBS_GOAL}', the key of an older make_demos.py; "
+                             f"these policies read it as '{self.goal_key}': remake it with pipelines/make_demos.py"
+                             " --overwrite")
         for key in (self.state_key, self.goal_key):
             if key not in self.input_features:
                 raise ValueError(
@@ -208,12 +212,13 @@ def floor_std(stats: dict | None, min_std: float) -> dict | None:
 @dataclass
 @ProcessorStepRegistry.register(name="vins_goal_from_environment_state")
 class GoalFromEnvironmentStateStep(ObservationProcessorStep):
-    """lerobot-eval hands a `fetch` env's goal over as observation.environment_state: file it under the goal.
+    """Checkpoints whose datasets named the goal observation.goal (LEGACY_OBS_GOAL) file observation.environment_state,
+    where the evaluators hand the goal over, under it; new pipelines have no need of it (kept to load those).
 
     Its own step (not the rename step's map) because lerobot-eval overrides the rename map from its CLI.
     """
 
-    goal_key: str = OBS_GOAL
+    goal_key: str = LEGACY_OBS_GOAL
 
     def observation(self, observation):
         if OBS_ENV_STATE in observation and self.goal_key not in observation:
@@ -232,7 +237,7 @@ class GoalFromEnvironmentStateStep(ObservationProcessorStep):
 @ProcessorStepRegistry.register(name="vins_batch_observations")
 class BatchObservationsStep(ObservationProcessorStep):
     """One unbatched observation gets a batch dim on every vector it holds: LeRobot's own step batches
-    observation.state and observation.environment_state only, and these policies also read the goal."""
+    observation.state and observation.environment_state only, and a dataset frame has more (achieved_goal)."""
 
     def observation(self, observation):
         if not any(isinstance(v, Tensor) and v.dim() == 1 for k, v in observation.items()
@@ -256,7 +261,6 @@ def make_state_goal_processors(
     features = {**config.input_features, **config.output_features}
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
-        GoalFromEnvironmentStateStep(goal_key=config.goal_key),
         BatchObservationsStep(),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),

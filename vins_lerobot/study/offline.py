@@ -14,7 +14,7 @@ import json
 import shutil
 import subprocess
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from vins_lerobot.atomic import write_json
@@ -60,6 +60,25 @@ PERTURBATIONS = [("gripper", 0.05), ("gripper", 0.1), ("gripper", 0.2), ("object
 CURVE_TASKS = ["push", "pick"]  # the demo-count curves: these tasks at the profile's demo counts
 CURVE_METHODS = ["BC", "VINS", "VINS w/o negative sampling"]
 EXPERT = "Scripted expert"
+
+# Peers (`pipelines/reproduce.py --peers`): stock LeRobot policies trained on the same datasets by the same stopping
+# rule, evaluated on the same seeds and perturbations as BC and VINS (whose study jobs they share).
+PEER_DATASETS = [("push", 100), ("pick", 100)]
+PEER_SEEDS = 3
+# LeRobot's Diffusion Policy sized for a CPU: a two-level UNet (64, 128 channels, 0.8M parameters against the
+# default's 250M) with kernel 3, DDIM with 10 denoising steps at inference (the default DDPM runs 100); the
+# default horizon (16), observation steps (2) and executed steps (8). The goal (observation.environment_state) is
+# min-max normalised as the state is (Diffusion's defaults leave that key out).
+DIFFUSION_FIELDS = {
+    "down_dims": (64, 128), "kernel_size": 3, "diffusion_step_embed_dim": 64, "noise_scheduler_type": "DDIM",
+    "num_inference_steps": 10, "device": "cpu", "push_to_hub": False,
+    "normalization_mapping": {"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"},
+}
+PEER_VARIANTS = {"diffusion": ("diffusion", DIFFUSION_FIELDS)}  # variant -> (policy type, config fields)
+PEER_BATCH_SIZES = {"diffusion": 64}  # Diffusion's own batch size (its UNet is ~10x an MLP's work per sample)
+PEER_METHODS = {"Diffusion Policy": ("diffusion", {}, False)}
+# variant -> (the module it imports, how to install it): --peers checks these before any work
+PEER_PACKAGES = {"diffusion": ("diffusers", "pip install 'lerobot[diffusion]==0.4.4'")}
 
 
 @dataclass
@@ -140,7 +159,7 @@ class Job(TrainingJob):
     seed: int
     root: str  # the study's output folder
     profile: dict = field(hash=False, compare=False, default_factory=dict)
-    part: str = "tables"  # "tables" (Tables 1-2, perturbations) or "demos" (a demo-count curve point)
+    part: str = "tables"  # "tables" (Tables 1-2, perturbations), "demos" (a demo-count curve point) or "peers"
 
     @property
     def trained(self) -> str:
@@ -149,6 +168,8 @@ class Job(TrainingJob):
     def methods(self) -> list[str]:
         if self.variant == "expert":
             return [EXPERT]
+        if self.part == "peers":
+            return [m for m, (v, _, _) in PEER_METHODS.items() if v == self.variant]
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
         if self.part == "demos":
             return [m for m in names if m in CURVE_METHODS]
@@ -157,7 +178,7 @@ class Job(TrainingJob):
     def perturbations(self) -> list[tuple[str, float]]:
         """The perturbation points this job evaluates (its methods of CURVE_METHODS, or the expert)."""
         profile = Profile(**self.profile)
-        if (self.part != "tables" or self.task not in PERTURB_TASKS or self.n_demos != profile.perturb_demos
+        if (self.part not in ("tables", "peers") or self.task not in PERTURB_TASKS or self.n_demos != profile.perturb_demos
                 or not profile.perturb_seeds or (self.variant != "expert" and self.seed >= profile.perturb_seeds)):
             return []
         return PERTURBATIONS
@@ -215,6 +236,28 @@ def plan(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profil
     return jobs
 
 
+def plan_peers(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profile: Profile, seeds: int,
+               peers: list[str]) -> list[Job]:
+    """The peers' jobs and the study's BC and VINS jobs they are compared with (the same jobs as the study's
+    own, so finished ones are shared), seed by seed."""
+    p = asdict(profile)
+    jobs = []
+    for seed in range(seeds):
+        for task, n in datasets:
+            for regime in regimes:
+                jobs += [Job(task, n, regime, variant, seed, str(root), p) for variant in ("bc", "vins")]
+                jobs += [Job(task, n, regime, peer, seed, str(root), p, part="peers") for peer in peers]
+    return jobs
+
+
+def missing_peer_packages(peers: list[str]) -> list[str]:
+    """A line per peer whose package is not installed, naming it and the install command."""
+    import importlib.util
+
+    return [f"the {peer} peer needs the package '{module}', which is not installed: {install}"
+            for peer in peers for module, install in [PEER_PACKAGES[peer]] if importlib.util.find_spec(module) is None]
+
+
 def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, profile: Profile, seed: int):
     """Train one policy on a study dataset into run_dir (from scratch) by the profile's stopping rule; returns
     the TrainResult (its best_step is the checkpoint checkpoints/best names, None without the rule). Training
@@ -222,6 +265,8 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     import torch
     from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.configs.types import NormalizationMode
+    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
@@ -230,7 +275,10 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     if not (data / "meta" / "info.json").is_file():  # LeRobotDataset would go to the Hugging Face Hub instead
         raise FileNotFoundError(f"no LeRobot dataset at {data}; make it with pipelines/make_demos.py or rerun the study")
     torch.set_num_threads(1)
-    config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
+    config_class = {"bc": BcConfig, "vins": VinsConfig, "diffusion": DiffusionConfig}[policy_type]
+    if "normalization_mapping" in fields:  # the study's tables of fields name the modes
+        fields = {**fields, "normalization_mapping": {k: NormalizationMode(v)
+                                                      for k, v in fields["normalization_mapping"].items()}}
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)), policy=config_class(**fields),
@@ -286,8 +334,9 @@ def run_job(job: Job) -> dict:
     trained, checkpoint = None, None
     start = time.perf_counter()
     if job.variant != "expert":
-        policy_type, fields = VARIANTS[job.variant]
-        trained = train_policy(data, run_dir, policy_type, fields, profile, job.seed)
+        policy_type, fields = {**VARIANTS, **PEER_VARIANTS}[job.variant]
+        batch_size = PEER_BATCH_SIZES.get(job.variant, profile.batch_size)
+        trained = train_policy(data, run_dir, policy_type, fields, replace(profile, batch_size=batch_size), job.seed)
         chosen = "best" if trained.best_step is not None else "last"
         checkpoint = run_dir / "checkpoints" / chosen / "pretrained_model"
         seconds["training"] = trained.seconds
@@ -316,9 +365,9 @@ def evaluate_methods(job: Job, profile: Profile, checkpoint: Path | None, data: 
     methods, perturbed = {}, {}
     seconds = {"evaluation": 0.0, "perturbation": 0.0}
     for method in names:
-        _, overrides, oracle = METHODS.get(method, (None, {}, False))
+        _, overrides, oracle = {**METHODS, **PEER_METHODS}.get(method, (None, {}, False))
         overrides = {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in overrides.items()}
-        points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT] else [])
+        points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT, *PEER_METHODS] else [])
         for point in points:
             tic = time.perf_counter()
             perturbation = Perturbation(*point) if point else None

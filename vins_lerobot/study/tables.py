@@ -21,6 +21,7 @@ from vins_lerobot.study.offline import (
     METHODS,
     PAPER,
     PAPER_DATASETS,
+    PEER_METHODS,
     PERTURBATIONS,
     TABLE1_METHODS,
     TASK_TITLES,
@@ -177,11 +178,12 @@ def _pyplot():
 
 
 def bar_chart(table: dict, regimes: list[str], methods: list[str], path: Path, title: str,
-              ablations: bool = False) -> None:
+              ablations: bool = False, peers: bool = False) -> None:
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(regimes), figsize=(6 * len(regimes), 4), squeeze=False)
     for ax, regime in zip(axes[0], regimes, strict=True):
-        datasets = _datasets(table, regime, methods, ablations)
+        datasets = ([d for r, d in peer_settings(table) if r == regime] if peers
+                    else _datasets(table, regime, methods, ablations))
         width = 0.8 / max(len(methods), 1)
         for j, method in enumerate(methods):
             stats = [mean_std(rates(table[(regime, d, method, None)]["success"]))
@@ -256,13 +258,14 @@ def _unperturbed_cut(table: dict, key: tuple, perturbed_key: tuple) -> dict | No
     return {m: {s: base[m][s][:n] for s in pert[m] if s in base[m]} for m in MEASURES}
 
 
-def perturbation_rows(table: dict) -> list[dict]:
+def perturbation_rows(table: dict, methods: list[str] | None = None) -> list[dict]:
     """Per setting, kind and magnitude (0 included): each method's outcomes, and the zero-magnitude baseline."""
     rows = []
-    methods = [EXPERT, *CURVE_METHODS]
+    methods = methods or [EXPERT, *CURVE_METHODS]
     for regime, d in perturbation_settings(table):
         for kind in dict.fromkeys(k for k, _ in PERTURBATIONS):
-            magnitudes = sorted({p[1] for (r, dd, m, p) in _keys(table) if (r, dd) == (regime, d) and p and p[0] == kind})
+            magnitudes = sorted({p[1] for (r, dd, m, p) in _keys(table) if (r, dd) == (regime, d) and p and p[0] == kind
+                                 and m in methods})
             first = {m: (regime, d, m, (kind, magnitudes[0])) for m in methods} if magnitudes else {}
             zero = {m: _unperturbed_cut(table, (regime, d, m, None), first[m]) for m in first}
             rows.append({"regime": regime, "dataset": d, "kind": kind, "magnitude": 0.0, "cells": zero, "zero": zero})
@@ -382,4 +385,68 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
            "per_seed_success": {f"{r}/{d}/{m}" + (f"/{p[0]}:{p[1]:g}" if p else ""): rates(cell["success"])
                                 for (r, d, m, p), cell in sorted(((k, table[k]) for k in _keys(table)), key=lambda kv: str(kv[0]))}}
     write("results.json", json.dumps(raw, indent=1))
+    return written
+
+
+def peer_settings(table: dict) -> list[tuple[str, str]]:
+    """(regime, "task_n") of every setting with a peer's unperturbed results, in a stable order."""
+    keys = {(r, d) for (r, d, m, p) in _keys(table) if m in PEER_METHODS and p is None}
+    return sorted(keys, key=lambda k: (k[1], REGIME_ORDER.index(k[0]) if k[0] in REGIME_ORDER else 9))
+
+
+def peers_markdown(table: dict) -> str:
+    """Per setting and peer: BC, VINS and the peer, VINS - peer with its interval and verdict; then, per
+    perturbation, each one's drop and VINS's drop - the peer's."""
+    lines = ["| setting | peer | seeds x episodes | measure | BC | VINS | peer | VINS - peer [95% CI] | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for regime, d in peer_settings(table):
+        for peer in PEER_METHODS:
+            key = (regime, d, peer, None)
+            if key not in table:
+                continue
+            vins = (regime, d, "VINS", None)
+            for measure, words in MEASURES.items():
+                lines.append(f"| {_title(d)}, {regime} | {peer} | {_seeds(table, key)} | {words} | "
+                             f"{_rate_cell(table.get((regime, d, 'BC', None)), measure)} | "
+                             f"{_rate_cell(table.get(vins), measure)} | {_rate_cell(table.get(key), measure)} | "
+                             + " | ".join(_diff_cells(table, vins, key, measure)) + " |")
+    rows = [r for r in perturbation_rows(table, ["VINS", *PEER_METHODS]) if r["magnitude"] > 0
+            and (r["regime"], r["dataset"]) in peer_settings(table)]
+    if rows:
+        lines += ["", "Under perturbation (success at any step; the drop is against the same seeds and episodes"
+                  " unperturbed; positive: VINS loses less):", "",
+                  "| setting | perturbation | peer | VINS | peer | VINS's drop - peer's drop [95% CI] | verdict |",
+                  "|---|---|---|---|---|---|---|"]
+        for row in rows:
+            cells, zero = row["cells"], row["zero"]
+            for peer in PEER_METHODS:
+                if not (cells.get(peer) and zero.get(peer) and cells.get("VINS") and zero.get("VINS")):
+                    continue
+                d = difference_of_drops(cells["VINS"]["success"], zero["VINS"]["success"], cells[peer]["success"],
+                                        zero[peer]["success"])
+                diff = ["", ""] if d is None else [d.cell(), "VINS loses less" if d.verdict == "better" else
+                                                   "VINS loses more" if d.verdict == "worse" else d.verdict]
+                lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {row['kind']} {row['magnitude']:g} m |"
+                             f" {peer} | {_rate_cell(cells['VINS'], 'success')} | {_rate_cell(cells[peer], 'success')} | "
+                             + " | ".join(diff) + " |")
+    return "\n".join(lines)
+
+
+def write_peers(root: Path, meta: dict) -> list[Path]:
+    """peers.md and peers.png from every result under <root>/raw (the peers' and the study's own)."""
+    root = Path(root)
+    table = collect_episodes(load_results(root))
+    header = (f"Profile {meta.get('profile')}, {meta.get('peer_seeds')} training seeds per setting; git commit"
+              f" {meta.get('git_commit')}; command `{meta.get('command')}`.\n"
+              "Success % over 50-step episodes, mean ± std over training seeds; VINS - peer is paired (same training"
+              " seed index, same evaluation episodes), mean over seeds with a 95% two-level bootstrap interval;"
+              " verdict: better / worse when the interval excludes 0, else no detectable difference. Every method is"
+              " trained by the same stopping rule on the same dataset.\n")
+    write_text(root / "peers.md", "# Peers: VINS against LeRobot's Diffusion Policy\n\n" + header + "\n"
+               + peers_markdown(table) + "\n")
+    regimes = [r for r in REGIME_ORDER if any(k[0] == r for k in peer_settings(table))]
+    written = [root / "peers.md"]
+    if regimes:
+        bar_chart(table, regimes, ["BC", "VINS", *PEER_METHODS], root / "peers.png", "Peers", peers=True)
+        written.append(root / "peers.png")
     return written

@@ -264,6 +264,7 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
             idx = torch.randint(n_frames, (cfg.batch_size,), device=device)
             batch = {k: v[idx] for k, v in data.items()}
             loss, logs = policy.forward(batch)
+            logs = logs or {}  # stock policies (Diffusion) return None
             if not math.isfinite(loss.item()):
                 if last_good is not None and last_good != last_saved:  # --resume continues from good weights
                     update_last_checkpoint(last_good)
