@@ -170,11 +170,12 @@ def run_peers(a, p, profile, seeds: int) -> int:
         more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
         p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
                 " another --out / --work_dir")
-    todo = [j for j in jobs if missing_methods(j)]
+    unfinished = [j for j in jobs if missing_methods(j)]
+    todo = [] if a.tables_only else unfinished
     if todo:
         make_study_datasets(work, datasets, a.regimes)
-    print(f"{len(jobs)} jobs (the peers' and the BC and VINS ones they are compared with), {len(jobs) - len(todo)}"
-          f" already done; profile {asdict(profile)}", flush=True)
+    print(f"{len(jobs)} jobs (the peers' and the BC and VINS ones they are compared with), {len(jobs) - len(unfinished)}"
+          f" already done; profile {asdict(profile)}" + ("; writing the table only" if a.tables_only else ""), flush=True)
     failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
                      lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
     meta = {"git_commit": git_commit(), "profile": asdict(profile), "peer_seeds": seeds,
@@ -202,7 +203,8 @@ MODE_FLAGS = {  # what each part of the study reads; any other flag given would 
                           "rl_baseline_seeds", "rl_extra"},
     "curves": SHARED_FLAGS | {"curves", "seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes",
                               "curve_methods"},
-    "peers": SHARED_FLAGS | {"peers", "peer_methods", "quick", "full", "datasets", "regimes", *PROFILE_FLAGS},
+    "peers": SHARED_FLAGS | {"peers", "peer_methods", "quick", "full", "datasets", "regimes", "tables_only",
+                             *PROFILE_FLAGS},
 }
 MODE_NAMES = {"study": "the offline study (no --rl, --curves or --peers)", "rl": "--rl", "curves": "--curves",
               "peers": "--peers"}

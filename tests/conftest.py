@@ -26,9 +26,10 @@ def small_train_config(policy_type, dataset_root, output_dir, steps=30, **policy
     from lerobot.configs.train import TrainPipelineConfig
 
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.iql.configuration_iql import IqlConfig
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
-    config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
+    config_class = {"bc": BcConfig, "vins": VinsConfig, "iql": IqlConfig}[policy_type]
     return TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=f"local/{dataset_root.name}", root=str(dataset_root)),
         policy=config_class(hidden_dim=64, **policy_kwargs), output_dir=output_dir, steps=steps, batch_size=64,

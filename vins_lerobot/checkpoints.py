@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 POLICY_TYPES = ("bc", "vins")  # the policies this project trains, evaluates and replays
-PEER_POLICY_TYPES = ("diffusion",)  # stock LeRobot policies the evaluator also runs (the study's peers)
+PEER_POLICY_TYPES = ("diffusion", "iql")  # the study's peers, which the evaluator also runs
 
 
 class CheckpointError(ValueError):

@@ -14,7 +14,7 @@ from vins_lerobot.eval.rollout import observation_batch
 from vins_lerobot.training.in_memory import train
 
 ROOT = Path(__file__).resolve().parents[2]
-POLICY_TYPES = ["bc", "vins"]
+POLICY_TYPES = ["bc", "vins", "iql"]  # iql: the offline-RL peer (torchrl's IQL)
 
 
 def env_observations(n=4):
@@ -135,3 +135,25 @@ def test_select_action_runs_on_one_thread_and_leaves_the_callers_setting(trained
         assert torch.equal(action, type(policy).select_action.__wrapped__(policy, batch))
     finally:
         torch.set_num_threads(before)
+
+
+def test_iql_is_deterministic_on_the_cpu_and_refuses_bad_options(push_demos, train_config, tmp_path):
+    from vins_lerobot.policies.iql.configuration_iql import IqlConfig
+
+    a = train(train_config("iql", push_demos.out, tmp_path / "a", steps=20), progress=False)
+    b = train(train_config("iql", push_demos.out, tmp_path / "b", steps=20), progress=False)
+    sa, sb = a.policy.state_dict(), b.policy.state_dict()
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert {"loss_actor", "loss_qvalue", "loss_value"} <= set(a.last_logs)
+    # policy.update() (called after each optimizer step) moves the target Qs toward the online ones by tau.
+    iql = a.policy.iql
+    online = iql.qvalue_network_params.flatten_keys().clone()
+    target = iql.target_qvalue_network_params.flatten_keys().clone()
+    a.policy.update()
+    moved = iql.target_qvalue_network_params.flatten_keys()
+    tau = a.policy.config.target_tau
+    assert all(torch.allclose(moved[k], (1 - tau) * target[k] + tau * online[k], atol=1e-6) for k in online.keys())
+    assert any(not torch.equal(moved[k], target[k]) for k in online.keys())
+    for bad, words in (({"expectile": 1.0}, "expectile"), ({"target_tau": 0.0}, "target_tau")):
+        with pytest.raises(ValueError, match=words):
+            IqlConfig(**bad)

@@ -146,7 +146,7 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--curves", "--rl"], "--rl has no effect with --curves"),
     (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with the offline study"),
     (["--peers", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
-    (["--peers", "--peer_methods", "iql"], "unknown --peer_methods ['iql']; choose from ['diffusion']"),
+    (["--peers", "--peer_methods", "sac"], "unknown --peer_methods ['sac']; choose from ['diffusion', 'iql']"),
     (["--peers", "--demo_counts", "5"], "--demo_counts has no effect with --peers"),
     (["--peers", "--curves"], "--peers has no effect with --curves"),
 ])

@@ -1,5 +1,6 @@
 """The peers: stock LeRobot Diffusion Policy on our datasets (lerobot-train, our evaluator, lerobot-eval), and
-`reproduce.py --peers`, which trains it by the study's stopping rule beside the study's BC and VINS jobs."""
+`reproduce.py --peers`, which trains it and IQL (torchrl) by the study's stopping rule beside the study's BC and
+VINS jobs."""
 
 import json
 import os
@@ -60,7 +61,7 @@ def test_reproduce_peers_trains_by_the_stopping_rule_and_writes_the_paired_table
     args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path), *PEERS_ARGS]
     first = subprocess.run(args, capture_output=True, text=True, timeout=1200, env=ENV)
     assert first.returncode == 0, first.stderr[-3000:]
-    assert "6 jobs (the peers' and the BC and VINS ones they are compared with), 0 already done" in first.stdout
+    assert "8 jobs (the peers' and the BC and VINS ones they are compared with), 0 already done" in first.stdout
     result = json.loads((tmp_path / "raw/push_3_clean/diffusion/seed0.json").read_text())
     assert result["job"]["part"] == "peers" and result["best_step"] in (5, 10)
     assert "checkpoints/best" in result["methods"]["Diffusion Policy"]["policy_path"]
@@ -74,10 +75,19 @@ def test_reproduce_peers_trains_by_the_stopping_rule_and_writes_the_paired_table
     assert "goal held at the last step" in peers and "VINS - peer [95% CI]" in peers
     assert any(v in peers for v in ("| better |", "| worse |", "| no detectable difference |"))
     assert "| Push 3, clean | object 0.06 m | Diffusion Policy |" in peers
+    iql = json.loads((tmp_path / "raw/push_3_clean/iql/seed1.json").read_text())
+    assert len(iql["methods"]["IQL (torchrl)"]["episodes"]["success"]) == 3 and len(iql["perturbed"]["IQL (torchrl)"]) == 6
+    assert "| Push 3, clean | IQL (torchrl) | 2 x 3 | goal held at the last step |" in peers
     assert (tmp_path / "peers.png").is_file()
     again = subprocess.run(args, capture_output=True, text=True, timeout=600, env=ENV)
-    assert again.returncode == 0 and "6 jobs (the peers' and the BC and VINS ones they are compared with), 6 already" \
+    assert again.returncode == 0 and "8 jobs (the peers' and the BC and VINS ones they are compared with), 8 already" \
         " done" in again.stdout
+    # The table alone, from the finished jobs, when one is missing: nothing is trained.
+    (tmp_path / "raw/push_3_clean/diffusion/seed1.json").unlink()
+    table_only = subprocess.run(args + ["--tables_only"], capture_output=True, text=True, timeout=600, env=ENV)
+    assert table_only.returncode == 0 and "7 already done" in table_only.stdout
+    assert not (tmp_path / "raw/push_3_clean/diffusion/seed1.json").exists()
+    assert "| Push 3, clean | Diffusion Policy | 1 x 3 |" in (tmp_path / "peers.md").read_text()
 
 
 def test_peers_with_a_peer_that_is_not_installed_exit_2_naming_it_and_the_install(tmp_path):

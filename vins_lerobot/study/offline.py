@@ -74,11 +74,14 @@ DIFFUSION_FIELDS = {
     "num_inference_steps": 10, "device": "cpu", "push_to_hub": False,
     "normalization_mapping": {"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"},
 }
-PEER_VARIANTS = {"diffusion": ("diffusion", DIFFUSION_FIELDS)}  # variant -> (policy type, config fields)
+# IQL from torchrl (policies/iql), the offline-RL peer: a value function learnt from the same demonstrations, with
+# the IQL paper's defaults (configuration_iql.py).
+PEER_VARIANTS = {"diffusion": ("diffusion", DIFFUSION_FIELDS), "iql": ("iql", {})}  # variant -> (type, fields)
 PEER_BATCH_SIZES = {"diffusion": 64}  # Diffusion's own batch size (its UNet is ~10x an MLP's work per sample)
-PEER_METHODS = {"Diffusion Policy": ("diffusion", {}, False)}
+PEER_METHODS = {"Diffusion Policy": ("diffusion", {}, False), "IQL (torchrl)": ("iql", {}, False)}
 # variant -> (the module it imports, how to install it): --peers checks these before any work
-PEER_PACKAGES = {"diffusion": ("diffusers", "pip install 'lerobot[diffusion]==0.4.4'")}
+PEER_PACKAGES = {"diffusion": ("diffusers", "pip install 'lerobot[diffusion]==0.4.4'"),
+                 "iql": ("torchrl", "pip install 'lerobot_policy_vins[peers]' (torchrl==0.13.3)")}
 
 
 @dataclass
@@ -269,13 +272,14 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.iql.configuration_iql import IqlConfig
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.training.in_memory import train
 
     if not (data / "meta" / "info.json").is_file():  # LeRobotDataset would go to the Hugging Face Hub instead
         raise FileNotFoundError(f"no LeRobot dataset at {data}; make it with pipelines/make_demos.py or rerun the study")
     torch.set_num_threads(1)
-    config_class = {"bc": BcConfig, "vins": VinsConfig, "diffusion": DiffusionConfig}[policy_type]
+    config_class = {"bc": BcConfig, "vins": VinsConfig, "diffusion": DiffusionConfig, "iql": IqlConfig}[policy_type]
     if "normalization_mapping" in fields:  # the study's tables of fields name the modes
         fields = {**fields, "normalization_mapping": {k: NormalizationMode(v)
                                                       for k, v in fields["normalization_mapping"].items()}}

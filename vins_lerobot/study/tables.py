@@ -442,7 +442,7 @@ def write_peers(root: Path, meta: dict) -> list[Path]:
               " seed index, same evaluation episodes), mean over seeds with a 95% two-level bootstrap interval;"
               " verdict: better / worse when the interval excludes 0, else no detectable difference. Every method is"
               " trained by the same stopping rule on the same dataset.\n")
-    write_text(root / "peers.md", "# Peers: VINS against LeRobot's Diffusion Policy\n\n" + header + "\n"
+    write_text(root / "peers.md", "# Peers: VINS against LeRobot's Diffusion Policy and IQL\n\n" + header + "\n"
                + peers_markdown(table) + "\n")
     regimes = [r for r in REGIME_ORDER if any(k[0] == r for k in peer_settings(table))]
     written = [root / "peers.md"]

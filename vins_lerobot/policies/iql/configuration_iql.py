@@ -1,0 +1,45 @@
+"""Implicit Q-learning (Kostrikov, Nair, Levine, ICLR 2022), the offline-RL peer: `--policy.type=iql`.
+
+The losses and networks are torchrl's (`IQLLoss`, `ProbabilisticActor` with a tanh-normal head,
+`ValueOperator`), not written here; this config and its policy only feed them the dataset's transitions.
+"""
+
+from dataclasses import dataclass
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.optim.optimizers import AdamConfig
+
+from vins_lerobot.policies.common import FetchPolicyConfig
+
+
+@PreTrainedConfig.register_subclass("iql")
+@dataclass
+class IqlConfig(FetchPolicyConfig):
+    """Q(s, g, a), V(s, g) and a tanh-normal actor on the normalised state and goal, from the demonstrations'
+    transitions (s, a executed, r, s'), with the reward VINS uses (-1 a step until the goal, 0 there) and an
+    episode's last frame as terminal, as VINS's TD targets have it.
+
+    Defaults are the IQL paper's for its locomotion tasks (expectile 0.7, temperature 3, lr 3e-4, tau 0.005),
+    with Fetch's usual discount (0.98 over 50-step episodes); the MLPs have the width of every policy here.
+    """
+
+    expectile: float = 0.7  # tau of the expectile regression of V on Q
+    temperature: float = 3.0  # beta of the advantage-weighted actor
+    gamma: float = 0.98
+    target_tau: float = 0.005  # Polyak rate of the target Q networks
+    lr: float = 3e-4
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not 0 < self.expectile < 1:
+            raise ValueError(f"expectile must be in (0, 1), got {self.expectile}")
+        if not 0 <= self.gamma <= 1 or not 0 < self.target_tau <= 1 or not self.temperature > 0:
+            raise ValueError(f"need gamma in [0, 1], target_tau in (0, 1] and temperature > 0, got {self.gamma},"
+                             f" {self.target_tau}, {self.temperature}")
+
+    @property
+    def observation_delta_indices(self) -> list:
+        return [0, 1]  # (s, s') for the TD targets
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.lr, grad_clip_norm=0.0)

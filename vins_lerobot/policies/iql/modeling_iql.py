@@ -1,0 +1,87 @@
+"""IQL through torchrl: its IQLLoss on the dataset's transitions, its actor's mode as the action."""
+
+from __future__ import annotations
+
+import torch
+from lerobot.utils.constants import ACTION
+from torch import Tensor, nn
+
+from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
+from vins_lerobot.policies.common import FetchPolicy, current, one_torch_thread
+from vins_lerobot.policies.iql.configuration_iql import IqlConfig
+
+ACTION_LIMIT = 1.0 - 1e-4  # the tanh-normal's log-density is infinite on the box's edge, where some labels sit
+
+
+class IqlPolicy(FetchPolicy):
+    config_class = IqlConfig
+    name = "iql"
+
+    def __init__(self, config: IqlConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        from tensordict.nn import NormalParamExtractor, TensorDictModule
+        from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+        from torchrl.objectives import IQLLoss, SoftUpdate
+
+        super().__init__(config, dataset_meta)
+        c = config
+        obs_dim, cells = c.state_dim + c.goal_dim, [c.hidden_dim] * c.n_hidden_layers
+        actor = ProbabilisticActor(
+            TensorDictModule(nn.Sequential(MLP(in_features=obs_dim, out_features=2 * c.action_dim, num_cells=cells),
+                                           NormalParamExtractor()), in_keys=["observation"], out_keys=["loc", "scale"]),
+            in_keys=["loc", "scale"], distribution_class=TanhNormal, distribution_kwargs={"low": -1.0, "high": 1.0})
+        qvalue = ValueOperator(MLP(in_features=obs_dim + c.action_dim, out_features=1, num_cells=cells),
+                               in_keys=["observation", "action"])
+        value = ValueOperator(MLP(in_features=obs_dim, out_features=1, num_cells=cells), in_keys=["observation"])
+        self.iql = IQLLoss(actor, qvalue, value, expectile=c.expectile, temperature=c.temperature)
+        self.iql.make_value_estimator(gamma=c.gamma)
+        self._target_updater = SoftUpdate(self.iql, tau=c.target_tau)
+
+    def get_optim_params(self):
+        return [p for p in self.iql.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        pass
+
+    def update(self) -> None:
+        """After each optimizer step (our trainer and lerobot-train call it): Polyak-average the target Qs."""
+        self._target_updater.step()
+
+    def _observation(self, batch: dict[str, Tensor], frame: int | None = None) -> Tensor:
+        c = self.config
+        state, goal = batch[c.state_key], batch[c.goal_key]
+        if frame is not None:
+            state, goal = state[:, frame], goal[:, frame]
+        return torch.cat([current(state), current(goal)], dim=-1)
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        from tensordict import TensorDict
+
+        c = self.config
+        pad = batch.get(f"{c.state_key}_is_pad")
+        real_next = ~pad[:, 1] if pad is not None else torch.ones(len(batch[c.state_key]), dtype=torch.bool)
+        terminal = (batch[DONE].reshape(-1).bool() | ~real_next)[:, None]
+        # What the env executed drives s' (stock lerobot-train drops that column: then the label).
+        action = batch.get(EXECUTED_ACTION, batch[ACTION]).clamp(-ACTION_LIMIT, ACTION_LIMIT)
+        transitions = TensorDict({
+            "observation": self._observation(batch, 0), "action": action,
+            "next": {"observation": self._observation(batch, 1), "reward": batch[REWARD].reshape(-1, 1).float(),
+                     "done": terminal, "terminated": terminal},
+        }, batch_size=[len(action)])
+        losses = self.iql(transitions)
+        loss = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_value"]
+        return loss, {k: v.detach().item() for k, v in losses.items() if k.startswith("loss_")}
+
+    @one_torch_thread
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        observation = self._observation(batch)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.iql.actor_network(TensorDict({"observation": observation},
+                                                     batch_size=[len(observation)]))["action"]
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch)[:, None]
