@@ -170,11 +170,16 @@ def _wait_for(path: Path, timeout: float = 300) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["train", "evaluate", "replay"])
+@pytest.mark.parametrize("name", ["train", "evaluate", "replay", "reproduce"])
 def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, name):
     import signal
+    import time
 
-    if name == "train":
+    if name == "reproduce":  # a pool of workers, each in a long job: they stop too, the run does not wait on them
+        args, started = (["--out", str(tmp_path / "s"), "--quick", "--datasets", "push:3", "--regimes", "clean",
+                          "--steps", "100000", "--eval_freq", "0", "--perturb_seeds", "0", "--demo_counts",
+                          "--workers", "2"], tmp_path / "s/runs/push_3_clean/vins")
+    elif name == "train":
         args, started = (["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={tmp_path / 'o'}",
                           "--steps=100000", "--save_freq=1", "--eval_freq=0"], tmp_path / "o/checkpoints/000001")
     elif name == "evaluate":
@@ -188,10 +193,15 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
     proc = subprocess.Popen(cli(name) + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=tmp_path, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     _wait_for(started)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
     assert err.strip().splitlines()[-1].startswith("interrupted: ") and "Traceback" not in err
+    deadline = time.time() + 20  # the pool's resource tracker exits a moment after its parent
+    while [pid for pid in children if Path(f"/proc/{pid}").exists()] and time.time() < deadline:
+        time.sleep(0.2)
+    assert not [pid for pid in children if Path(f"/proc/{pid}").exists()], "a worker outlived the interrupted run"
     if name == "replay":
         assert not (tmp_path / "r.rrd").exists() and not list(tmp_path.glob("*.png"))
     if name == "evaluate":

@@ -30,11 +30,33 @@ def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: 
                 yield job, None, e
         return
     # spawn: a fresh interpreter per worker, so no torch or MuJoCo state is inherited mid-flight
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_stop_cleanly_on_sigterm)
+    try:
         futures = {pool.submit(fn, job): job for job in jobs}
         for future in as_completed(futures):
             error = future.exception()
             yield futures[future], None if error else future.result(), error
+    except BaseException:  # Ctrl-C, SIGTERM, a closed generator: stop the workers, do not wait for every job
+        processes = list(getattr(pool, "_processes", {}).values())
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=10)
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
+def _stop_cleanly_on_sigterm() -> None:
+    """In a worker: SIGTERM (the pool being stopped) releases the worker's semaphores (tqdm's lock) with the
+    resource tracker, which would otherwise warn of leaks after the CLI's last line, then exits."""
+    import signal
+
+    def stop(signum, frame):
+        mp.util._run_finalizers(0)
+        os._exit(128 + signum)
+
+    signal.signal(signal.SIGTERM, stop)
 
 
 def run_and_report(fn: Callable, jobs: list, workers: int | None, ray_address: str | None,
