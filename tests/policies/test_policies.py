@@ -157,3 +157,15 @@ def test_iql_is_deterministic_on_the_cpu_and_refuses_bad_options(push_demos, tra
     for bad, words in (({"expectile": 1.0}, "expectile"), ({"target_tau": 0.0}, "target_tau")):
         with pytest.raises(ValueError, match=words):
             IqlConfig(**bad)
+
+
+def test_a_dataset_with_the_goal_under_its_older_key_is_refused_naming_the_fix():
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from vins_lerobot.policies.bc.configuration_bc import BcConfig
+
+    config = BcConfig(input_features={"observation.state": PolicyFeature(FeatureType.STATE, (25,)),
+                                      "observation.goal": PolicyFeature(FeatureType.STATE, (3,))},
+                      output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))})
+    with pytest.raises(ValueError, match="names the goal 'observation.goal'.*make_demos.py --overwrite"):
+        config.validate_features()
