@@ -1,7 +1,7 @@
 """Implicit Q-learning (Kostrikov, Nair, Levine, ICLR 2022), the offline-RL peer: `--policy.type=iql`.
 
-The losses and networks are torchrl's (`IQLLoss`, `ProbabilisticActor` with a tanh-normal head,
-`ValueOperator`), not written here; this config and its policy only feed them the dataset's transitions.
+The losses and networks are torchrl's (`IQLLoss`, `ProbabilisticActor` with a Gaussian head, `ValueOperator`,
+`SoftUpdate`), not written here; this config and its policy only feed them the dataset's transitions.
 """
 
 from dataclasses import dataclass
@@ -15,12 +15,14 @@ from vins_lerobot.policies.common import FetchPolicyConfig
 @PreTrainedConfig.register_subclass("iql")
 @dataclass
 class IqlConfig(FetchPolicyConfig):
-    """Q(s, g, a), V(s, g) and a tanh-normal actor on the normalised state and goal, from the demonstrations'
-    transitions (s, a executed, r, s'), with the reward VINS uses (-1 a step until the goal, 0 there) and an
-    episode's last frame as terminal, as VINS's TD targets have it.
+    """Q(s, g, a) (two, with Polyak-averaged targets), V(s, g) and a Gaussian actor whose mean is squashed by
+    tanh, ReLU MLPs on the normalised state and goal, from the demonstrations' transitions (s, a executed, r, s'),
+    with the reward VINS uses (-1 a step until the goal, 0 there) and an episode's last frame as terminal, as
+    VINS's TD targets have it. The action is the actor's mean.
 
-    Defaults are the IQL paper's for its locomotion tasks (expectile 0.7, temperature 3, lr 3e-4, tau 0.005),
-    with Fetch's usual discount (0.98 over 50-step episodes); the MLPs have the width of every policy here.
+    Defaults are the IQL paper's for its locomotion tasks (expectile 0.7, temperature 3, lr 3e-4, tau 0.005,
+    the tanh-mean Gaussian policy), with Fetch's usual discount (0.98 over 50-step episodes); the MLPs have the
+    size of every policy here (2 x 256).
     """
 
     expectile: float = 0.7  # tau of the expectile regression of V on Q
@@ -28,6 +30,9 @@ class IqlConfig(FetchPolicyConfig):
     gamma: float = 0.98
     target_tau: float = 0.005  # Polyak rate of the target Q networks
     lr: float = 3e-4
+    # Floor of the actor's std: without it, a dim the expert holds constant (Push's blocked gripper) collapses
+    # its std and its 1/std^2 dominates the shared network's fit of the others.
+    min_action_std: float = 0.1
 
     def __post_init__(self):
         super().__post_init__()

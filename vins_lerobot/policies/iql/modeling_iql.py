@@ -10,28 +10,32 @@ from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.policies.common import FetchPolicy, current, one_torch_thread
 from vins_lerobot.policies.iql.configuration_iql import IqlConfig
 
-ACTION_LIMIT = 1.0 - 1e-4  # the tanh-normal's log-density is infinite on the box's edge, where some labels sit
-
 
 class IqlPolicy(FetchPolicy):
     config_class = IqlConfig
     name = "iql"
 
     def __init__(self, config: IqlConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        from tensordict.nn import NormalParamExtractor, TensorDictModule
-        from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+        from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+        from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
         from torchrl.objectives import IQLLoss, SoftUpdate
 
         super().__init__(config, dataset_meta)
         c = config
         obs_dim, cells = c.state_dim + c.goal_dim, [c.hidden_dim] * c.n_hidden_layers
-        actor = ProbabilisticActor(
-            TensorDictModule(nn.Sequential(MLP(in_features=obs_dim, out_features=2 * c.action_dim, num_cells=cells),
-                                           NormalParamExtractor()), in_keys=["observation"], out_keys=["loc", "scale"]),
-            in_keys=["loc", "scale"], distribution_class=TanhNormal, distribution_kwargs={"low": -1.0, "high": 1.0})
-        qvalue = ValueOperator(MLP(in_features=obs_dim + c.action_dim, out_features=1, num_cells=cells),
+        # The IQL paper's policy for its locomotion tasks: a Gaussian whose mean is squashed by tanh, the action
+        # itself not (a tanh-normal's density is infinite on the box's edge, where many expert actions sit, and
+        # its fit then shrinks every action toward 0).
+        params = TensorDictModule(nn.Sequential(MLP(in_features=obs_dim, out_features=2 * c.action_dim, num_cells=cells, activation_class=nn.ReLU),
+                                                NormalParamExtractor(scale_lb=c.min_action_std)), in_keys=["observation"],
+                                  out_keys=["loc", "scale"])
+        squash = TensorDictModule(torch.tanh, in_keys=["loc"], out_keys=["loc"])
+        actor = ProbabilisticActor(TensorDictSequential(params, squash), in_keys=["loc", "scale"],
+                                   distribution_class=IndependentNormal)
+        qvalue = ValueOperator(MLP(in_features=obs_dim + c.action_dim, out_features=1, num_cells=cells, activation_class=nn.ReLU),
                                in_keys=["observation", "action"])
-        value = ValueOperator(MLP(in_features=obs_dim, out_features=1, num_cells=cells), in_keys=["observation"])
+        value = ValueOperator(MLP(in_features=obs_dim, out_features=1, num_cells=cells, activation_class=nn.ReLU),
+                              in_keys=["observation"])
         self.iql = IQLLoss(actor, qvalue, value, expectile=c.expectile, temperature=c.temperature)
         self.iql.make_value_estimator(gamma=c.gamma)
         self._target_updater = SoftUpdate(self.iql, tau=c.target_tau)
@@ -61,7 +65,7 @@ class IqlPolicy(FetchPolicy):
         real_next = ~pad[:, 1] if pad is not None else torch.ones(len(batch[c.state_key]), dtype=torch.bool)
         terminal = (batch[DONE].reshape(-1).bool() | ~real_next)[:, None]
         # What the env executed drives s' (stock lerobot-train drops that column: then the label).
-        action = batch.get(EXECUTED_ACTION, batch[ACTION]).clamp(-ACTION_LIMIT, ACTION_LIMIT)
+        action = batch.get(EXECUTED_ACTION, batch[ACTION])
         transitions = TensorDict({
             "observation": self._observation(batch, 0), "action": action,
             "next": {"observation": self._observation(batch, 1), "reward": batch[REWARD].reshape(-1, 1).float(),
