@@ -7,7 +7,7 @@
     python pipelines/reproduce.py --ray_address auto  # spread the jobs over a Ray cluster
     python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
     python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
-    python pipelines/reproduce.py --peers             # LeRobot's Diffusion Policy against VINS (results/peers.md)
+    python pipelines/reproduce.py --peers             # Diffusion Policy and IQL against VINS (results/peers.md)
 
 Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported and the run exits 1.
 """
@@ -255,8 +255,9 @@ def main(argv=None) -> int:
     p.add_argument("--curve_methods", nargs="+", default=None, metavar="METHOD",
                    help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
     p.add_argument("--peers", action="store_true",
-                   help="LeRobot's Diffusion Policy against VINS and BC on Push 100 and Pick 100 (--seeds default 3)")
-    p.add_argument("--peer_methods", nargs="+", default=None, metavar="PEER", help="default: diffusion")
+                   help="LeRobot's Diffusion Policy and IQL (torchrl) against VINS and BC on Push 100 and Pick 100"
+                        " (--seeds default 3)")
+    p.add_argument("--peer_methods", nargs="+", default=None, metavar="PEER", help="default: diffusion iql")
     a = p.parse_args(argv)
     refuse_ignored_flags(a, p, "curves" if a.curves else "rl" if a.rl else "peers" if a.peers else "study")
     if a.out is None:

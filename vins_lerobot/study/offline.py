@@ -77,7 +77,8 @@ DIFFUSION_FIELDS = {
 # IQL from torchrl (policies/iql), the offline-RL peer: a value function learnt from the same demonstrations, with
 # the IQL paper's defaults (configuration_iql.py).
 PEER_VARIANTS = {"diffusion": ("diffusion", DIFFUSION_FIELDS), "iql": ("iql", {})}  # variant -> (type, fields)
-PEER_BATCH_SIZES = {"diffusion": 64}  # Diffusion's own batch size (its UNet is ~10x an MLP's work per sample)
+# Diffusion's batch, as in LeRobot's Diffusion examples (its UNet costs about 25x VINS's networks per sample).
+PEER_BATCH_SIZES = {"diffusion": 64}
 PEER_METHODS = {"Diffusion Policy": ("diffusion", {}, False), "IQL (torchrl)": ("iql", {}, False)}
 # variant -> (the module it imports, how to install it): --peers checks these before any work
 PEER_PACKAGES = {"diffusion": ("diffusers", "pip install 'lerobot[diffusion]==0.4.4'"),
