@@ -41,6 +41,8 @@ class IqlConfig(FetchPolicyConfig):
         if not 0 <= self.gamma <= 1 or not 0 < self.target_tau <= 1 or not self.temperature > 0:
             raise ValueError(f"need gamma in [0, 1], target_tau in (0, 1] and temperature > 0, got {self.gamma},"
                              f" {self.target_tau}, {self.temperature}")
+        if not self.min_action_std > 0:
+            raise ValueError(f"min_action_std must be > 0, got {self.min_action_std}")
 
     @property
     def observation_delta_indices(self) -> list:

@@ -1,4 +1,4 @@
-"""IQL through torchrl: its IQLLoss on the dataset's transitions, its actor's mode as the action."""
+"""IQL through torchrl: its IQLLoss on the dataset's transitions, its actor's mean as the action."""
 
 from __future__ import annotations
 
@@ -26,16 +26,17 @@ class IqlPolicy(FetchPolicy):
         # The IQL paper's policy for its locomotion tasks: a Gaussian whose mean is squashed by tanh, the action
         # itself not (a tanh-normal's density is infinite on the box's edge, where many expert actions sit, and
         # its fit then shrinks every action toward 0).
-        params = TensorDictModule(nn.Sequential(MLP(in_features=obs_dim, out_features=2 * c.action_dim, num_cells=cells, activation_class=nn.ReLU),
-                                                NormalParamExtractor(scale_lb=c.min_action_std)), in_keys=["observation"],
-                                  out_keys=["loc", "scale"])
+        def relu_mlp(in_features: int, out_features: int) -> nn.Module:
+            return MLP(in_features=in_features, out_features=out_features, num_cells=cells, activation_class=nn.ReLU)
+
+        params = TensorDictModule(nn.Sequential(relu_mlp(obs_dim, 2 * c.action_dim),
+                                                NormalParamExtractor(scale_lb=c.min_action_std)),
+                                  in_keys=["observation"], out_keys=["loc", "scale"])
         squash = TensorDictModule(torch.tanh, in_keys=["loc"], out_keys=["loc"])
         actor = ProbabilisticActor(TensorDictSequential(params, squash), in_keys=["loc", "scale"],
                                    distribution_class=IndependentNormal)
-        qvalue = ValueOperator(MLP(in_features=obs_dim + c.action_dim, out_features=1, num_cells=cells, activation_class=nn.ReLU),
-                               in_keys=["observation", "action"])
-        value = ValueOperator(MLP(in_features=obs_dim, out_features=1, num_cells=cells, activation_class=nn.ReLU),
-                              in_keys=["observation"])
+        qvalue = ValueOperator(relu_mlp(obs_dim + c.action_dim, 1), in_keys=["observation", "action"])
+        value = ValueOperator(relu_mlp(obs_dim, 1), in_keys=["observation"])
         self.iql = IQLLoss(actor, qvalue, value, expectile=c.expectile, temperature=c.temperature)
         self.iql.make_value_estimator(gamma=c.gamma)
         self._target_updater = SoftUpdate(self.iql, tau=c.target_tau)
