@@ -394,9 +394,16 @@ def peer_settings(table: dict) -> list[tuple[str, str]]:
     return sorted(keys, key=lambda k: (k[1], REGIME_ORDER.index(k[0]) if k[0] in REGIME_ORDER else 9))
 
 
+def _on_seeds(cell: dict | None, like: dict | None) -> dict | None:
+    """`cell` restricted to the training seeds `like` has (BC's and VINS's rows beside a peer with fewer seeds)."""
+    if not cell or not like:
+        return cell
+    return {m: {s: v for s, v in cell[m].items() if s in like[m]} for m in MEASURES}
+
+
 def peers_markdown(table: dict) -> str:
-    """Per setting and peer: BC, VINS and the peer, VINS - peer with its interval and verdict; then, per
-    perturbation, each one's drop and VINS's drop - the peer's."""
+    """Per setting and peer: BC, VINS and the peer (on the peer's training seeds), VINS - peer with its interval
+    and verdict; then, per perturbation, each one's success and VINS's drop - the peer's."""
     lines = ["| setting | peer | seeds x episodes | measure | BC | VINS | peer | VINS - peer [95% CI] | verdict |",
              "|---|---|---|---|---|---|---|---|---|"]
     for regime, d in peer_settings(table):
@@ -405,10 +412,11 @@ def peers_markdown(table: dict) -> str:
             if key not in table:
                 continue
             vins = (regime, d, "VINS", None)
+            bc_cell, vins_cell = (_on_seeds(table.get((regime, d, m, None)), table[key]) for m in ("BC", "VINS"))
             for measure, words in MEASURES.items():
                 lines.append(f"| {_title(d)}, {regime} | {peer} | {_seeds(table, key)} | {words} | "
-                             f"{_rate_cell(table.get((regime, d, 'BC', None)), measure)} | "
-                             f"{_rate_cell(table.get(vins), measure)} | {_rate_cell(table.get(key), measure)} | "
+                             f"{_rate_cell(bc_cell, measure)} | {_rate_cell(vins_cell, measure)} | "
+                             f"{_rate_cell(table.get(key), measure)} | "
                              + " | ".join(_diff_cells(table, vins, key, measure)) + " |")
     rows = [r for r in perturbation_rows(table, ["VINS", *PEER_METHODS]) if r["magnitude"] > 0
             and (r["regime"], r["dataset"]) in peer_settings(table)]
@@ -427,8 +435,8 @@ def peers_markdown(table: dict) -> str:
                 diff = ["", ""] if d is None else [d.cell(), "VINS loses less" if d.verdict == "better" else
                                                    "VINS loses more" if d.verdict == "worse" else d.verdict]
                 lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {row['kind']} {row['magnitude']:g} m |"
-                             f" {peer} | {_rate_cell(cells['VINS'], 'success')} | {_rate_cell(cells[peer], 'success')} | "
-                             + " | ".join(diff) + " |")
+                             f" {peer} | {_rate_cell(_on_seeds(cells['VINS'], cells[peer]), 'success')} |"
+                             f" {_rate_cell(cells[peer], 'success')} | " + " | ".join(diff) + " |")
     return "\n".join(lines)
 
 
