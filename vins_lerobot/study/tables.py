@@ -276,6 +276,14 @@ def perturbation_rows(table: dict, methods: list[str] | None = None) -> list[dic
     return rows
 
 
+def _drop_cells(cells: dict, zero: dict, other: str, measure: str) -> list[str]:
+    """VINS's drop - `other`'s drop (paired, against the same episodes unperturbed) and its verdict, in words."""
+    d = difference_of_drops(cells["VINS"][measure], zero["VINS"][measure], cells[other][measure], zero[other][measure])
+    if d is None:
+        return ["", ""]
+    return [d.cell(), {"better": "VINS loses less", "worse": "VINS loses more"}.get(d.verdict, d.verdict)]
+
+
 def perturbation_markdown(rows: list[dict]) -> str:
     methods = [EXPERT, *CURVE_METHODS]
     lines = ["| setting | perturbation | measure | " + " | ".join(methods)
@@ -287,10 +295,7 @@ def perturbation_markdown(rows: list[dict]) -> str:
             rate_cells = [_rate_cell(cells.get(m), measure) for m in methods]
             diff = ["", ""]
             if row["magnitude"] > 0 and all(cells.get(m) and zero.get(m) for m in ("VINS", "BC")):
-                d = difference_of_drops(cells["VINS"][measure], zero["VINS"][measure], cells["BC"][measure],
-                                        zero["BC"][measure])
-                diff = ["", ""] if d is None else [d.cell(), "VINS loses less" if d.verdict == "better" else
-                                                   "VINS loses more" if d.verdict == "worse" else d.verdict]
+                diff = _drop_cells(cells, zero, "BC", measure)
             what = "none" if row["magnitude"] == 0 else f"{row['kind']} {row['magnitude']:g} m"
             lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {what} | {words} | "
                          + " | ".join(rate_cells) + " | " + " | ".join(diff) + " |")
@@ -430,10 +435,7 @@ def peers_markdown(table: dict) -> str:
             for peer in PEER_METHODS:
                 if not (cells.get(peer) and zero.get(peer) and cells.get("VINS") and zero.get("VINS")):
                     continue
-                d = difference_of_drops(cells["VINS"]["success"], zero["VINS"]["success"], cells[peer]["success"],
-                                        zero[peer]["success"])
-                diff = ["", ""] if d is None else [d.cell(), "VINS loses less" if d.verdict == "better" else
-                                                   "VINS loses more" if d.verdict == "worse" else d.verdict]
+                diff = _drop_cells(cells, zero, peer, "success")
                 lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {row['kind']} {row['magnitude']:g} m |"
                              f" {peer} | {_rate_cell(_on_seeds(cells['VINS'], cells[peer]), 'success')} |"
                              f" {_rate_cell(cells[peer], 'success')} | " + " | ".join(diff) + " |")
