@@ -49,6 +49,19 @@ def tiny_jobs(tmp_path_factory):
 
 
 @pytest.mark.slow
+def test_plan_runs_each_seed_of_the_tables_then_of_the_curves_so_a_partial_run_covers_every_point(tmp_path):
+    profile = replace(TINY, seeds=3, perturb_seeds=2, perturb_demos=100, demo_counts=(10, 25), demo_seeds=2)
+    jobs = plan(tmp_path, [("push", 100), ("pick", 100)], ["clean", "noisy"], profile)
+    blocks = [(job.part, job.seed) for job in jobs if job.variant != "expert"]
+    order = list(dict.fromkeys(blocks))  # each block's first appearance, in run order
+    assert order == [("tables", 0), ("demos", 0), ("tables", 1), ("demos", 1), ("tables", 2)]
+    assert blocks == sorted(blocks, key=order.index)  # every block contiguous
+    assert [job.variant for job in jobs[:4]] == ["expert"] * 4  # the cheap reference rows first
+    assert len(set(jobs)) == len(jobs) == 4 + 3 * 2 * 2 * 3 + 2 * 2 * 2 * 2 * 3
+    assert {(job.task, job.n_demos) for job in jobs if job.part == "demos"} == {
+        ("push", 10), ("push", 25), ("pick", 10), ("pick", 25)}
+
+
 def test_local_pool_and_ray_give_identical_results(tiny_jobs):
     import ray  # a dev dependency
     local_jobs, ray_jobs = tiny_jobs

@@ -219,22 +219,22 @@ def demo_curve_datasets(datasets: list[tuple[str, int]], profile: Profile) -> li
 
 
 def plan(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profile: Profile) -> list[Job]:
-    """Every job: the expert's reference rows (cheap) first, then seed 0 of every setting before any seed 1 (so a
-    partial run covers every setting), then the demo-count curves' extra points."""
+    """Every job: the expert's reference rows (cheap) first, then seed by seed every setting of the tables and
+    every extra point of the demo-count curves (so a partial run covers every setting and every curve point)."""
     p = asdict(profile)
     jobs = []
     if profile.perturb_seeds:
         jobs += [Job(t, n, regime, "expert", 0, str(root), p) for t, n in datasets
                  if t in PERTURB_TASKS and n == profile.perturb_demos for regime in regimes]
-    for seed in range(profile.seeds):
-        for task, n in datasets:
+    demo_seeds = profile.demo_seeds if profile.demo_counts else 0
+    for seed in range(max(profile.seeds, demo_seeds)):
+        for task, n in datasets if seed < profile.seeds else []:
             for regime in regimes:
                 for variant in VARIANTS:
                     if task == "reach" and variant == "vins_no_ns":
                         continue  # Table 2 has no Reach column
                     jobs.append(Job(task, n, regime, variant, seed, str(root), p))
-    for seed in range(profile.demo_seeds if profile.demo_counts else 0):
-        for task, n in demo_curve_datasets(datasets, profile):
+        for task, n in demo_curve_datasets(datasets, profile) if seed < demo_seeds else []:
             for regime in regimes:
                 jobs += [Job(task, n, regime, variant, seed, str(root), p, part="demos") for variant in VARIANTS]
     return jobs
