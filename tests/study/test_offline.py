@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from vins_lerobot.study.executor import run_jobs
-from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_job
+from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_job, stale_results
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = Profile(seeds=2, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32, eval_freq=0, perturb_seeds=0,
@@ -60,6 +60,14 @@ def test_plan_runs_each_seed_of_the_tables_then_of_the_curves_so_a_partial_run_c
     assert len(set(jobs)) == len(jobs) == 4 + 3 * 2 * 2 * 3 + 2 * 2 * 2 * 2 * 3
     assert {(job.task, job.n_demos) for job in jobs if job.part == "demos"} == {
         ("push", 10), ("push", 25), ("pick", 10), ("pick", 25)}
+
+
+def test_a_result_is_stale_only_when_a_field_it_depends_on_differs(tmp_path):
+    job = plan(tmp_path, [("push", 100)], ["clean"], replace(TINY, demo_counts=(10, 25, 50)))[0]
+    job.result_path.parent.mkdir(parents=True)
+    for changed, stale in [({"demo_counts": (25,), "seeds": 9, "demo_seeds": 7}, False), ({"trials": 4}, True)]:
+        job.result_path.write_text(json.dumps({"job": {"profile": {**job.profile, **changed}}}))
+        assert stale_results([job]) == ([job.result_path] if stale else []), changed
 
 
 def test_local_pool_and_ray_give_identical_results(tiny_jobs):
@@ -121,6 +129,9 @@ def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
     after = json.loads(path.read_text())
     assert after["methods"]["VINS w/o BC (a0 = 0)"]["episodes"] == before["methods"]["VINS w/o BC (a0 = 0)"]["episodes"]
     assert after["methods"]["VINS"] == before["methods"]["VINS"] and list(after["added_methods"]) == ["VINS w/o BC (a0 = 0)"]
+    # A run of a part (here: without the curves) shares the whole profile's finished jobs.
+    part = subprocess.run([*args, "--demo_counts"], capture_output=True, text=True, timeout=300)
+    assert part.returncode == 0 and "7 jobs, 7 already done" in part.stdout, part.stderr[-2000:]
     # A rerun with another profile is refused before any work: the two would be mixed.
     other = subprocess.run([*args[:-2], "--trials", "4", "--workers", "1"], capture_output=True, text=True, timeout=300)
     assert other.returncode == 2 and "holds results of another profile" in other.stderr

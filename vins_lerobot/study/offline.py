@@ -188,15 +188,18 @@ class Job(TrainingJob):
         return PERTURBATIONS
 
 
+# The fields that size a run's plan (how many seeds and curve points) but no job's result: a run of a part
+# (`--demo_counts 25`, fewer `--seeds`) shares its finished jobs with the whole profile's.
+PLAN_FIELDS = ("seeds", "demo_counts", "demo_seeds")
+
+
 def stale_results(jobs: list[Job]) -> list[Path]:
     """Finished results made with another profile than their job's (a rerun would mix the two)."""
-    stale = []
-    for job in jobs:
-        if job.result_path.exists():
-            recorded = json.loads(job.result_path.read_text())["job"].get("profile")
-            if recorded != json.loads(json.dumps(job.profile)):
-                stale.append(job.result_path)
-    return stale
+    def result_fields(profile: dict) -> dict:
+        return {k: v for k, v in json.loads(json.dumps(profile)).items() if k not in PLAN_FIELDS}
+
+    return [job.result_path for job in jobs if job.result_path.exists() and result_fields(
+        json.loads(job.result_path.read_text())["job"].get("profile") or {}) != result_fields(job.profile)]
 
 
 def dataset_path(root: Path, task: str, n: int, regime: str) -> Path:
