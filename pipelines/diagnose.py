@@ -23,14 +23,13 @@ def main(argv=None) -> int:
     try:  # both complete before any work: LeRobot would look for a missing file on the Hub
         config = check_checkpoint(a.policy_path)
         require_complete_dataset(a.dataset_root)
-        from lerobot.datasets.utils import load_info
-
         from vins_lerobot.checkpoints import check_policy_matches_task
+        from vins_lerobot.data.check import dataset_env_id
         from vins_lerobot.envs.fetch import get_task
 
-        env_id = load_info(a.dataset_root).get("vins_lerobot", {}).get("env_id")
+        env_id = dataset_env_id(a.dataset_root)
         if env_id:
-            check_policy_matches_task(config, get_task(env_id))
+            check_policy_matches_task(config, get_task(env_id), a.policy_path)
     except (CheckpointError, IncompleteDatasetError) as e:
         p.error(str(e))
     if a.json is not None and a.json.exists() and not a.overwrite:

@@ -51,6 +51,10 @@ def main(argv=None) -> int:
             raise ReplayError(f"--out {a.out} exists; pass --overwrite to replace it")
         if a.out.suffix != ".rrd":
             raise ReplayError(f"--out must be a .rrd file, got {a.out}")
+        from vins_lerobot.atomic import unwritable
+
+        if reason := unwritable(a.out):
+            raise ReplayError(f"--out {a.out} cannot be written ({reason}); choose another path")
         if any(seed < 0 for seed in a.seed):
             raise ReplayError(f"--seed must be env reset seeds >= 0, got {a.seed}")
         if a.value_map_every < 1 or a.value_map_size < 2:
@@ -86,9 +90,9 @@ def main(argv=None) -> int:
             raise ReplayError("pass --env: the policy's dataset is not found to tell its task")
         from vins_lerobot.checkpoints import CheckpointError, check_policy_matches_task
 
-        for config in configs:
+        for path, config in zip(paths, configs, strict=True):
             try:
-                check_policy_matches_task(config, task)
+                check_policy_matches_task(config, task, path)
             except CheckpointError as e:
                 raise ReplayError(str(e)) from None
     except ReplayError as e:

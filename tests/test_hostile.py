@@ -58,11 +58,28 @@ def world(tmp_path_factory, push_demos, trained_checkpoints):
     (root / "act_config/config.json").write_text(json.dumps({**config, "type": "act"}))
     shutil.copytree(c, root / "bad_train_config")
     (root / "bad_train_config/train_config.json").write_text("{not json")
+    shutil.copytree(c, root / "bad_config")
+    (root / "bad_config/config.json").write_text("{not json")
+    shutil.copytree(d, root / "bad_info")
+    (root / "bad_info/meta/info.json").write_text("{not json")
+    shutil.copytree(c, root / "garbage_model")
+    (root / "garbage_model/model.safetensors").write_bytes(b"garbage!!")
+    shutil.copytree(run, root / "run_garbage_rng", symlinks=True)
+    (root / "run_garbage_rng/checkpoints/last/training_state/rng_state.safetensors").write_bytes(b"garbage!!")
+    from safetensors.torch import load_file, save_file
+
+    shutil.copytree(c, root / "other_weights")  # weights of a policy with a 3-dim smaller state (Reach's size)
+    weights = load_file(root / "other_weights/model.safetensors")
+    first = next(k for k, v in weights.items() if v.ndim == 2)
+    save_file({**weights, first: weights[first][:, :-3].contiguous()}, root / "other_weights/model.safetensors")
+    pick = make_demos(DemoConfig(task="pick", n=2, seed=1, out=root / "pick"), progress=False).out
     result = root / "result"
     result.mkdir()
     (result / "summary.json").write_text('{"n_episodes": 2000}')
-    return {"D": d, "C": c, "root": root, "notes": notes, "result": result, "reach": reach,
-            "run_truncated_state": root / "run_truncated_state"}
+    (root / "report.json").write_text('{"kept": true}')
+    return {"D": d, "C": c, "root": root, "notes": notes, "result": result, "reach": reach, "pick": pick,
+            "run_truncated_state": root / "run_truncated_state", "run_garbage_rng": root / "run_garbage_rng",
+            "report": root / "report.json", "long": root / ("o" * 300)}
 
 
 CASES = [
@@ -144,6 +161,49 @@ CASES = [
      "--resume: no checkpoint", []),
     ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),
     ("reproduce-1-seed", "reproduce", ["--seeds", "1", "--out", "{root}/s"], 2, "needs at least 2", []),
+    ("reproduce-rl-0-baseline-seeds", "reproduce", ["--rl", "--rl_baseline_seeds", "0", "--out", "{root}/rl"], 2,
+     "must be positive", []),
+    # Damaged files, named.
+    ("evaluate-bad-info", "evaluate", ["--policy.path={C}", "--dataset.root={root}/bad_info", "--output_dir",
+                                       "{root}/e8"], 2, "meta/info.json is not readable JSON", []),
+    ("train-rl-bad-info", "train_rl", ["--policy.path={C}", "--dataset.root={root}/bad_info", "--env", "push",
+                                       "--output_dir", "{root}/rl4"], 2, "meta/info.json is not readable JSON", []),
+    ("evaluate-bad-config", "evaluate", ["--policy.path={root}/bad_config", "--output_dir", "{root}/e9"], 2,
+     "config.json is not valid JSON", []),
+    ("evaluate-garbage-model", "evaluate", ["--policy.path={root}/garbage_model", "--output_dir", "{root}/e10"], 2,
+     "model.safetensors is truncated or damaged", []),
+    ("train-resume-garbage-rng-state", "train", ["--resume=true", "--output_dir={run_garbage_rng}"], 2,
+     "rng_state.safetensors is truncated or damaged", ["run_garbage_rng"]),
+    ("train-rl-no-episodes", "train_rl", ["--policy.path={C}", "--dataset.root={root}/no_episodes", "--env", "push",
+                                          "--output_dir", "{root}/rl5"], 2, "meta/episodes/chunk-000/file-000.parquet",
+     []),
+    ("train-rl-another-policy-type", "train_rl", ["--policy.path={root}/act_config", "--env", "push", "--output_dir",
+                                                  "{root}/rl6"], 2, "names a 'act' policy", []),
+    # Another checkpoint's weights, another task's dataset or env.
+    *[(f"{tool}-other-weights", tool, ["--policy.path={root}/other_weights", *more], 2,
+       "the weights belong to another checkpoint", []) for tool, more in [
+        ("evaluate", ["--output_dir", "{root}/e11"]), ("diagnose", ["--dataset.root={D}"]),
+        ("replay", ["--env", "push", "--seed", "1", "--out", "{root}/r4.rrd"]),
+        ("train_rl", ["--env", "push", "--output_dir", "{root}/rl7"])]],
+    ("replay-push-policy-on-pick", "replay", ["--policy.path={C}", "--env", "pick", "--seed", "0", "--out",
+                                              "{root}/r5.rrd"], 2, "the policy was trained on FetchPush-v4", []),
+    ("diagnose-push-policy-on-pick", "diagnose", ["--policy.path={C}", "--dataset.root={pick}"], 2,
+     "the policy was trained on FetchPush-v4", ["pick"]),
+    ("train-rl-push-policy-on-pick", "train_rl", ["--policy.path={C}", "--env", "pick", "--output_dir", "{root}/rl8"],
+     2, "the policy was trained on FetchPush-v4", []),
+    # Outputs that cannot be written, found before any work.
+    ("train-300-character-name", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={long}"], 2,
+     "a file name has at most 255", []),
+    ("make-demos-300-character-name", "make_demos", ["--env", "reach", "--n", "2", "--out", "{long}"], 2,
+     "a file name has at most 255", []),
+    ("make-demos-out-in-proc", "make_demos", ["--env", "reach", "--n", "2", "--out", "/proc/vins_demos"], 2,
+     "cannot be written", []),
+    ("replay-out-in-proc", "replay", ["--policy.path={C}", "--env", "push", "--seed", "1", "--out", "/proc/x.rrd"], 2,
+     "cannot be written", []),
+    ("train-rl-output-in-proc", "train_rl", ["--policy.path={C}", "--env", "push", "--output_dir", "/proc/vins_rl"], 2,
+     "cannot be written", []),
+    ("diagnose-json-exists", "diagnose", ["--policy.path={C}", "--dataset.root={D}", "--json", "{report}"], 2,
+     "pass --overwrite", ["report"]),
 ]
 
 
@@ -206,6 +266,16 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
         assert not (tmp_path / "r.rrd").exists() and not list(tmp_path.glob("*.png"))
     if name == "evaluate":
         assert not (tmp_path / "e/summary.json").exists()
+
+
+def test_make_demos_refuses_to_replace_the_folder_it_runs_in_before_any_work(world, tmp_path):
+    inside = tmp_path / "dataset"
+    shutil.copytree(world["D"], inside)
+    before = digest(inside)
+    result = subprocess.run(cli("make_demos") + ["--env", "push", "--n", "2", "--out", ".", "--overwrite"],
+                            capture_output=True, text=True, timeout=600, cwd=inside)
+    assert result.returncode == 2 and "is the current folder or holds it" in result.stderr.strip().splitlines()[-1]
+    assert digest(inside) == before and sorted(p.name for p in tmp_path.iterdir()) == ["dataset"]
 
 
 def test_a_valid_250_character_name_is_written_in_full(tmp_path):

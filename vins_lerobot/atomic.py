@@ -54,9 +54,19 @@ def writing(path: Path) -> Iterator[Path]:
         _remove(partial)  # nothing is left after the rename
 
 
+def name_too_long(path: Path) -> str | None:
+    """Why `path` has a name no file may have (a part longer than NAME_MAX bytes), or None."""
+    for part in Path(path).parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            return f"a name in it is {len(os.fsencode(part))} bytes long; a file name has at most {NAME_MAX}"
+    return None
+
+
 def unwritable(path: Path) -> str | None:
     """Why `path` could not be written (the OS's reason), or None: found by writing and removing its hidden
     sibling, before any work."""
+    if reason := name_too_long(path):
+        return reason
     partial = partial_path(path)
     try:
         partial.parent.mkdir(parents=True, exist_ok=True)

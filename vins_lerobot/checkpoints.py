@@ -16,19 +16,38 @@ class CheckpointError(ValueError):
     """A checkpoint that is incomplete, damaged or made for another task; the message names the file or the fix."""
 
 
-def check_safetensors(path: Path, what: str) -> None:
-    """A safetensors file whose header parses and whose size is what the header says (a truncated or damaged
-    file is named here, not deep inside torch)."""
+def check_safetensors(path: Path, what: str) -> dict:
+    """A safetensors file's header, checked: it parses and the file's size is what it says (a truncated or
+    damaged file is named here, not deep inside torch)."""
+    header = None
     try:
         with open(path, "rb") as f:
             n = int.from_bytes(f.read(8), "little")
-            header = json.loads(f.read(n))
+            if n <= path.stat().st_size - 8:  # garbage would ask for a header of petabytes
+                header = json.loads(f.read(n))
         end = max((v["data_offsets"][1] for k, v in header.items() if k != "__metadata__"), default=0)
         complete = path.stat().st_size == 8 + n + end
-    except (OSError, ValueError, KeyError, TypeError, IndexError):
+    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
         complete = False
     if not complete:
         raise CheckpointError(f"{path} is truncated or damaged ({what}); use another checkpoint or train again")
+    return header
+
+
+def check_weights_fit(path: Path) -> None:
+    """The weights have the shapes the checkpoint's own config builds: another checkpoint's model.safetensors
+    copied in (another task's state size) is named here, not in a size-mismatch traceback at load time."""
+    from lerobot.policies.factory import get_policy_class
+
+    config = policy_config(path)
+    header = check_safetensors(path / "model.safetensors", "the weights")
+    with contextlib.redirect_stdout(io.StringIO()):
+        expected = {k: list(v.shape) for k, v in get_policy_class(config.type)(config).state_dict().items()}
+    for key, spec in header.items():
+        if key in expected and spec.get("shape") != expected[key]:
+            raise CheckpointError(f"{path / 'model.safetensors'} holds {key} of shape {spec.get('shape')} where its"
+                                  f" config.json builds {expected[key]}: the weights belong to another checkpoint"
+                                  " (another task?); use the checkpoint they were saved with")
 
 
 def read_json(path: Path) -> dict:
@@ -84,13 +103,23 @@ def check_checkpoint(path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict:
             if not (path / state).is_file():
                 raise CheckpointError(f"--policy.path={path} lacks {state} (its normaliser's statistics); the"
                                       " checkpoint is incomplete")
+    try:
+        check_weights_fit(path)
+    except CheckpointError:
+        raise
+    except Exception as e:  # config.json's fields are not the policy's (draccus and the config's own checks)
+        reason = str(e).strip().splitlines()[-1] if str(e).strip() else e.__class__.__name__
+        raise CheckpointError(f"{path / 'config.json'} is not a valid {config.get('type')} config ({reason});"
+                              " the checkpoint is damaged") from None
     return config
 
 
-def check_policy_matches_task(config: dict, task) -> None:
-    """A policy trained on another task (another state size or action) is refused before any rollout."""
+def check_policy_matches_task(config: dict, task, policy_path: Path | None = None) -> None:
+    """A policy trained on another task (another state size or action, or, where `policy_path`'s training
+    dataset is still there, another env) is refused before any rollout."""
     from lerobot.utils.constants import ACTION
 
+    from vins_lerobot.data.check import dataset_env_id
     from vins_lerobot.envs.fetch import ACTION_DIM
 
     state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
@@ -99,13 +128,20 @@ def check_policy_matches_task(config: dict, task) -> None:
                               " it was trained on another task; pass the matching --env")
     if config.get("output_features", {}).get(ACTION, {}).get("shape", [ACTION_DIM])[0] != ACTION_DIM:
         raise CheckpointError(f"the policy's action is not the {ACTION_DIM}-dim Fetch action")
+    trained_on = checkpoint_dataset_root(Path(policy_path)) if policy_path is not None else None
+    if trained_on is not None and (trained_on / "meta/info.json").is_file():
+        env_id = dataset_env_id(trained_on)
+        if env_id and env_id != task.env_id:  # Push and Pick share the state layout: the size cannot tell
+            raise CheckpointError(f"the policy was trained on {env_id} (its dataset {trained_on} says so), not"
+                                  f" {task.env_id}; pass the matching --env or --dataset.root")
 
 
 def checkpoint_dataset_root(policy_path: Path) -> Path | None:
-    train_config = policy_path / "train_config.json"
+    """The dataset the checkpoint was trained on, as its train_config.json names it (None if it names none)."""
+    train_config = Path(policy_path) / "train_config.json"
     if not train_config.is_file():
         return None
-    root = json.loads(train_config.read_text()).get("dataset", {}).get("root")
+    root = read_json(train_config).get("dataset", {}).get("root")
     return Path(root) if root else None
 
 

@@ -21,11 +21,7 @@ def missing_dataset_files(root: Path) -> list[str]:
     missing = [name for name in REQUIRED_META if not (root / name).is_file()]
     if "meta/info.json" in missing:
         return missing
-    try:
-        info = json.loads((root / "meta/info.json").read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise IncompleteDatasetError(f"{root / 'meta/info.json'} is not readable JSON ({e}); remake the dataset"
-                                     " with pipelines/make_demos.py") from None
+    info = dataset_info(root)
     episodes = sorted((root / "meta/episodes").glob("chunk-*/file-*.parquet"))
     if not episodes:
         return missing + ["meta/episodes/chunk-000/file-000.parquet"]
@@ -49,6 +45,26 @@ def missing_dataset_files(root: Path) -> list[str]:
             raise IncompleteDatasetError(f"{root / name} is not a readable parquet file ({e.__class__.__name__});"
                                          " remake the dataset with pipelines/make_demos.py") from None
     return missing + sorted(name for name in expected if not (root / name).is_file())
+
+
+def dataset_info(root: Path) -> dict:
+    """A local dataset's meta/info.json, or an error naming the file (missing, or not JSON)."""
+    path = Path(root) / "meta/info.json"
+    if not path.is_file():
+        raise IncompleteDatasetError(f"{root} is not a LeRobot dataset (it has no meta/info.json); make one with"
+                                     " pipelines/make_demos.py")
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:  # not JSON, not UTF-8, unreadable
+        raise IncompleteDatasetError(f"{path} is not readable JSON ({e}); remake the dataset with"
+                                     " pipelines/make_demos.py") from None
+
+
+def dataset_env_id(root: Path) -> str | None:
+    """The Fetch task a dataset made by make_demos holds (its provenance record), or None for another dataset."""
+    from vins_lerobot.data.demos import PROVENANCE_KEY
+
+    return dataset_info(root).get(PROVENANCE_KEY, {}).get("env_id")
 
 
 def require_complete_dataset(root: Path | None, flag: str = "--dataset.root") -> Path:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vins_lerobot.atomic import name_too_long, unwritable
 from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
@@ -91,6 +92,8 @@ def validate(cfg: DemoConfig) -> None:
     if cfg.attempt_budget() < cfg.n:
         raise DemoError(f"max attempts ({cfg.attempt_budget()}) is below --n ({cfg.n})")
     out = cfg.resolved_out()
+    if reason := name_too_long(out):
+        raise DemoError(f"--out {out} cannot be written ({reason}); choose another --out")
     if out.exists() and not cfg.overwrite:
         raise DemoError(f"{out} already exists; pass --overwrite to replace it, or choose another --out")
     if out.exists() and not out.is_dir():
@@ -98,6 +101,11 @@ def validate(cfg: DemoConfig) -> None:
     if out.exists() and not (out / "meta" / "info.json").is_file():
         raise DemoError(f"{out} is not a LeRobot dataset (no meta/info.json): --overwrite replaces only a dataset;"
                         " move it away or choose another --out")
+    if out.exists() and Path.cwd().resolve().is_relative_to(out.resolve()):
+        raise DemoError(f"--out {out} is the current folder or holds it, and a dataset is replaced by renaming its"
+                        " folder; run from another folder")
+    if reason := unwritable(out):
+        raise DemoError(f"--out {out} cannot be written ({reason}); choose another --out")
 
 
 def package_versions() -> dict[str, str]:

@@ -23,6 +23,7 @@ from vins_lerobot.checkpoints import (
     load_policy,
     policy_config,
 )
+from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
 from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.fetch import get_task
 from vins_lerobot.eval.perturb import Perturbation
@@ -83,27 +84,18 @@ def resolve(request: EvalRequest):
         raise EvalError(f"cannot read the demonstration seeds: no dataset at {root}; pass --dataset.root")
     if root is None and not request.expert:
         raise EvalError("cannot read the demonstration seeds: the checkpoint names no dataset; pass --dataset.root")
-    record = {}
-    if root is not None:
-        from lerobot.datasets.utils import load_info
-
-        record = load_info(Path(root)).get("vins_lerobot", {})
-    task = get_task(request.task or record.get("env_id") or "")
+    try:
+        env_id = dataset_env_id(root) if root is not None else None
+    except IncompleteDatasetError as e:
+        raise EvalError(str(e)) from None
+    task = get_task(request.task or env_id or "")
     if request.workers is not None and request.workers < 1:
         raise EvalError(f"--workers must be >= 1 (default: every core), got {request.workers}")
     if not request.expert:
         try:
-            check_policy_matches_task(config, task)
+            check_policy_matches_task(config, task, Path(request.policy_path))
         except CheckpointError as e:
             raise EvalError(str(e)) from None
-        trained_on = checkpoint_dataset_root(Path(request.policy_path))
-        if trained_on is not None and (trained_on / "meta/info.json").is_file():
-            from lerobot.datasets.utils import load_info
-
-            env_id = load_info(trained_on).get("vins_lerobot", {}).get("env_id")
-            if env_id and env_id != task.env_id:  # Push and Pick share the state layout: the size cannot tell
-                raise EvalError(f"the policy was trained on {env_id} (its dataset {trained_on} says so), not"
-                                f" {task.env_id}; pass the matching --env")
         try:
             policy_config(request.policy_path, request.overrides)
         except ValueError as e:

@@ -38,15 +38,14 @@ class ValueMapRequest:
 def open_dataset(root: Path):
     """A LeRobot dataset made by make_demos, and its Fetch task; a clear error otherwise."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot.datasets.utils import load_info
 
-    from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
+    from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id, require_complete_dataset
 
     try:
         root = require_complete_dataset(root)
+        env_id = dataset_env_id(root)
     except IncompleteDatasetError as e:
         raise ReplayError(str(e)) from None
-    env_id = load_info(root).get(PROVENANCE_KEY, {}).get("env_id")
     if env_id is None:
         raise ReplayError(f"{root} was not made by pipelines/make_demos.py (no {PROVENANCE_KEY!r} record in"
                           " meta/info.json): its Fetch task is unknown")

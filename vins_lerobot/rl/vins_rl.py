@@ -80,6 +80,7 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         check_policy_matches_task,
         checkpoint_dataset_root,
     )
+    from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id, require_complete_dataset
 
     if cfg.env_steps <= 0:
         raise RLError(f"--env_steps must be positive, got {cfg.env_steps}")
@@ -120,17 +121,19 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     root = cfg.dataset_root or checkpoint_dataset_root(Path(cfg.policy_path))
     if root is None or not (Path(root) / "meta/info.json").is_file():
         raise RLError(f"the demonstrations are not found at {root}; pass --dataset.root")
-    from lerobot.datasets.utils import load_info
-
-    env_id = load_info(Path(root)).get("vins_lerobot", {}).get("env_id")
-    task = get_task(cfg.task or env_id or "")
     try:
-        check_policy_matches_task(config, task)
-    except CheckpointError as e:
+        root = require_complete_dataset(root)
+        task = get_task(cfg.task or dataset_env_id(root) or "")
+        check_policy_matches_task(config, task, Path(cfg.policy_path))
+    except (CheckpointError, IncompleteDatasetError) as e:
         raise RLError(str(e)) from None
     out = Path(cfg.output_dir)
     if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
         raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
+    from vins_lerobot.atomic import unwritable
+
+    if reason := unwritable(out / "checkpoints"):  # creates --output_dir only, empty
+        raise RLError(f"--output_dir {out} cannot be written ({reason}); choose another --output_dir")
     saved = out / "checkpoints" / "last" / "training_state" / OPTIONS_FILE
     if saved.is_file():
         before, now = json.loads(saved.read_text()), resume_options(cfg, task)

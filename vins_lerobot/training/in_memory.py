@@ -29,6 +29,7 @@ from lerobot.utils.train_utils import (
     update_last_checkpoint,
 )
 
+from vins_lerobot.atomic import name_too_long
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
 OBS_PREFIX = "observation."
@@ -219,6 +220,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     """
     from tqdm import tqdm
 
+    if cfg.output_dir is not None and (reason := name_too_long(Path(cfg.output_dir))):  # LeRobot's validate stats it
+        raise TrainingError(f"--output_dir={cfg.output_dir} cannot be written ({reason}); choose another --output_dir")
     cfg.validate()
     torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
     root = check_dataset_root(cfg)
