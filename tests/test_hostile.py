@@ -230,7 +230,7 @@ def _wait_for(path: Path, timeout: float = 300) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["train", "evaluate", "replay", "reproduce"])
+@pytest.mark.parametrize("name", ["train", "evaluate", "replay", "reproduce", "train_rl"])
 def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, name):
     import signal
     import time
@@ -242,6 +242,10 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
     elif name == "train":
         args, started = (["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={tmp_path / 'o'}",
                           "--steps=100000", "--save_freq=1", "--eval_freq=0"], tmp_path / "o/checkpoints/000001")
+    elif name == "train_rl":
+        args, started = ([f"--policy.path={world['C']}", "--env", "push", "--env_steps", "1000000", "--n_collect",
+                          "100", "--n_inner", "10", "--batch_size", "32", "--eval_freq", "1000000", "--eval.n_episodes",
+                          "2", "--n_envs", "2", "--output_dir", str(tmp_path / "rl")], tmp_path / "rl/learning_curve.csv")
     elif name == "evaluate":
         args, started = ([f"--policy.path={world['C']}", "--eval.n_episodes", "5000", "--workers", "1", "--output_dir",
                           str(tmp_path / "e")], tmp_path / "e")
@@ -266,6 +270,29 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
         assert not (tmp_path / "r.rrd").exists() and not list(tmp_path.glob("*.png"))
     if name == "evaluate":
         assert not (tmp_path / "e/summary.json").exists()
+
+
+@pytest.mark.slow
+def test_a_training_killed_while_it_saves_leaves_only_complete_checkpoints(world, tmp_path):
+    import time
+
+    from vins_lerobot.checkpoints import check_checkpoint, check_resumable
+
+    out = tmp_path / "o"
+    proc = subprocess.Popen(cli("train") + ["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={out}",
+                                            "--steps=100000", "--save_freq=1", "--eval_freq=0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_for(out / "checkpoints/000003")
+    time.sleep(1.3)  # a save every step: SIGKILL lands in the middle of one
+    proc.kill()
+    proc.wait(timeout=60)
+    steps = sorted(p for p in (out / "checkpoints").iterdir() if p.name.isdigit())
+    files = {step.name: sorted(str(f.relative_to(step)) for f in step.rglob("*") if f.is_file()) for step in steps}
+    assert len(steps) >= 3 and len({tuple(v) for v in files.values()}) == 1, files  # every one whole
+    for step in steps:
+        check_checkpoint(step / "pretrained_model")
+        check_resumable(step)
+    assert (out / "checkpoints/last").resolve() in [s.resolve() for s in steps]
 
 
 def test_make_demos_refuses_to_replace_the_folder_it_runs_in_before_any_work(world, tmp_path):
