@@ -132,6 +132,7 @@ def test_select_action_runs_on_one_thread_and_leaves_the_callers_setting(trained
         assert seen == [1] and torch.get_num_threads() == 2
         policy.score_candidates = original
         policy.reset()
+        torch.set_num_threads(1)  # the wrapper changes only the thread count (2 threads may round differently)
         assert torch.equal(action, type(policy).select_action.__wrapped__(policy, batch))
     finally:
         torch.set_num_threads(before)
