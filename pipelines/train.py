@@ -16,6 +16,7 @@ episodes); training itself is unchanged by them. --eval_freq=0 turns both off.
 """
 
 
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -67,6 +68,21 @@ def with_defaults(argv: list[str]) -> list[str]:
     return extra + argv
 
 
+@contextlib.contextmanager
+def help_text_only_for_help(argv: list[str]):
+    """LeRobot's parser (draccus) re-reads the source of every config class for each field's help text, which
+    only --help shows: about 10 s of a start on one core. Without --help, it gets none."""
+    from draccus.wrappers import docstring
+
+    original = docstring.get_attribute_docstring
+    if not any(a in ("-h", "--help") for a in argv):
+        docstring.get_attribute_docstring = lambda *args, **kwargs: docstring.AttributeDocString()
+    try:
+        yield
+    finally:
+        docstring.get_attribute_docstring = original
+
+
 def innermost_message(e: BaseException) -> str:
     """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
     the parser's own wrapping (a config's check, a bad number), on one line."""
@@ -101,7 +117,8 @@ def main() -> int:
         return train(cfg)
 
     try:
-        result = run()
+        with help_text_only_for_help(sys.argv[1:]):
+            result = run()
     except (TrainingError, FileExistsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1

@@ -1,6 +1,7 @@
 """The hostile trial as a standing guard: bad input to every CLI exits with a clear one-line error before any
 work, and leaves what is on disk as it was. Each row: command, expected exit code, words of the last stderr
-line, files that must be unchanged."""
+line, files that must be unchanged. The rows run each CLI's main() in-process (fast); what needs a process of
+its own (signals, a kill) runs one."""
 
 import hashlib
 import json
@@ -207,16 +208,45 @@ CASES = [
 ]
 
 
+_PIPELINES: dict = {}
+
+
+def run_in_process(name: str, args: list[str], monkeypatch, capsys) -> tuple[int, str]:
+    """The CLI's main() with `args`, in this process (no interpreter and torch start per case): its exit code
+    and stderr. An exception it does not turn into an exit code propagates, failing the test as a traceback would."""
+    import importlib.util
+    import logging
+    import signal
+
+    if name not in _PIPELINES:
+        spec = importlib.util.spec_from_file_location(f"pipeline_{name}", ROOT / "pipelines" / f"{name}.py")
+        _PIPELINES[name] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(_PIPELINES[name])
+    main = _PIPELINES[name].main
+    monkeypatch.setattr(sys, "argv", [f"{name}.py", *args])
+    handlers, signals = list(logging.root.handlers), {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = main() if name == "train" else main(args)  # train.py reads sys.argv, as LeRobot's parser does
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 0 if e.code is None else 1
+    finally:
+        logging.root.handlers[:] = handlers  # a handler bound to this test's captured stderr must not outlive it
+        for sig, handler in signals.items():
+            signal.signal(sig, handler)
+    return code, capsys.readouterr().err
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
-def test_hostile_input_is_refused_in_one_line_and_nothing_changes(world, case):
+def test_hostile_input_is_refused_in_one_line_and_nothing_changes(world, case, monkeypatch, capsys):
     _, name, args, code, words, unchanged = case
     places = {k: str(v) for k, v in world.items()}
     args = [a.format(**places) for a in args]
     before = {k: digest(world[k]) for k in unchanged}
-    result = subprocess.run(cli(name) + args, capture_output=True, text=True, timeout=600, cwd=world["root"])
-    assert result.returncode == code, result.stderr[-2000:]
-    last = result.stderr.strip().splitlines()[-1]
-    assert words in last and "Traceback" not in result.stderr, result.stderr[-2000:]
+    monkeypatch.chdir(world["root"])
+    returncode, stderr = run_in_process(name, args, monkeypatch, capsys)
+    assert returncode == code, stderr[-2000:]
+    last = stderr.strip().splitlines()[-1]
+    assert words in last and "Traceback" not in stderr, stderr[-2000:]
     assert {k: digest(world[k]) for k in unchanged} == before
 
 
