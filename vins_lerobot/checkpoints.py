@@ -39,8 +39,8 @@ def check_weights_fit(path: Path) -> None:
     copied in (another task's state size) is named here, not in a size-mismatch traceback at load time."""
     from lerobot.policies.factory import get_policy_class
 
-    config = policy_config(path)
     header = check_safetensors(path / "model.safetensors", "the weights")
+    config = policy_config(path)
     with contextlib.redirect_stdout(io.StringIO()):
         expected = {k: list(v.shape) for k, v in get_policy_class(config.type)(config).state_dict().items()}
     for key, spec in header.items():
@@ -92,7 +92,6 @@ def check_checkpoint(path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict:
     if config.get("type") not in types:
         raise CheckpointError(f"{path / 'config.json'} names a {config.get('type')!r} policy; this tool runs"
                               f" {', '.join(types)} checkpoints")
-    check_safetensors(path / "model.safetensors", "the weights")
     if (path / "train_config.json").is_file():  # where the checkpoint's dataset is read from
         read_json(path / "train_config.json")
     for processor in ("policy_preprocessor.json", "policy_postprocessor.json"):
