@@ -9,7 +9,15 @@ from pathlib import Path
 import pytest
 
 from vins_lerobot.study.executor import run_jobs
-from vins_lerobot.study.offline import Profile, make_study_datasets, plan, run_job, stale_results
+from vins_lerobot.study.offline import (
+    PAPER_DATASETS,
+    Profile,
+    make_study_datasets,
+    plan,
+    plan_peers,
+    run_job,
+    stale_results,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = Profile(seeds=2, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32, eval_freq=0, perturb_seeds=0,
@@ -60,6 +68,16 @@ def test_plan_runs_each_seed_of_the_tables_then_of_the_curves_so_a_partial_run_c
     assert len(set(jobs)) == len(jobs) == 4 + 3 * 2 * 2 * 3 + 2 * 2 * 2 * 2 * 3
     assert {(job.task, job.n_demos) for job in jobs if job.part == "demos"} == {
         ("push", 10), ("push", 25), ("pick", 10), ("pick", 25)}
+
+
+def test_peers_on_a_demo_count_point_share_its_jobs_and_its_episodes(tmp_path):
+    profile = replace(TINY, demo_counts=(10, 25), demo_seeds=2, demo_trials=7)
+    study = plan(tmp_path, PAPER_DATASETS, ["clean"], profile)
+    peers = plan_peers(tmp_path, [("pick", 25), ("pick", 100)], ["clean"], profile, 2, ["iql"])
+    ours = [job for job in peers if job.part != "peers"]
+    assert set(ours) <= set(study)  # BC and VINS at Pick 25 are the curve's own jobs, not new ones
+    assert {job.part for job in ours if job.n_demos == 25} == {"demos"}
+    assert {(job.n_demos, job.trials) for job in peers} == {(25, 7), (100, 3)}  # paired on the same episodes
 
 
 def test_a_result_is_stale_only_when_a_field_it_depends_on_differs(tmp_path):

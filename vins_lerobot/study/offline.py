@@ -62,8 +62,9 @@ CURVE_METHODS = ["BC", "VINS", "VINS w/o negative sampling"]
 EXPERT = "Scripted expert"
 
 # Peers (`pipelines/reproduce.py --peers`): stock LeRobot policies trained on the same datasets by the same stopping
-# rule, evaluated on the same seeds and perturbations as BC and VINS (whose study jobs they share).
-PEER_DATASETS = [("push", 100), ("pick", 100)]
+# rule, evaluated on the same seeds and perturbations as BC and VINS (whose study jobs they share); Pick 25 is the
+# demo-count curves' point where BC has room (its jobs, and the peers' there, evaluate the curves' demo_trials).
+PEER_DATASETS = [("push", 100), ("pick", 100), ("pick", 25)]
 PEER_SEEDS = 3
 # LeRobot's Diffusion Policy sized for a CPU: a two-level UNet (64, 128 channels, 0.8M parameters against the
 # default's 250M) with kernel 3, DDIM with 10 denoising steps at inference (the default DDPM runs 100); the
@@ -179,6 +180,13 @@ class Job(TrainingJob):
             return [m for m in names if m in CURVE_METHODS]
         return [m for m in names if m in TABLE1_METHODS + [MARGIN_METHOD]] if self.task == "reach" else names
 
+    @property
+    def trials(self) -> int:
+        """Evaluation episodes per method: a demo-count curve point's (a peer's there too) or the tables'."""
+        profile = Profile(**self.profile)
+        on_curve = (self.task, self.n_demos) in demo_curve_datasets(PAPER_DATASETS, profile)
+        return profile.demo_trials if self.part == "demos" or (self.part == "peers" and on_curve) else profile.trials
+
     def perturbations(self) -> list[tuple[str, float]]:
         """The perturbation points this job evaluates (its methods of CURVE_METHODS, or the expert)."""
         profile = Profile(**self.profile)
@@ -248,11 +256,13 @@ def plan_peers(root: Path, datasets: list[tuple[str, int]], regimes: list[str], 
     """The peers' jobs and the study's BC and VINS jobs they are compared with (the same jobs as the study's
     own, so finished ones are shared), seed by seed."""
     p = asdict(profile)
+    curve = demo_curve_datasets(PAPER_DATASETS, profile)
     jobs = []
     for seed in range(seeds):
         for task, n in datasets:
+            part = "demos" if (task, n) in curve else "tables"
             for regime in regimes:
-                jobs += [Job(task, n, regime, variant, seed, str(root), p) for variant in ("bc", "vins")]
+                jobs += [Job(task, n, regime, variant, seed, str(root), p, part=part) for variant in ("bc", "vins")]
                 jobs += [Job(task, n, regime, peer, seed, str(root), p, part="peers") for peer in peers]
     return jobs
 
@@ -369,7 +379,6 @@ def evaluate_methods(job: Job, profile: Profile, checkpoint: Path | None, data: 
     from vins_lerobot.eval.evaluate import EvalRequest, evaluate
     from vins_lerobot.eval.perturb import Perturbation
 
-    trials = profile.demo_trials if job.part == "demos" else profile.trials
     methods, perturbed = {}, {}
     seconds = {"evaluation": 0.0, "perturbation": 0.0}
     for method in names:
@@ -384,7 +393,7 @@ def evaluate_methods(job: Job, profile: Profile, checkpoint: Path | None, data: 
                 out_dir = out_dir.with_name(f"{out_dir.name}_{perturbation.kind}_{perturbation.magnitude:g}")
             summary = evaluate(EvalRequest(checkpoint, task=job.task, oracle=oracle, overrides=overrides, workers=1,
                                            n_episodes=(profile.oracle_trials if oracle else
-                                                       profile.perturb_trials if perturbation else trials),
+                                                       profile.perturb_trials if perturbation else job.trials),
                                            dataset_root=data, out_dir=out_dir, perturbation=perturbation,
                                            expert=job.variant == "expert"), progress=False)
             summary["episodes"] = episode_outcomes(out_dir)
