@@ -129,6 +129,9 @@ def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
     assert "VINS - BC [95% CI]" in table1 and any(v in table1 for v in ("| better |", "| worse |", "| no detectable"))
     demos = (tmp_path / "demos_curve.md").read_text()
     assert "| Push | 2 | clean | 2 x 2 |" in demos and "| Push | 3 | clean | 2 x 3 |" in demos
+    assert "| VINS, search margin 0.1 | VINS - BC [95% CI] | verdict | margin - BC [95% CI] | verdict |" in demos
+    curve_vins = json.loads((tmp_path / "raw/push_2_clean/vins/seed0.json").read_text())
+    assert sorted(curve_vins["methods"]) == ["VINS", "VINS, search margin 0.1"]
     perturbation = (tmp_path / "perturbation.md").read_text()
     assert "| Push 3, clean | object 0.06 m | goal reached at any step |" in perturbation
     assert "| Push 3, clean | none |" in perturbation

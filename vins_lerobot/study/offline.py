@@ -59,6 +59,8 @@ PERTURBATIONS = [("gripper", 0.05), ("gripper", 0.1), ("gripper", 0.2), ("object
                  ("object", 0.12)]
 CURVE_TASKS = ["push", "pick"]  # the demo-count curves: these tasks at the profile's demo counts
 CURVE_METHODS = ["BC", "VINS", "VINS w/o negative sampling"]
+# The demo-count curves' points also evaluate the search margin (Pick's fix), where BC has room to be beaten.
+DEMO_CURVE_METHODS = [*CURVE_METHODS, MARGIN_METHOD]
 EXPERT = "Scripted expert"
 
 # Peers (`pipelines/reproduce.py --peers`): stock LeRobot policies trained on the same datasets by the same stopping
@@ -177,7 +179,7 @@ class Job(TrainingJob):
             return [m for m, (v, _, _) in PEER_METHODS.items() if v == self.variant]
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
         if self.part == "demos":
-            return [m for m in names if m in CURVE_METHODS]
+            return [m for m in names if m in DEMO_CURVE_METHODS]
         return [m for m in names if m in TABLE1_METHODS + [MARGIN_METHOD]] if self.task == "reach" else names
 
     @property

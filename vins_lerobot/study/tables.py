@@ -16,6 +16,7 @@ from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.eval.rollout import OUTCOMES
 from vins_lerobot.study.offline import (
     CURVE_METHODS,
+    DEMO_CURVE_METHODS,
     EXPERT,
     MARGIN_METHOD,
     METHODS,
@@ -205,18 +206,19 @@ def demo_counts(table: dict, task: str, regime: str) -> list[int]:
 
 
 def demos_markdown(table: dict, regimes: list[str]) -> str:
-    lines = ["| task | demos | regime | seeds x episodes | measure | " + " | ".join(CURVE_METHODS)
-             + " | VINS - BC [95% CI] | verdict |", "|---|---|---|---|---|" + "---|" * (len(CURVE_METHODS) + 2)]
+    lines = ["| task | demos | regime | seeds x episodes | measure | " + " | ".join(DEMO_CURVE_METHODS)
+             + " | VINS - BC [95% CI] | verdict | margin - BC [95% CI] | verdict |",
+             "|---|---|---|---|---|" + "---|" * (len(DEMO_CURVE_METHODS) + 4)]
     for task in sorted({d.split("_")[0] for (_, d, m, _) in _keys(table) if m in CURVE_METHODS} - {"reach"}):
         for regime in regimes:
             for n in demo_counts(table, task, regime):
                 d = f"{task}_{n}"
                 for measure, words in MEASURES.items():
-                    cells = [_rate_cell(table.get((regime, d, m, None)), measure) for m in CURVE_METHODS]
-                    lines.append(f"| {TASK_TITLES[task]} | {n} | {regime} | {_seeds(table, (regime, d, 'VINS', None))} |"
-                                 f" {words} | " + " | ".join(cells) + " | "
-                                 + " | ".join(_diff_cells(table, (regime, d, "VINS", None), (regime, d, "BC", None),
-                                                          measure)) + " |")
+                    cells = [_rate_cell(table.get((regime, d, m, None)), measure) for m in DEMO_CURVE_METHODS]
+                    bc, vins, margin = ((regime, d, m, None) for m in ("BC", "VINS", MARGIN_METHOD))
+                    lines.append(f"| {TASK_TITLES[task]} | {n} | {regime} | {_seeds(table, vins)} | {words} | "
+                                 + " | ".join(cells) + " | " + " | ".join(_diff_cells(table, vins, bc, measure)) + " | "
+                                 + " | ".join(_diff_cells(table, margin, bc, measure)) + " |")
     return "\n".join(lines)
 
 
@@ -228,7 +230,7 @@ def demos_chart(table: dict, regimes: list[str], path: Path) -> None:
     panels = [(t, r) for t in tasks for r in regimes]
     for ax, (task, regime) in zip(axes[0], panels, strict=False):
         counts = demo_counts(table, task, regime)
-        for method in CURVE_METHODS:
+        for method in DEMO_CURVE_METHODS:
             stats = [mean_std(rates(table[(regime, f"{task}_{n}", method, None)]["success"]))
                      if (regime, f"{task}_{n}", method, None) in table else (np.nan, 0.0) for n in counts]
             ax.errorbar(counts, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
