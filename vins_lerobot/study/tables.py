@@ -151,7 +151,7 @@ def table2_markdown(table: dict, regime: str) -> str:
 def outcome_table(results: list[dict], regime: str) -> str:
     counts: dict = defaultdict(lambda: np.zeros(len(OUTCOMES), dtype=int))
     for r in results:
-        if r["job"]["regime"] != regime or r["job"].get("part", "tables") != "tables":
+        if r["job"]["regime"] != regime or r["job"].get("part", "tables") not in ("tables", "demos"):
             continue
         for method, summary in r["methods"].items():
             key = (f"{r['job']['task']}_{r['job']['n_demos']}", method)
@@ -159,7 +159,12 @@ def outcome_table(results: list[dict], regime: str) -> str:
     order = [*METHODS, EXPERT]
     lines = ["| dataset | method | " + " | ".join(o.replace("_", " ") for o in OUTCOMES) + " |",
              "|---|---|" + "---|" * len(OUTCOMES)]
-    for (dataset, method), c in sorted(counts.items(), key=lambda kv: (kv[0][0], order.index(kv[0][1]))):
+    def by_task_count_method(item):
+        (dataset, method), _ = item
+        task, n = dataset.split("_")
+        return task, int(n), order.index(method)
+
+    for (dataset, method), c in sorted(counts.items(), key=by_task_count_method):
         lines.append(f"| {_title(dataset)} | {method} | " + " | ".join(str(x) for x in c) + " |")
     return "\n".join(lines)
 
