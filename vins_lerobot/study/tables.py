@@ -240,6 +240,7 @@ def demos_chart(table: dict, regimes: list[str], path: Path) -> None:
                      if (regime, f"{task}_{n}", method, None) in table else (np.nan, 0.0) for n in counts]
             ax.errorbar(counts, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
         ax.set_xscale("log")
+        ax.minorticks_off()  # the log axis's minor labels (3x10^1, ...) would overprint the demo counts
         ax.set_xticks(counts, [str(n) for n in counts])
         ax.set_ylim(0, 105)
         ax.set_xlabel("demonstrations")
