@@ -186,8 +186,8 @@ class Job(TrainingJob):
     def trials(self) -> int:
         """Evaluation episodes per method: a demo-count curve point's (a peer's there too) or the tables'."""
         profile = Profile(**self.profile)
-        on_curve = (self.task, self.n_demos) in demo_curve_datasets(PAPER_DATASETS, profile)
-        return profile.demo_trials if self.part == "demos" or (self.part == "peers" and on_curve) else profile.trials
+        on_curve = self.part == "demos" or (self.part == "peers" and on_demo_curve(self.task, self.n_demos, profile))
+        return profile.demo_trials if on_curve else profile.trials
 
     def perturbations(self) -> list[tuple[str, float]]:
         """The perturbation points this job evaluates (its methods of CURVE_METHODS, or the expert)."""
@@ -231,6 +231,11 @@ def demo_curve_datasets(datasets: list[tuple[str, int]], profile: Profile) -> li
     return [(t, n) for t in tasks for n in profile.demo_counts if (t, n) not in datasets]
 
 
+def on_demo_curve(task: str, n: int, profile: Profile) -> bool:
+    """A dataset of the demo-count curves only (not the tables'): its jobs evaluate the curves' demo_trials."""
+    return (task, n) in demo_curve_datasets(PAPER_DATASETS, profile)
+
+
 def plan(root: Path, datasets: list[tuple[str, int]], regimes: list[str], profile: Profile) -> list[Job]:
     """Every job: the expert's reference rows (cheap) first, then seed by seed every setting of the tables and
     every extra point of the demo-count curves (so a partial run covers every setting and every curve point)."""
@@ -258,11 +263,10 @@ def plan_peers(root: Path, datasets: list[tuple[str, int]], regimes: list[str], 
     """The peers' jobs and the study's BC and VINS jobs they are compared with (the same jobs as the study's
     own, so finished ones are shared), seed by seed."""
     p = asdict(profile)
-    curve = demo_curve_datasets(PAPER_DATASETS, profile)
     jobs = []
     for seed in range(seeds):
         for task, n in datasets:
-            part = "demos" if (task, n) in curve else "tables"
+            part = "demos" if on_demo_curve(task, n, profile) else "tables"
             for regime in regimes:
                 jobs += [Job(task, n, regime, variant, seed, str(root), p, part=part) for variant in ("bc", "vins")]
                 jobs += [Job(task, n, regime, peer, seed, str(root), p, part="peers") for peer in peers]
