@@ -230,23 +230,25 @@ def demos_markdown(table: dict, regimes: list[str]) -> str:
 def demos_chart(table: dict, regimes: list[str], path: Path) -> None:
     plt = _pyplot()
     tasks = [t for t in ("push", "pick") if any(demo_counts(table, t, r) for r in regimes)]
-    fig, axes = plt.subplots(1, max(1, len(tasks) * len(regimes)), figsize=(4.2 * len(tasks) * len(regimes), 3.8),
-                             squeeze=False)
     panels = [(t, r) for t in tasks for r in regimes]
-    for ax, (task, regime) in zip(axes[0], panels, strict=False):
-        counts = demo_counts(table, task, regime)
-        for method in DEMO_CURVE_METHODS:
-            stats = [mean_std(rates(table[(regime, f"{task}_{n}", method, None)]["success"]))
-                     if (regime, f"{task}_{n}", method, None) in table else (np.nan, 0.0) for n in counts]
-            ax.errorbar(counts, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
-        ax.set_xscale("log")
-        ax.minorticks_off()  # the log axis's minor labels (3x10^1, ...) would overprint the demo counts
-        ax.set_xticks(counts, [str(n) for n in counts])
-        ax.set_ylim(0, 105)
-        ax.set_xlabel("demonstrations")
-        ax.set_ylabel("success % (any step)")
-        ax.set_title(f"{TASK_TITLES[task]}, {regime}")
-        ax.grid(alpha=0.3)
+    # one row per measure: on clean Pick the two tell different stories (reached, then left)
+    fig, axes = plt.subplots(len(MEASURES), max(1, len(panels)), figsize=(4.2 * max(1, len(panels)), 3.6 * len(MEASURES)),
+                             squeeze=False)
+    for row, (measure, measure_name) in zip(axes, MEASURES.items(), strict=True):
+        for ax, (task, regime) in zip(row, panels, strict=False):
+            counts = demo_counts(table, task, regime)
+            for method in DEMO_CURVE_METHODS:
+                stats = [mean_std(rates(table[(regime, f"{task}_{n}", method, None)][measure]))
+                         if (regime, f"{task}_{n}", method, None) in table else (np.nan, 0.0) for n in counts]
+                ax.errorbar(counts, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
+            ax.set_xscale("log")
+            ax.minorticks_off()  # the log axis's minor labels (3x10^1, ...) would overprint the demo counts
+            ax.set_xticks(counts, [str(n) for n in counts])
+            ax.set_ylim(0, 105)
+            ax.set_xlabel("demonstrations")
+            ax.set_ylabel(f"success % ({measure_name.removeprefix('goal ')})")
+            ax.set_title(f"{TASK_TITLES[task]}, {regime}")
+            ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, loc="lower right")
     _save(fig, path)
 
