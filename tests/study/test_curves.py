@@ -50,3 +50,16 @@ def test_curves_run_end_to_end_and_refuse_an_unknown_method(tmp_path):
     assert [r["step"] for r in result["curve"]] == [10.0, 20.0] and "value_bias" in result["curve"][0]
     assert result["resolved_config"]["clip_targets"] is True
     assert "## Push 2, clean" in (tmp_path / "curves/learning_curves.md").read_text()
+
+
+def test_a_diffusion_curve_trains_the_peers_configuration_at_its_own_batch(tmp_path):
+    from lerobot.configs.types import NormalizationMode
+
+    from vins_lerobot.study.curves import CURVE_METHODS, plan_curves
+    from vins_lerobot.study.offline import policy_config
+
+    jobs = plan_curves(tmp_path, ["diffusion", "vins"], 1, [("push", 100)], ["clean"], steps=40_000)
+    assert [(j.method, j.batch_size, j.steps) for j in jobs] == [("diffusion", 64, 40_000), ("vins", 256, 40_000)]
+    config = policy_config(*CURVE_METHODS["diffusion"])
+    assert config.type == "diffusion" and config.down_dims == (64, 128) and config.num_inference_steps == 10
+    assert config.normalization_mapping["ENV"] is NormalizationMode.MIN_MAX

@@ -17,7 +17,16 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_json, write_text
-from vins_lerobot.study.offline import REGIMES, TASK_TITLES, TrainingJob, dataset_path, git_commit
+from vins_lerobot.study.offline import (
+    DIFFUSION_FIELDS,
+    PEER_BATCH_SIZES,
+    REGIMES,
+    TASK_TITLES,
+    TrainingJob,
+    dataset_path,
+    git_commit,
+    policy_config,
+)
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
 # method -> (policy type, config fields). "vins" is the default; the others say what they change.
@@ -29,6 +38,8 @@ CURVE_METHODS = {
     "vins_target_anchor_clipped": ("vins", {"ns_anchor": "target", "mc_value_weight": 0.0}),
     "vins_target_anchor_clipped_tau_0.001": ("vins", {"ns_anchor": "target", "mc_value_weight": 0.0, "tau": 0.001}),
     "vins_mc_anchor_clipped": ("vins", {"ns_anchor": "mc_return", "mc_value_weight": 0.0}),
+    # the peers' CPU-sized Diffusion Policy at its own batch: does it still climb past the stopping rule's budget?
+    "diffusion": ("diffusion", DIFFUSION_FIELDS),
 }
 DEFAULT_CURVE_METHODS = ["bc", "vins"]
 
@@ -55,7 +66,8 @@ class CurveJob(TrainingJob):
 def plan_curves(root: Path, methods: list[str], seeds: int, datasets=CURVE_DATASETS, regimes=tuple(REGIMES),
                 **sizes) -> list[CurveJob]:
     """Seed 0 of every (dataset, method) before any seed 1, so a partial run covers every setting."""
-    return [CurveJob(task, n, regime, method, seed, str(root), **sizes)
+    return [CurveJob(task, n, regime, method, seed, str(root),
+                     **{"batch_size": PEER_BATCH_SIZES.get(CURVE_METHODS[method][0], 256), **sizes})
             for seed in range(seeds) for task, n in datasets for regime in regimes for method in methods]
 
 
@@ -65,8 +77,6 @@ def run_curve_job(job: CurveJob) -> dict:
     from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
 
-    from vins_lerobot.policies.bc.configuration_bc import BcConfig
-    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.training.in_memory import train
     from vins_lerobot.training.learning_curve import read_curve
 
@@ -75,12 +85,11 @@ def run_curve_job(job: CurveJob) -> dict:
     if not (data / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"no LeRobot dataset at {data}; rerun the curves, which make it first")
     policy_type, fields = CURVE_METHODS[job.method]
-    config_class = {"bc": BcConfig, "vins": VinsConfig}[policy_type]
     run_dir = job.run_dir
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)),
-        policy=config_class(**{**fields, **job.extra}), output_dir=run_dir, steps=job.steps,
+        policy=policy_config(policy_type, {**fields, **job.extra}), output_dir=run_dir, steps=job.steps,
         batch_size=job.batch_size, save_freq=job.steps, num_workers=0, eval_freq=job.eval_freq,
         eval=EvalConfig(n_episodes=job.episodes, batch_size=min(10, job.episodes)), seed=job.seed,
     )

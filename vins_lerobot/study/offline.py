@@ -281,6 +281,23 @@ def missing_peer_packages(peers: list[str]) -> list[str]:
             for peer in peers for module, install in [PEER_PACKAGES[peer]] if importlib.util.find_spec(module) is None]
 
 
+def policy_config(policy_type: str, fields: dict):
+    """The LeRobot policy config of one of the study's policy types, from a table of fields (whose
+    normalization_mapping names the modes)."""
+    from lerobot.configs.types import NormalizationMode
+    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+    from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.iql.configuration_iql import IqlConfig
+    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+
+    config_class = {"bc": BcConfig, "vins": VinsConfig, "diffusion": DiffusionConfig, "iql": IqlConfig}[policy_type]
+    if "normalization_mapping" in fields:
+        fields = {**fields, "normalization_mapping": {k: NormalizationMode(v)
+                                                      for k, v in fields["normalization_mapping"].items()}}
+    return config_class(**fields)
+
+
 def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, profile: Profile, seed: int):
     """Train one policy on a study dataset into run_dir (from scratch) by the profile's stopping rule; returns
     the TrainResult (its best_step is the checkpoint checkpoints/best names, None without the rule). Training
@@ -288,24 +305,15 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     import torch
     from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
-    from lerobot.configs.types import NormalizationMode
-    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
-    from vins_lerobot.policies.bc.configuration_bc import BcConfig
-    from vins_lerobot.policies.iql.configuration_iql import IqlConfig
-    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.training.in_memory import train
 
     if not (data / "meta" / "info.json").is_file():  # LeRobotDataset would go to the Hugging Face Hub instead
         raise FileNotFoundError(f"no LeRobot dataset at {data}; make it with pipelines/make_demos.py or rerun the study")
     torch.set_num_threads(1)
-    config_class = {"bc": BcConfig, "vins": VinsConfig, "diffusion": DiffusionConfig, "iql": IqlConfig}[policy_type]
-    if "normalization_mapping" in fields:  # the study's tables of fields name the modes
-        fields = {**fields, "normalization_mapping": {k: NormalizationMode(v)
-                                                      for k, v in fields["normalization_mapping"].items()}}
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted job starts over
     cfg = TrainPipelineConfig(
-        dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)), policy=config_class(**fields),
+        dataset=DatasetConfig(repo_id=f"local/{data.name}", root=str(data)), policy=policy_config(policy_type, fields),
         output_dir=run_dir, steps=profile.steps, batch_size=profile.batch_size, save_freq=profile.steps,
         num_workers=0, eval_freq=profile.eval_freq, seed=seed,
         eval=EvalConfig(n_episodes=profile.eval_episodes, batch_size=min(10, profile.eval_episodes)),
