@@ -42,7 +42,12 @@ def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: 
             process.terminate()
         for process in processes:
             process.join(timeout=10)
-        pool.shutdown(wait=True, cancel_futures=True)
+        for process in processes:  # one that has not honoured SIGTERM by now would hold shutdown forever
+            if process.is_alive():
+                process.kill()
+                process.join(timeout=5)
+        # no wait: on Python 3.11 the pool's manager thread can block on a worker that was stopped mid-job
+        pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
 
