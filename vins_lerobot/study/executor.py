@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
@@ -40,8 +41,9 @@ def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: 
         processes = list(getattr(pool, "_processes", {}).values())
         for process in processes:
             process.terminate()
+        deadline = time.monotonic() + 60  # a loaded machine can take a while to run each worker's SIGTERM handler
         for process in processes:
-            process.join(timeout=10)
+            process.join(timeout=max(0.0, deadline - time.monotonic()))
         for process in processes:  # one that has not honoured SIGTERM by now would hold shutdown forever
             if process.is_alive():
                 process.kill()
