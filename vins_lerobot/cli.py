@@ -7,7 +7,8 @@ import argparse
 import os
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 
 
 class Interrupted(BaseException):
@@ -43,6 +44,16 @@ def _release_named_semaphores() -> None:
     util = sys.modules.get("multiprocessing.util")
     if util is not None:
         util._run_finalizers(0)
+
+
+def as_completed(futures: Iterable[Future]) -> Iterator[Future]:
+    """concurrent.futures.as_completed that Ctrl-C and SIGTERM interrupt at once: the kernel may hand a signal to
+    one of a pool's threads, and Python runs its handler only when the main thread's wait returns, so the wait is
+    a timed one (an untimed wait would ignore the signal until a job ends)."""
+    pending = set(futures)
+    while pending:
+        done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+        yield from done
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -8,7 +8,7 @@ import math
 import os
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +23,7 @@ from vins_lerobot.checkpoints import (
     load_policy,
     policy_config,
 )
+from vins_lerobot.cli import as_completed
 from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
 from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.fetch import get_task

@@ -10,8 +10,10 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
+
+from vins_lerobot.cli import as_completed
 
 
 def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: str | None = None
