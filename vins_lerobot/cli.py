@@ -34,13 +34,13 @@ def run_cli(main: Callable[[], int], kept: str) -> int:
         print(f"\ninterrupted: {kept}", file=sys.stderr)  # a progress bar may hold the line
         sys.stdout.flush()
         sys.stderr.flush()
-        _release_named_semaphores()
+        release_named_semaphores()
         os._exit(e.code if isinstance(e, Interrupted) else 130)
 
 
-def _release_named_semaphores() -> None:
-    """os._exit skips the atexit hook that unlinks multiprocessing's named semaphores (a process pool's queues):
-    unlink them now, or the resource tracker warns of leaks after the last line."""
+def release_named_semaphores() -> None:
+    """os._exit skips the atexit hook that unlinks multiprocessing's named semaphores (a process pool's queues,
+    tqdm's lock): unlink them before it, or the resource tracker warns of leaks after the last line."""
     util = sys.modules.get("multiprocessing.util")
     if util is not None:
         util._run_finalizers(0)

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from vins_lerobot.cli import as_completed
+from vins_lerobot.cli import as_completed, release_named_semaphores
 
 
 def run_jobs(fn: Callable, jobs: list, workers: int | None = None, ray_address: str | None = None
@@ -62,7 +62,7 @@ def _stop_cleanly_on_sigterm() -> None:
     import signal
 
     def stop(signum, frame):
-        mp.util._run_finalizers(0)
+        release_named_semaphores()
         os._exit(128 + signum)
 
     signal.signal(signal.SIGTERM, stop)
