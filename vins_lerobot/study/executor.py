@@ -87,7 +87,9 @@ def _run_ray(fn: Callable, jobs: list, address: str):
     remote = ray.remote(num_cpus=1, max_retries=0)(fn)
     pending = {remote.remote(job): job for job in jobs}
     while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
+        done, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)  # timed, as the local pool's: Ctrl-C at once
+        if not done:
+            continue
         ref = done[0]
         job = pending.pop(ref)
         try:
