@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from typing import NamedTuple
 
 import torch
 from lerobot.utils.constants import ACTION
@@ -52,6 +53,19 @@ class ValueFunction(nn.Module):
         return self.net(x).squeeze(-1)
 
 
+class Transitions(NamedTuple):
+    """One minibatch's transitions, normalised: states (B, D), actions (B, m), the rest (B,)."""
+
+    s: Tensor
+    a_exec: Tensor  # the action the env executed (drives s')
+    r: Tensor
+    s_next: Tensor
+    g: Tensor
+    terminal: Tensor  # no bootstrap from s' (the episode ended, or s' is padding)
+    real_next: Tensor  # s' is a real frame of the episode
+    mc_return: Tensor | None  # G(s), where a loss needs it
+
+
 def _indices(names: list[str], state_names: list[str], what: str) -> list[int]:
     idx = [state_names.index(n) for n in names if n in state_names]
     if not idx:
@@ -96,6 +110,14 @@ class VinsPolicy(FetchPolicy):
 
     # Training: Algorithm 2, one minibatch.
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        t = self.transitions(batch)
+        l_bc = losses.bc_loss(self.bc(t.s, t.g), batch[ACTION])
+        l_model = self.model_loss(t.s, t.a_exec, t.s_next, mask=t.real_next)
+        l_value, logs = self.value_losses(t)
+        return l_bc + l_model + l_value, {"bc_loss": l_bc.item(), "model_loss": l_model.item(), **logs}
+
+    def transitions(self, batch: dict[str, Tensor]) -> Transitions:
+        """The minibatch's (s, a, r, s', g) with terminal flags and, where a loss needs it, G(s)."""
         c = self.config
         states, goals = batch[c.state_key], batch[c.goal_key]  # (B, 2, D): s and s'
         s, s_next, g = states[:, 0], states[:, 1], goals[:, 0]
@@ -103,13 +125,8 @@ class VinsPolicy(FetchPolicy):
         real_next = ~pad[:, 1] if pad is not None else torch.ones_like(s[:, 0], dtype=torch.bool)
         terminal = batch[DONE].reshape(-1).bool() | ~real_next
         rewards = batch[REWARD].reshape(len(s), -1).float()  # (B, 1), or (B, horizon) from r_t on for G(s)
-        r = rewards[:, 0]
         # What the env executed drives s'; stock lerobot-train drops that column, then the label is used.
         a_exec = batch.get(EXECUTED_ACTION, batch[ACTION])
-
-        l_bc = losses.bc_loss(self.bc(s, g), batch[ACTION])
-        l_model = self.model_loss(s, a_exec, s_next, mask=real_next)
-
         mc_return = None
         if c.needs_mc_return:
             pad_r = batch.get(f"{REWARD}_is_pad")
@@ -118,27 +135,28 @@ class VinsPolicy(FetchPolicy):
                                  f" {REWARD}_is_pad (reward_delta_indices), as LeRobot's loader and"
                                  " pipelines/train.py stack them")
             mc_return = losses.monte_carlo_return(rewards, pad_r.reshape(len(s), -1), c.gamma)
-        if c.interpolate_states:
-            s, s_next, g, r, terminal, mc_return = self.interpolate(s, s_next, g, r, terminal, real_next, mc_return)
+        return Transitions(s, a_exec, rewards[:, 0], s_next, g, terminal, real_next, mc_return)
 
+    def value_losses(self, t: Transitions) -> tuple[Tensor, dict]:
+        """V's whole loss on a minibatch's transitions: L_td (+ mu L_ns, + the weighted L_mc), and its logs."""
+        c = self.config
+        s, s_next, g, r, terminal, mc_return = t.s, t.s_next, t.g, t.r, t.terminal, t.mc_return
+        if c.interpolate_states:
+            s, s_next, g, r, terminal, mc_return = self.interpolate(s, s_next, g, r, terminal, t.real_next, mc_return)
         v_s, l_td = self.value_and_td_loss(s, g, r, s_next, terminal, c.value_clip)
         l_ns = None
         if c.negative_sampling:
             l_ns = self.ns_loss(s, g, anchor=mc_return if c.ns_anchor == "mc_return" else None,
                                 v_min=c.value_clip)
         l_value = losses.value_loss(l_td, l_ns, c.ns_mu)
-        if c.mc_value_weight > 0:
-            l_mc = losses.monte_carlo_value_loss(v_s, mc_return)
-            l_value = l_value + c.mc_value_weight * l_mc
-
-        loss = l_bc + l_model + l_value
-        logs = {"bc_loss": l_bc.item(), "model_loss": l_model.item(), "td_loss": l_td.item(),
-                "value_mean": v_s.mean().item()}
+        logs = {"td_loss": l_td.item(), "value_mean": v_s.mean().item()}
         if l_ns is not None:
             logs["ns_loss"] = l_ns.item()
         if c.mc_value_weight > 0:
+            l_mc = losses.monte_carlo_value_loss(v_s, mc_return)
+            l_value = l_value + c.mc_value_weight * l_mc
             logs["mc_loss"] = l_mc.item()
-        return loss, logs
+        return l_value, logs
 
     def model_loss(self, s: Tensor, a: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tensor:
         """L_model on the dims M predicts (all by default)."""
