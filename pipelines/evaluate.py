@@ -22,7 +22,10 @@ def parse_override(text: str) -> tuple[str, object]:
     try:
         return key, json.loads(value)
     except json.JSONDecodeError:
-        return key, value
+        pass
+    if value.startswith("[") and value.endswith("]"):  # a list of bare words, as LeRobot's CLI reads [dx,dy,dz]
+        return key, [parse_override(f"_={item.strip()}")[1] for item in value[1:-1].split(",") if item.strip()]
+    return key, value
 
 
 def check_out_dir(out: Path, overwrite: bool) -> None:

@@ -143,3 +143,16 @@ def test_stock_lerobot_eval_runs_our_env(trained_checkpoints, tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     info = json.loads((tmp_path / "le/eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
+
+
+def test_set_reads_json_values_and_lists_of_bare_words():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("evaluate_cli", ROOT / "pipelines/evaluate.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    assert cli.parse_override("alpha=1") == ("alpha", 1)
+    assert cli.parse_override("use_bc_prior=false") == ("use_bc_prior", False)
+    assert cli.parse_override('search_action_names=["dx","dy"]') == ("search_action_names", ["dx", "dy"])
+    assert cli.parse_override("search_action_names=[dx, dy,dz]") == ("search_action_names", ["dx", "dy", "dz"])
+    assert cli.parse_override("ns_anchor=target") == ("ns_anchor", "target")
