@@ -126,7 +126,9 @@ def main() -> None:
         for variant, parts in variants.items():
             for part, s in parts.items():
                 seconds["training" if part == "training" else part] += s
-        seconds["joint training"] = variants.get("vins", {}).get("training", 0.0) * joint / ms["VINS"]
+        # Without a w/o NS row (Reach) the joint training is VINS's own: BC's row is its prior.
+        ratio = joint / ms["VINS"] if "vins_no_ns" in variants else 1.0
+        seconds["joint training"] = variants.get("vins", {}).get("training", 0.0) * ratio
         for part, s in seconds.items():
             per_dataset[dataset][part].append(s)
     seeds = STANDARD.seeds
