@@ -19,13 +19,18 @@ def parse_override(text: str) -> tuple[str, object]:
     key, sep, value = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key, parse_value(value)
+
+
+def parse_value(value: str) -> object:
+    """JSON where it parses, a list of bare words as LeRobot's CLI reads [dx,dy,dz], else the string itself."""
     try:
-        return key, json.loads(value)
+        return json.loads(value)
     except json.JSONDecodeError:
         pass
-    if value.startswith("[") and value.endswith("]"):  # a list of bare words, as LeRobot's CLI reads [dx,dy,dz]
-        return key, [parse_override(f"_={item.strip()}")[1] for item in value[1:-1].split(",") if item.strip()]
-    return key, value
+    if value.startswith("[") and value.endswith("]"):
+        return [parse_value(item.strip()) for item in value[1:-1].split(",") if item.strip()]
+    return value
 
 
 def check_out_dir(out: Path, overwrite: bool) -> None:
