@@ -5,18 +5,10 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 from vins_lerobot.eval.diagnose import diagnose, dim_groups
-from vins_lerobot.training.in_memory import monte_carlo_returns
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def test_monte_carlo_returns_restart_at_each_episode():
-    reward = torch.tensor([-1.0, -1.0, 0.0, -1.0, 0.0])
-    episode = torch.tensor([0, 0, 0, 1, 1])
-    assert monte_carlo_returns(reward, episode, 1.0).tolist() == [-2.0, -1.0, 0.0, -1.0, 0.0]
 
 
 def test_dim_groups():

@@ -53,11 +53,13 @@ def test_clipped_targets_stay_in_the_range_of_returns():
     assert math.isclose(clipped, (55.0 ** 2 + 7.0 ** 2) / 2)
 
 
-def test_monte_carlo_return_sums_the_rest_of_the_episode():
-    rewards = torch.tensor([[-1.0, -1.0, 0.0, -1.0], [-1.0, -1.0, -1.0, -1.0]])
-    pad = torch.tensor([[False, False, False, True], [False, False, True, True]])  # episode ends after 3, 2 frames
-    assert losses.monte_carlo_return(rewards, pad, 1.0).tolist() == [-2.0, -2.0]
-    assert math.isclose(losses.monte_carlo_return(rewards, pad, 0.5)[0].item(), -1.0 - 0.5)
+def test_return_to_go_sums_the_rest_of_each_episode():
+    from vins_lerobot.policies.transitions import return_to_go
+
+    reward = torch.tensor([-1.0, -1.0, 0.0, -1.0, 0.0])
+    episode = torch.tensor([0, 0, 0, 1, 1])
+    assert return_to_go(reward, episode, 1.0).tolist() == [-2.0, -1.0, 0.0, -1.0, 0.0]
+    assert math.isclose(return_to_go(reward, episode, 0.5)[0].item(), -1.0 - 0.5)
 
 
 def test_value_loss_weights_ns_by_mu_and_drops_it_without_ns():

@@ -3,24 +3,15 @@
 import pytest
 import torch
 
-from vins_lerobot.training.in_memory import (
-    frame_rewards,
-    load_training_tensors,
-    monte_carlo_returns,
-    normalised_tensors,
-    train,
-)
+from vins_lerobot.policies.transitions import return_to_go
+from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train
 
 
 def value_gap(result, dataset_root):
     """Mean V(s) - V(s~) over demonstration states, and mean lambda ||s - s~||."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     policy = result.policy
-    ds = LeRobotDataset(f"local/{dataset_root.name}", root=dataset_root)
-    data = normalised_tensors(load_training_tensors(ds, policy.config), result.preprocessor)
-    s = data[policy.config.state_key][:, 0]
-    g = data[policy.config.goal_key][:, 0]
+    s = policy.demos.observation(policy.config.state_key)
+    g = policy.demos.observation(policy.config.goal_key)
     torch.manual_seed(0)
     with torch.no_grad():
         s_tilde, dist = policy.perturb(s)
@@ -44,16 +35,12 @@ def test_negative_sampling_lowers_value_off_the_demonstrations(push_demos, train
 
 def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambda_distance(push_demos, train_config,
                                                                                            tmp_path):
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     cfg = train_config("vins", push_demos.out, tmp_path / "mc", steps=1500, ns_lambda=5.0, ns_anchor="mc_return",
                        mc_value_weight=0.0)
     result = train(cfg, progress=False)
     policy = result.policy
-    tensors = load_training_tensors(LeRobotDataset("local/fetch_push_6", root=push_demos.out), policy.config)
-    data = normalised_tensors(tensors, result.preprocessor)
-    s, g = data[policy.config.state_key][:, 0], data[policy.config.goal_key][:, 0]
-    mc_return = monte_carlo_returns(frame_rewards(tensors), tensors["episode_index"], 1.0)
+    s, g = policy.demos.observation(policy.config.state_key), policy.demos.observation(policy.config.goal_key)
+    mc_return = policy.demos.mc_return
     torch.manual_seed(0)
     with torch.no_grad():
         s_tilde, dist = policy.perturb(s)
@@ -62,37 +49,73 @@ def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambd
     assert abs(residual.mean().item()) < 0.25 * (policy.config.ns_lambda * dist).mean().item(), residual.mean()
 
 
-def test_the_trainer_stacks_the_rest_of_each_episode_s_rewards_for_the_monte_carlo_anchor(push_demos, train_config,
-                                                                                           tmp_path):
+def stock_batch(cfg, root, n_frames):
+    """One batch as stock lerobot-train makes it: LeRobot's dataset factory, DataLoader and preprocessor."""
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.datasets.factory import make_dataset
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    train_cfg = TrainPipelineConfig(dataset=DatasetConfig(repo_id=f"local/{root.name}", root=str(root)), policy=cfg)
+    dataset = make_dataset(train_cfg)
+    policy = make_policy(cfg, ds_meta=dataset.meta)
+    pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
+    loader = torch.utils.data.DataLoader(dataset, batch_size=n_frames, shuffle=False)
+    return policy, pre(next(iter(loader)))
+
+
+def test_stock_lerobot_train_and_pipelines_train_give_the_same_transitions_and_returns(push_demos, train_config,
+                                                                                        tmp_path):
+    """G(s) (and s', r, done) are looked up by frame index, so both loaders feed the losses the same numbers; and
+    a stock item is one plain frame (no (s, s') stack, no reward window), as cheap to load as BC's."""
+    import pyarrow.parquet as pq
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-    from vins_lerobot.policies.vins.losses import monte_carlo_return
+    root = push_demos.out
+    cfg = train_config("vins", root, tmp_path).policy
+    assert cfg.observation_delta_indices is None and cfg.reward_delta_indices is None
+    stock_policy, stock = stock_batch(cfg, root, 120)
+    assert stock["observation.state"].shape == (120, 25)
 
-    ds = LeRobotDataset("local/fetch_push_6", root=push_demos.out)
-    cfg = train_config("vins", push_demos.out, tmp_path, ns_anchor="mc_return").policy
-    assert cfg.reward_delta_indices == list(range(cfg.horizon))
-    tensors = load_training_tensors(ds, cfg)
-    table = ds.hf_dataset.with_format("torch")[:]
-    expected = monte_carlo_returns(table["next.reward"], table["episode_index"], cfg.gamma)
-    stacked = tensors["next.reward"].reshape(len(expected), -1)
-    assert stacked.shape[1] == cfg.horizon
-    assert torch.equal(monte_carlo_return(stacked, tensors["next.reward_is_pad"], cfg.gamma), expected)
-    target = train_config("vins", push_demos.out, tmp_path, ns_anchor="target", mc_value_weight=0.0).policy
-    assert target.reward_delta_indices is None  # the paper's losses need r_t only
-    assert load_training_tensors(ds, target)["next.reward"].reshape(len(expected), -1).shape[1] == 1
+    ds = LeRobotDataset(f"local/{root.name}", root=root)
+    policy = make_policy(train_config("vins", root, tmp_path).policy, ds_meta=ds.meta)
+    pre, _ = make_pre_post_processors(policy.config, dataset_stats=ds.meta.stats)
+    data = normalised_tensors(load_training_tensors(ds, policy.config), pre)
+    ours = policy.transitions({k: v[:120] for k, v in data.items()})
+    theirs = stock_policy.transitions(stock)
+    for field in ours._fields:
+        assert torch.equal(getattr(ours, field), getattr(theirs, field)), field
+
+    # G by hand from the parquet: the rest of each episode's -1 / 0 rewards.
+    table = pq.read_table(sorted(root.glob("data/*/*.parquet"))[0]).to_pydict()
+    expected = return_to_go(torch.tensor(table["next.reward"]), torch.tensor(table["episode_index"]), 1.0)
+    assert torch.equal(theirs.mc_return, expected[:120])
+    assert theirs.mc_return[0] == -sum(1 for r, e in zip(table["next.reward"], table["episode_index"], strict=True)
+                                        if e == 0 and r < 0)
+    assert torch.equal(theirs.s_next[:49], ours.s[1:50]) and not theirs.real_next[49] and theirs.terminal[49]
 
 
-def test_the_monte_carlo_anchor_refuses_a_batch_without_the_episode_s_rewards(push_demos, train_config, tmp_path):
+def test_a_batch_the_policy_cannot_look_up_is_refused(push_demos, train_config, tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.policies.factory import make_policy
 
+    from vins_lerobot.policies.vins.modeling_vins import VinsPolicy
+
     ds = LeRobotDataset("local/fetch_push_6", root=push_demos.out)
-    cfg = train_config("vins", push_demos.out, tmp_path, ns_anchor="mc_return").policy
+    cfg = train_config("vins", push_demos.out, tmp_path).policy
     policy = make_policy(cfg, ds_meta=ds.meta)
-    tensors = load_training_tensors(ds, cfg)
-    batch = {k: v[:8] for k, v in tensors.items() if k != "next.reward_is_pad"}
-    with pytest.raises(ValueError, match="reward_delta_indices"):
+    batch = {k: v[:8] for k, v in load_training_tensors(ds, cfg).items()}
+    with pytest.raises(ValueError, match="'index'"):
+        policy.forward({k: v for k, v in batch.items() if k != "index"})
+    with pytest.raises(ValueError, match="another dataset"):
+        policy.forward({**batch, "index": batch["index"] + 10_000})
+    with pytest.raises(ValueError, match="not the dataset's frame normalised"):  # a raw, unnormalised batch
         policy.forward(batch)
+    bare = VinsPolicy(cfg)  # as from_pretrained builds it for acting: no dataset
+    with pytest.raises(ValueError, match="built without them"):
+        bare.forward(batch)
+    assert not any(k.startswith("demos.") for k in policy.state_dict())  # the checkpoint holds no dataset
 
 
 def test_an_unknown_anchor_is_refused(train_config, tmp_path):

@@ -84,8 +84,9 @@ def test_checkpoint_of_another_type_is_refused(push_demos, train_config, tmp_pat
         get_policy_class("vins").from_pretrained(checkpoint(result.output_dir))
 
 
-def test_vins_needs_rewards(tmp_path, train_config):
-    """A dataset with states, goals and actions but no next.reward / next.done cannot train VINS."""
+def test_vins_without_reward_columns_counts_the_last_frame_as_success(tmp_path, train_config):
+    """A dataset with states, goals and actions only: the paper's reward from each episode's last frame as its
+    success; the dataset's own reward (absent) is refused with one line naming the column."""
     import numpy as np
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -99,8 +100,13 @@ def test_vins_needs_rewards(tmp_path, train_config):
                       ACTION: np.zeros(4, np.float32), "task": "x"})
     ds.save_episode()
     ds.finalize()
-    with pytest.raises(ValueError, match="next.reward"):
-        train(train_config("vins", tmp_path / "no_reward", tmp_path / "run", steps=2), progress=False)
+    result = train(train_config("vins", tmp_path / "no_reward", tmp_path / "run", steps=2), progress=False)
+    demos = result.policy.demos
+    assert demos.reward.tolist() == [-1.0] * 9 + [0.0] and demos.mc_return[0] == -9.0
+    assert result.policy.config.horizon == 10 and result.policy.config.v_min == -10.0
+    with pytest.raises(ValueError, match="--policy.reward=dataset reads next.reward"):
+        train(train_config("vins", tmp_path / "no_reward", tmp_path / "run2", steps=2, reward="dataset"),
+              progress=False)
 
 
 @pytest.mark.parametrize("policy_type", ["bc", "vins"])

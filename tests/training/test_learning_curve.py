@@ -8,14 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from vins_lerobot.training.in_memory import (
-    best_curve_step,
-    frame_rewards,
-    load_training_tensors,
-    monte_carlo_returns,
-    normalised_tensors,
-    train,
-)
+from vins_lerobot.policies.transitions import DatasetTransitions
+from vins_lerobot.training.in_memory import best_curve_step, train
 from vins_lerobot.training.learning_curve import ValueReport, value_report
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,13 +25,9 @@ def noisy_push(tmp_path_factory):
 
 
 def value_on_demonstrations(result, root):
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     c = result.policy.config
-    raw = load_training_tensors(LeRobotDataset(f"local/{root.name}", root=root), c)
-    data = normalised_tensors(raw, result.preprocessor)
-    returns = monte_carlo_returns(frame_rewards(raw), raw["episode_index"], c.gamma)
-    return value_report(result.policy, data[c.state_key][:, 0], data[c.goal_key][:, 0], returns)
+    demos = DatasetTransitions(root, [c.state_key, c.goal_key], result.preprocessor, c.gamma, c.reward)
+    return value_report(result.policy, demos.observation(c.state_key), demos.observation(c.goal_key), demos.mc_return)
 
 
 def test_the_default_value_function_stays_in_the_range_of_returns_where_the_paper_s_drifts(noisy_push, train_config,

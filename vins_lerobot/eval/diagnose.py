@@ -10,17 +10,11 @@ from collections import OrderedDict
 from pathlib import Path
 
 import torch
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
 from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.data.check import require_complete_dataset
-from vins_lerobot.data.features import DONE
-from vins_lerobot.training.in_memory import (
-    frame_rewards,
-    load_training_tensors,
-    monte_carlo_returns,
-    normalised_tensors,
-)
+from vins_lerobot.policies.transitions import DatasetTransitions
 from vins_lerobot.training.learning_curve import value_report
 
 
@@ -38,18 +32,17 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
     if policy.name != "vins":
         raise ValueError(f"diagnostics need a vins policy (V, M and the BC prior); {policy_path} is '{policy.name}'")
     c = policy.config
-    ds = LeRobotDataset(f"local/{Path(dataset_root).name}", root=require_complete_dataset(dataset_root))
-    raw = load_training_tensors(ds, c)
-    data = normalised_tensors(raw, pre)
-    s, s_next = data[c.state_key][:, 0], data[c.state_key][:, 1]
-    g = data[c.goal_key][:, 0]
-    real_next = ~data[f"{c.state_key}_is_pad"][:, 1]
-    a_expert = data["action"]
-    a_exec = data.get("executed_action", a_expert)
+    root = require_complete_dataset(dataset_root)
+    meta = LeRobotDatasetMetadata(f"local/{Path(root).name}", root=root)
+    demos = DatasetTransitions(root, [c.state_key, c.goal_key], pre, c.gamma, c.reward)
+    s, g = demos.observation(c.state_key), demos.observation(c.goal_key)
+    s_next, real_next = s[demos.next_row], demos.real_next
+    a_expert = demos.action
+    a_exec = demos.executed_action if demos.executed_action is not None else a_expert
     torch.manual_seed(seed)
 
     v = policy.value(s, g)
-    mc = monte_carlo_returns(frame_rewards(raw).float(), raw["episode_index"], c.gamma)
+    mc = demos.mc_return
     bounds = value_report(policy, s, g, mc)
     s_tilde, dist = policy.perturb(s)
     ns_target = policy.value_target(s, g) - c.ns_lambda * dist
@@ -57,7 +50,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
 
     pred = policy.model(s, a_exec)
     err = (pred - s_next)[real_next]
-    stds = torch.as_tensor(ds.meta.stats[c.state_key]["std"], dtype=torch.float32).clamp(min=c.min_std)
+    stds = torch.as_tensor(meta.stats[c.state_key]["std"], dtype=torch.float32).clamp(min=c.min_std)
     groups = {
         name: {"rmse_normalised": float(err[:, idx].pow(2).mean().sqrt()),
                "rmse_raw": float((err[:, idx] * stds[idx]).pow(2).mean().sqrt())}
@@ -76,7 +69,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
         "value_vs_mc_return": {"mae": float((v - mc).abs().mean()), "bias": float((v - mc).mean()),
                                "mean_v": float(v.mean()), "mean_mc_return": float(mc.mean()),
                                "min_v": bounds.min_v, "max_v": bounds.max_v, "q01_v": bounds.q01, "q99_v": bounds.q99,
-                               "v_min": bounds.v_min,
+                               "v_min": bounds.v_min, "v_max": bounds.v_max,
                                "out_of_bounds": bounds.out_of_bounds()},
         "value_on_perturbed_vs_ns_target": {"mae": float((v_tilde - ns_target).abs().mean()),
                                             "bias": float((v_tilde - ns_target).mean()),
@@ -86,7 +79,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
         "ranking_accuracy": float((v_expert > v_bc).float().mean()),
         "action_distance_to_expert": {"vins": float((chosen - a_expert).norm(dim=-1).mean()),
                                       "bc": float((a_bc - a_expert).norm(dim=-1).mean())},
-        "terminal_frames": int(raw[DONE].sum()),
+        "terminal_frames": int(demos.done.sum()),
     }
 
 
@@ -97,7 +90,7 @@ def format_report(r: dict) -> str:
         f"V vs Monte-Carlo return: MAE {v['mae']:.2f} steps, bias {v['bias']:+.2f} (mean V {v['mean_v']:.2f},"
         f" mean return {v['mean_mc_return']:.2f})",
         f"V's range: [{v['min_v']:.2f}, {v['max_v']:.2f}] (1st-99th percentiles [{v['q01_v']:.2f}, {v['q99_v']:.2f}]);"
-        f" every return lies in [{v['v_min']:g}, 0]",
+        f" every return lies in [{v['v_min']:g}, {v['v_max']:g}]",
         *([f"WARNING: {v['out_of_bounds']}"] if v["out_of_bounds"] else []),
         f"V on perturbed states vs the NS target: MAE {ns['mae']:.2f}, bias {ns['bias']:+.2f};"
         f" V drops {ns['mean_drop']:.2f} for lambda*distance {ns['mean_lambda_distance']:.2f}",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import logging
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +37,7 @@ from torch import Tensor, nn
 
 from vins_lerobot.data.features import LEGACY_OBS_GOAL, OBS_GOAL, OBS_STATE
 from vins_lerobot.envs.fetch import TASKS
+from vins_lerobot.policies.transitions import DatasetTransitions
 
 MAKE_DEMOS_HINT = "was it made by pipelines/make_demos.py?"
 
@@ -68,6 +70,9 @@ class FetchPolicyConfig(PreTrainedConfig):
     lr: float = 1e-3  # Adam learning rate of the BC policy (and the default of the others)
     push_to_hub: bool = False  # local checkpoints only; set with a repo_id to publish
     device: str | None = "cpu"  # small MLPs: the CPU is fast enough and deterministic
+    # Torch threads of a process that trains the policy on the CPU, set when it is built for training (0: leave
+    # torch's setting). These small MLPs ran 20x slower per update at torch's default with another process busy.
+    cpu_threads: int = 1
 
     def __post_init__(self):
         super().__post_init__()
@@ -75,6 +80,8 @@ class FetchPolicyConfig(PreTrainedConfig):
             raise ValueError(f"hidden_dim must be a width >= 1, got {self.hidden_dim}")
         if not isinstance(self.n_hidden_layers, int) or self.n_hidden_layers < 0:
             raise ValueError(f"n_hidden_layers must be >= 0, got {self.n_hidden_layers}")
+        if not isinstance(self.cpu_threads, int) or self.cpu_threads < 0:
+            raise ValueError(f"cpu_threads must be a whole number >= 0 (0: torch's own setting), got {self.cpu_threads}")
         if not self.lr > 0 or not self.min_std > 0:
             raise ValueError(f"lr and min_std must be > 0, got lr={self.lr}, min_std={self.min_std}")
 
@@ -157,6 +164,31 @@ class FetchPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         config.resolve_state_names(dataset_meta)
+        if dataset_meta is not None:  # built for training: the trainer's updates run on the process's threads
+            set_cpu_threads(config)
+
+
+def set_cpu_threads(config: FetchPolicyConfig) -> None:
+    """The process's torch threads to config.cpu_threads for a policy trained on the CPU, logged when it changes
+    anything. Only a policy built for training sets it; acting guards itself (`one_torch_thread`)."""
+    if (config.device or "cpu") != "cpu" or config.cpu_threads == 0 or torch.get_num_threads() == config.cpu_threads:
+        return
+    logging.getLogger(__name__).info(
+        "%s policy on the CPU: torch now uses %d thread(s), not %d (small MLPs contend with more;"
+        " --policy.cpu_threads=0 keeps torch's setting)", config.type, config.cpu_threads, torch.get_num_threads())
+    torch.set_num_threads(config.cpu_threads)
+
+
+def dataset_transitions(config: FetchPolicyConfig, dataset_meta, dataset_stats=None, gamma: float = 1.0,
+                        reward: str = "success") -> DatasetTransitions:
+    """The training dataset's transitions by frame index, normalised as the trainer's preprocessor will: by the
+    checkpoint's own processors when fine-tuning or resuming, by the dataset's stats otherwise."""
+    if config.pretrained_path:
+        normalize = PolicyProcessorPipeline.from_pretrained(
+            config.pretrained_path, config_filename=f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json")
+    else:
+        normalize = make_state_goal_processors(config, dataset_stats)[0]
+    return DatasetTransitions(dataset_meta.root, [config.state_key, config.goal_key], normalize, gamma, reward)
 
 
 def mlp(in_dim: int, out_dim: int, hidden_dim: int, n_hidden_layers: int, layer_norm: bool = False) -> nn.Sequential:

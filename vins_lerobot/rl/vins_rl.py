@@ -20,7 +20,6 @@ import numpy as np
 import torch
 
 from vins_lerobot.atomic import save_figure, write_csv, writing
-from vins_lerobot.data.features import ACTION, DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import EPISODE_STEPS, FetchTask, get_task, make_env  # 50 steps: a time limit
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
@@ -153,29 +152,20 @@ def resume_options(cfg: RLConfig, task: FetchTask) -> dict:
 def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor]:
     """The demonstrations as (s, a, r, s', terminal, g), normalised as the policy sees them, and each
     frame's discounted return G (not a buffer field: the NS anchor of `ns_anchor=mc_return`)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
-    from vins_lerobot.training.in_memory import (
-        load_training_tensors,
-        monte_carlo_returns,
-        normalised_tensors,
-    )
+    from vins_lerobot.policies.transitions import DatasetTransitions
 
     c = policy.config
     try:
         root = require_complete_dataset(root)
     except IncompleteDatasetError as e:
         raise RLError(str(e)) from None
-    dataset = LeRobotDataset(f"local/{root.name}", root=root)
-    table = dataset.hf_dataset.with_format("torch")[:]
-    data = normalised_tensors(load_training_tensors(dataset, c), preprocessor)
-    states = data[c.state_key]
-    pad = data[f"{c.state_key}_is_pad"][:, 1]
-    return {"s": states[:, 0], "s_next": states[:, 1], "g": data[c.goal_key][:, 0],
-            "a": data.get(EXECUTED_ACTION, data[ACTION]), "a_label": data[ACTION], "r": table[REWARD].reshape(-1).float(),
-            "terminal": data[DONE].reshape(-1).bool() | pad, "imitate": torch.ones(len(states), dtype=torch.bool),
-            "mc_return": monte_carlo_returns(table[REWARD], table["episode_index"], c.gamma)}
+    demos = DatasetTransitions(root, [c.state_key, c.goal_key], preprocessor, c.gamma, c.reward)
+    states = demos.observation(c.state_key)
+    return {"s": states, "s_next": states[demos.next_row], "g": demos.observation(c.goal_key),
+            "a": demos.executed_action if demos.executed_action is not None else demos.action, "a_label": demos.action,
+            "r": demos.reward, "terminal": demos.done | ~demos.real_next,
+            "imitate": torch.ones(len(states), dtype=torch.bool), "mc_return": demos.mc_return}
 
 
 def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,

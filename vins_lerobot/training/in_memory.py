@@ -77,19 +77,6 @@ def episode_offsets(episode_index: torch.Tensor, offsets: list[int]) -> tuple[to
     return torch.maximum(torch.minimum(query, ends[:, None]), starts[:, None]), pad
 
 
-def monte_carlo_returns(reward: torch.Tensor, episode_index: torch.Tensor, gamma: float) -> torch.Tensor:
-    """G_t: the sum of (discounted) rewards from each frame to the end of its episode."""
-    reward = reward.reshape(-1).double()
-    out = torch.zeros_like(reward)
-    running = 0.0
-    for i in range(len(reward) - 1, -1, -1):
-        if i == len(reward) - 1 or episode_index[i + 1] != episode_index[i]:
-            running = 0.0
-        running = float(reward[i]) + gamma * running
-        out[i] = running
-    return out.float()
-
-
 def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torch.Tensor]:
     """Every frame of the dataset as the batch LeRobot's DataLoader would give for this policy config."""
     table = dataset.hf_dataset.with_format("torch")[:]
@@ -111,11 +98,6 @@ def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torc
         tensors[key] = table[key][rows]
         tensors[f"{key}_is_pad"] = pad
     return tensors
-
-
-def frame_rewards(tensors: dict[str, torch.Tensor]) -> torch.Tensor:
-    """r_t of every frame, (N,), whether or not the rewards are stacked along reward_delta_indices."""
-    return tensors[REWARD].reshape(len(tensors["episode_index"]), -1)[:, 0]
 
 
 def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[str, torch.Tensor]:
@@ -170,7 +152,8 @@ def check_learning_curve_flags(cfg: TrainPipelineConfig) -> None:
 
 def _value_mean_out_of_bounds(policy_cfg, logs: dict, slack: float = 1.0) -> bool:
     v = logs.get("value_mean")
-    return v is not None and hasattr(policy_cfg, "v_min") and not policy_cfg.v_min - slack <= v <= slack
+    return (v is not None and getattr(policy_cfg, "horizon", None) is not None
+            and not policy_cfg.v_min - slack <= v <= policy_cfg.v_max + slack)
 
 
 def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, optimizer, scheduler, preprocessor,
@@ -197,13 +180,12 @@ def best_curve_step(rows: list[dict]) -> int | None:
     return int(max(rows, key=lambda r: (r["success_rate"], -r["step"]))["step"])
 
 
-def report_value_range(policy, data: dict, raw: dict) -> None:
-    """V's range on the training states against [v_min, 0], logged at the end; a warning when outside."""
+def report_value_range(policy) -> None:
+    """V's range on the training states against [v_min, v_max], logged at the end; a warning when outside."""
     from vins_lerobot.training.learning_curve import value_report
 
-    c = policy.config
-    mc = monte_carlo_returns(frame_rewards(raw), raw["episode_index"], c.gamma).to(data[c.state_key].device)
-    report = value_report(policy, data[c.state_key][:, 0], data[c.goal_key][:, 0], mc)
+    c, demos = policy.config, policy.demos
+    report = value_report(policy, demos.observation(c.state_key), demos.observation(c.goal_key), demos.mc_return)
     logging.info("%s", report.line("the training states"))
     warning = report.out_of_bounds()
     if warning:
@@ -291,9 +273,9 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
                 bar.set_postfix({k: f"{v:.3g}" for k, v in {"loss": loss.item(), **logs}.items()}, refresh=False)
                 if not warned_bounds and _value_mean_out_of_bounds(cfg.policy, logs):
                     warned_bounds = True
-                    logging.warning("step %d: V's mean on the batch is %.1f, outside [%g, 0], the range every return"
+                    logging.warning("step %d: V's mean on the batch is %.1f, outside [%g, %g], the range every return"
                                     " lies in: the value function is diverging (clip_targets=%s)", step,
-                                    logs["value_mean"], cfg.policy.v_min, cfg.policy.clip_targets)
+                                    logs["value_mean"], cfg.policy.v_min, cfg.policy.v_max, cfg.policy.clip_targets)
             evaluated = curve is not None and step % cfg.eval_freq == 0
             if evaluated:
                 row = curve.record(step, policy, preprocessor, postprocessor, logs)
@@ -319,8 +301,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     elapsed = time.perf_counter() - start - (curve.seconds if curve is not None else 0.0)  # updates only
     logging.info("done: %d steps in %.1f s; last losses %s", step, elapsed, logs)
     policy.eval()
-    if hasattr(policy, "value"):
-        report_value_range(policy, data, raw)
+    if hasattr(policy, "value") and getattr(policy, "demos", None) is not None:
+        report_value_range(policy)
     best_step = best_curve_step(curve.rows) if curve is not None else None
     if best_step is not None:
         row = next(r for r in curve.rows if r["step"] == best_step)

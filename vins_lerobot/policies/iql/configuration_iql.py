@@ -44,9 +44,7 @@ class IqlConfig(FetchPolicyConfig):
         if not self.min_action_std > 0:
             raise ValueError(f"min_action_std must be > 0, got {self.min_action_std}")
 
-    @property
-    def observation_delta_indices(self) -> list:
-        return [0, 1]  # (s, s') for the TD targets
+    # observation_delta_indices stays None: s' is looked up by the frame's index (policies/transitions.py).
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.lr, grad_clip_norm=0.0)

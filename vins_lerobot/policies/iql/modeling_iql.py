@@ -6,9 +6,9 @@ import torch
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
-from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
-from vins_lerobot.policies.common import FetchPolicy, current, one_torch_thread
+from vins_lerobot.policies.common import FetchPolicy, current, dataset_transitions, one_torch_thread
 from vins_lerobot.policies.iql.configuration_iql import IqlConfig
+from vins_lerobot.policies.transitions import INDEX
 
 
 class IqlPolicy(FetchPolicy):
@@ -21,6 +21,9 @@ class IqlPolicy(FetchPolicy):
         from torchrl.objectives import IQLLoss, SoftUpdate
 
         super().__init__(config, dataset_meta)
+        # Built for training: (s', r, done, the executed action) of every frame, looked up by its index.
+        self.demos = None if dataset_meta is None else dataset_transitions(config, dataset_meta, dataset_stats,
+                                                                           config.gamma)
         c = config
         obs_dim, cells = c.state_dim + c.goal_dim, [c.hidden_dim] * c.n_hidden_layers
         # The IQL paper's policy for its locomotion tasks: a Gaussian whose mean is squashed by tanh, the action
@@ -51,25 +54,28 @@ class IqlPolicy(FetchPolicy):
         """After each optimizer step (our trainer and lerobot-train call it): Polyak-average the target Qs."""
         self._target_updater.step()
 
-    def _observation(self, batch: dict[str, Tensor], frame: int | None = None) -> Tensor:
+    def _observation(self, batch: dict[str, Tensor]) -> Tensor:
         c = self.config
-        state, goal = batch[c.state_key], batch[c.goal_key]
-        if frame is not None:
-            state, goal = state[:, frame], goal[:, frame]
-        return torch.cat([current(state), current(goal)], dim=-1)
+        return torch.cat([current(batch[c.state_key]), current(batch[c.goal_key])], dim=-1)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         from tensordict import TensorDict
 
-        c = self.config
-        pad = batch.get(f"{c.state_key}_is_pad")
-        real_next = ~pad[:, 1] if pad is not None else torch.ones(len(batch[c.state_key]), dtype=torch.bool)
-        terminal = (batch[DONE].reshape(-1).bool() | ~real_next)[:, None]
-        # What the env executed drives s' (stock lerobot-train drops that column: then the label).
-        action = batch.get(EXECUTED_ACTION, batch[ACTION])
+        c, demos = self.config, self.demos
+        if demos is None or INDEX not in batch:
+            raise ValueError("the iql policy trains on its dataset's transitions, by each frame's 'index': build it with"
+                             " the dataset's metadata (make_policy(cfg, ds_meta=dataset.meta)), as lerobot-train and"
+                             " pipelines/train.py do")
+        rows = demos.rows(batch[INDEX])
+        demos.check_normalised(c.state_key, current(batch[c.state_key]), rows)
+        nxt = demos.next_row[rows]
+        next_observation = torch.cat([demos.observation(c.state_key)[nxt], demos.observation(c.goal_key)[nxt]], dim=-1)
+        terminal = (demos.done[rows] | ~demos.real_next[rows])[:, None]
+        # What the env executed drives s', where the dataset records it; otherwise the label.
+        action = demos.executed_action[rows] if demos.executed_action is not None else batch[ACTION]
         transitions = TensorDict({
-            "observation": self._observation(batch, 0), "action": action,
-            "next": {"observation": self._observation(batch, 1), "reward": batch[REWARD].reshape(-1, 1).float(),
+            "observation": self._observation(batch), "action": action,
+            "next": {"observation": next_observation, "reward": demos.reward[rows][:, None],
                      "done": terminal, "terminated": terminal},
         }, batch_size=[len(action)])
         losses = self.iql(transitions)

@@ -6,6 +6,7 @@ from lerobot.configs.policies import PreTrainedConfig
 
 from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.common import FetchPolicyConfig
+from vins_lerobot.policies.transitions import REWARD_SOURCES
 
 # V sees positions, not velocities: the paper found a subset of the state helped, and the relative
 # position is left out because it is derivable from the two positions and would not move consistently
@@ -28,12 +29,12 @@ class VinsConfig(FetchPolicyConfig):
 
     - the BC prior pi_BC(s, g) (MSE on actions);
     - the dynamics model M(s, a), predicting the normalised state change (l2-norm loss);
-    - the value V(s, g) and its target network, trained with TD (gamma, reward -1 per step until the
-      goal, no bootstrap past the episode's end) plus mu x negative sampling: a perturbed state
+    - the value V(s, g) and its target network, trained with TD (gamma, the reward `reward`: by default -1 per
+      step until success, from next.success; no bootstrap past the episode's end) plus mu x negative sampling: a perturbed state
       s~ = s + sigma * N(0, I) on `perturb_state_names` is worth V_target(s) - lambda ||s - s~||
       (or G(s) - lambda ||s - s~|| with `ns_anchor=mc_return`, G the demonstration's Monte-Carlo return).
       Two departures from the paper bound V by design (both on by default): TD targets and anchors are
-      clipped to [v_min, 0], the range of every return (`clip_targets`), and V(s) is also regressed on G(s)
+      clipped to [v_min, v_max], the range of every return (`clip_targets`), and V(s) is also regressed on G(s)
       on demonstration states (`mc_value_weight`). The paper-literal value function is
       `clip_targets=false mc_value_weight=0`.
 
@@ -49,12 +50,19 @@ class VinsConfig(FetchPolicyConfig):
     value_lr: float = 1e-3  # Adam learning rate of V
     gamma: float = 1.0  # discount; the paper uses none
     tau: float = 0.01  # target update V_target <- V_target + tau (V - V_target), after every step
-    # Every return of r in [-1, 0] over at most `horizon` steps lies in [v_min, 0] (v_min = -horizon with
-    # gamma = 1). The paper's losses leave V unbounded: L_ns's target V_target(s) - lambda d feeds back into
-    # V_target, and on noisy Push 100 V sank 86 steps below the return by 30,000 steps. Clipping the TD target
-    # and the L_ns anchor to [v_min, 0] bounds V by design; `clip_targets=false` is the paper-literal behaviour.
+    # Every return of r in reward_range over at most `horizon` steps lies in [v_min, v_max] ([-horizon, 0] for the
+    # success reward with gamma = 1). The paper's losses leave V unbounded: L_ns's target V_target(s) - lambda d
+    # feeds back into V_target, and on noisy Push 100 V sank 86 steps below the return by 30,000 steps. Clipping the
+    # TD target and the L_ns anchor to [v_min, v_max] bounds V by design; `clip_targets=false` is the paper-literal
+    # behaviour.
     clip_targets: bool = True
-    horizon: int = 50  # the most steps an episode lasts: the env's time limit (50 for every Fetch task)
+    # r_t: "success" = the paper's -1 per step until success, from next.success (a dataset without it counts each
+    # demonstration's last frame as its success); "dataset" = the dataset's own next.reward.
+    reward: str = "success"
+    # The most steps an episode lasts, and [r_min, r_max] of every reward; None: read from the training dataset when
+    # the policy is built (its longest episode; [-1, 0] for the success reward, next.reward's range otherwise).
+    horizon: int | None = None
+    reward_range: list[float] | None = None
     # Negative sampling.
     negative_sampling: bool = True  # false: the "w/o NS" ablation (TD only)
     perturb_state_names: list[str] = field(default_factory=lambda: list(DEFAULT_PERTURB_STATE_NAMES))  # dims of s~ != s
@@ -89,29 +97,39 @@ class VinsConfig(FetchPolicyConfig):
     search_action_names: list[str] | None = None
     search_margin: float = 0.0
 
+    def _discounted_steps(self) -> float:
+        """sum_{t < horizon} gamma^t: what a reward of 1 every step sums to."""
+        if self.horizon is None:
+            raise ValueError("the vins policy's horizon is not known yet: build it with the training dataset's metadata"
+                             " (make_policy(cfg, ds_meta=...)) or pass --policy.horizon")
+        g = self.gamma
+        return float(self.horizon) if g == 1 else (1 - g ** self.horizon) / (1 - g)
+
     @property
     def v_min(self) -> float:
-        """The lowest return possible: -sum_{t < horizon} gamma^t."""
-        g = self.gamma
-        return -float(self.horizon) if g == 1 else -(1 - g ** self.horizon) / (1 - g)
+        """The lowest return possible: min(r_min, 0) x sum_{t < horizon} gamma^t (episodes may end early)."""
+        return min(self.reward_bounds[0], 0.0) * self._discounted_steps()
+
+    @property
+    def v_max(self) -> float:
+        """The highest return possible: max(r_max, 0) x sum_{t < horizon} gamma^t."""
+        return max(self.reward_bounds[1], 0.0) * self._discounted_steps()
+
+    @property
+    def reward_bounds(self) -> tuple[float, float]:
+        return tuple(self.reward_range) if self.reward_range is not None else (-1.0, 0.0)
 
     @property
     def value_clip(self) -> float | None:
-        """The floor TD targets and L_ns anchors are clipped to, or None (`clip_targets=false`)."""
+        """The floor TD targets and L_ns anchors are clipped to, or None (`clip_targets=false`); v_max is the roof."""
         return self.v_min if self.clip_targets else None
 
     @property
     def needs_mc_return(self) -> bool:
         return (self.negative_sampling and self.ns_anchor == "mc_return") or self.mc_value_weight > 0
 
-    @property
-    def observation_delta_indices(self) -> list:
-        return [0, 1]  # (s, s') pairs for TD and the model
-
-    @property
-    def reward_delta_indices(self) -> list | None:
-        # G(s) sums the rest of the episode's rewards, which LeRobot's loader stacks (padded).
-        return list(range(self.horizon)) if self.needs_mc_return else None
+    # observation_delta_indices and reward_delta_indices stay None: s', r_t and G(s) are looked up by the frame's
+    # index in the dataset's own columns (policies/transitions.py), which costs no more to load than a BC frame.
 
     def __post_init__(self):
         super().__post_init__()
@@ -131,7 +149,12 @@ class VinsConfig(FetchPolicyConfig):
             raise ValueError(f"ns_anchor must be one of {NS_ANCHORS}, got {self.ns_anchor!r}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
-        if self.horizon < 1:
+        if self.horizon is not None and self.horizon < 1:
             raise ValueError(f"horizon must be >= 1 step, got {self.horizon}")
+        if self.reward not in REWARD_SOURCES:
+            raise ValueError(f"reward must be one of {REWARD_SOURCES}, got {self.reward!r}")
+        if self.reward_range is not None and (len(self.reward_range) != 2 or not
+                                              self.reward_range[0] <= self.reward_range[1]):
+            raise ValueError(f"reward_range must be [r_min, r_max] with r_min <= r_max, got {self.reward_range}")
         if not 0 <= self.gamma <= 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")

@@ -19,39 +19,34 @@ def model_loss(m_sa: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tens
 
 
 def td_loss(v_s: Tensor, r: Tensor, v_target_s_next: Tensor, terminal: Tensor, gamma: float,
-            v_min: float | None = None) -> Tensor:
+            v_min: float | None = None, v_max: float = 0.0) -> Tensor:
     """Value, TD part: L_td = (r + gamma V_target(s') - V(s))^2, with no bootstrap from terminal s'.
 
-    With v_min, the target is clipped to [v_min, 0], the range every return of r in [-1, 0] lies in.
+    With v_min, the target is clipped to [v_min, v_max], the range every return lies in ([-H, 0] for r in [-1, 0]).
     """
     target = r + gamma * (1.0 - terminal.float()) * v_target_s_next
     if v_min is not None:
-        target = target.clamp(v_min, 0.0)
+        target = target.clamp(v_min, v_max)
     return torch.mean((target.detach() - v_s) ** 2)
 
 
 def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam: float,
-                           v_min: float | None = None) -> Tensor:
+                           v_min: float | None = None, v_max: float = 0.0) -> Tensor:
     """Value, negative sampling: L_ns = (anchor(s) - lambda ||s - s~|| - V(s~))^2.
 
     The paper's anchor is V_target(s); the alternative is the Monte-Carlo return G(s) of the demonstration.
-    With v_min, the anchor is clipped to [v_min, 0] first, as the TD target is.
+    With v_min, the anchor is clipped to [v_min, v_max] first, as the TD target is.
     """
     if v_min is not None:
-        anchor = anchor.clamp(v_min, 0.0)
+        anchor = anchor.clamp(v_min, v_max)
     target = anchor - lam * dist
     return torch.mean((target.detach() - v_s_tilde) ** 2)
 
 
-def monte_carlo_return(rewards: Tensor, pad: Tensor, gamma: float) -> Tensor:
-    """G(s_t) = sum_k gamma^k r_{t+k} over the rest of s_t's episode: rewards (B, H) from r_t on, pad (B, H)
-    True past the episode's end (LeRobot's `*_is_pad`). The L_ns anchor that cannot drift through bootstrapping."""
-    discounts = gamma ** torch.arange(rewards.shape[1], device=rewards.device, dtype=rewards.dtype)
-    return (rewards * discounts * (~pad.bool())).sum(dim=1)
-
-
 def monte_carlo_value_loss(v_s: Tensor, mc_return: Tensor) -> Tensor:
-    """Monte-Carlo regression on demonstration states: L_mc = (G(s) - V(s))^2 (not in the paper; an option)."""
+    """Monte-Carlo regression on demonstration states: L_mc = (G(s) - V(s))^2 (not in the paper; an option).
+
+    G(s_t) = sum_k gamma^k r_{t+k} over the rest of s_t's episode (`policies/transitions.py: return_to_go`)."""
     return torch.mean((mc_return.detach() - v_s) ** 2)
 
 

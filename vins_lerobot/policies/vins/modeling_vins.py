@@ -9,16 +9,16 @@ import torch
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
-from vins_lerobot.data.features import DONE, EXECUTED_ACTION, REWARD
 from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.bc.modeling_bc import BCActor
 from vins_lerobot.policies.common import (
-    MAKE_DEMOS_HINT,
     FetchPolicy,
     current,
+    dataset_transitions,
     mlp,
     one_torch_thread,
 )
+from vins_lerobot.policies.transitions import INDEX, REWARD, DatasetTransitions
 from vins_lerobot.policies.vins import losses
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
@@ -79,10 +79,8 @@ class VinsPolicy(FetchPolicy):
 
     def __init__(self, config: VinsConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config, dataset_meta)
-        if dataset_meta is not None:
-            missing = [k for k in (REWARD, DONE) if k not in dataset_meta.features]
-            if missing:
-                raise ValueError(f"VINS trains its value function on {missing}, which the dataset lacks; {MAKE_DEMOS_HINT}")
+        # Built for training (LeRobot passes the dataset's metadata): the dataset's transitions, by frame index.
+        self.demos = None if dataset_meta is None else self.dataset_transitions(config, dataset_meta, dataset_stats)
         state_names = config.state_names
         c = config
         self.bc = BCActor(c.state_dim, c.goal_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
@@ -95,6 +93,24 @@ class VinsPolicy(FetchPolicy):
         self.register_buffer("perturb_indices", torch.tensor(perturb_idx, dtype=torch.long), persistent=False)
         self._generator = torch.Generator()
         self.reset()
+
+    @staticmethod
+    def dataset_transitions(config: VinsConfig, dataset_meta, dataset_stats=None) -> DatasetTransitions:
+        """The training dataset's transitions (policies/common.py), and the horizon and reward range resolved from
+        them where not given."""
+        if config.reward == "dataset" and REWARD not in dataset_meta.features:
+            raise ValueError(f"--policy.reward=dataset reads {REWARD}, which the dataset lacks (it has"
+                             f" {sorted(dataset_meta.features)}): use --policy.reward=success or add the column")
+        demos = dataset_transitions(config, dataset_meta, dataset_stats, config.gamma, config.reward)
+        if config.horizon is None:
+            config.horizon = max(demos.episode_lengths)
+        if config.reward_range is None:
+            lo, hi = float(demos.reward.min()), float(demos.reward.max())
+            if not (torch.isfinite(demos.reward).all()):
+                raise ValueError(f"the dataset's {REWARD} holds NaN or inf, so V cannot be bounded: fix the column or"
+                                 " use --policy.reward=success")
+            config.reward_range = [-1.0, 0.0] if config.reward == "success" else [lo, hi]
+        return demos
 
     def get_optim_params(self):
         c = self.config
@@ -117,25 +133,25 @@ class VinsPolicy(FetchPolicy):
         return l_bc + l_model + l_value, {"bc_loss": l_bc.item(), "model_loss": l_model.item(), **logs}
 
     def transitions(self, batch: dict[str, Tensor]) -> Transitions:
-        """The minibatch's (s, a, r, s', g) with terminal flags and, where a loss needs it, G(s)."""
-        c = self.config
-        states, goals = batch[c.state_key], batch[c.goal_key]  # (B, 2, D): s and s'
-        s, s_next, g = states[:, 0], states[:, 1], goals[:, 0]
-        pad = batch.get(f"{c.state_key}_is_pad")
-        real_next = ~pad[:, 1] if pad is not None else torch.ones_like(s[:, 0], dtype=torch.bool)
-        terminal = batch[DONE].reshape(-1).bool() | ~real_next
-        rewards = batch[REWARD].reshape(len(s), -1).float()  # (B, 1), or (B, horizon) from r_t on for G(s)
-        # What the env executed drives s'; stock lerobot-train drops that column, then the label is used.
-        a_exec = batch.get(EXECUTED_ACTION, batch[ACTION])
-        mc_return = None
-        if c.needs_mc_return:
-            pad_r = batch.get(f"{REWARD}_is_pad")
-            if pad_r is None or rewards.shape[1] != c.horizon:
-                raise ValueError(f"ns_anchor=mc_return needs the next {c.horizon} rewards of each frame with"
-                                 f" {REWARD}_is_pad (reward_delta_indices), as LeRobot's loader and"
-                                 " pipelines/train.py stack them")
-            mc_return = losses.monte_carlo_return(rewards, pad_r.reshape(len(s), -1), c.gamma)
-        return Transitions(s, a_exec, rewards[:, 0], s_next, g, terminal, real_next, mc_return)
+        """The minibatch's (s, a, r, s', g) with terminal flags and, where a loss needs it, G(s): the frame from the
+        batch, the rest looked up by its index in the dataset's transitions."""
+        c, demos = self.config, self.demos
+        if demos is None:
+            raise ValueError("the vins policy trains on its dataset's transitions and was built without them: build it"
+                             " with the dataset's metadata (make_policy(cfg, ds_meta=dataset.meta)), as lerobot-train"
+                             " and pipelines/train.py do")
+        if INDEX not in batch:
+            raise ValueError(f"a vins training batch needs each frame's '{INDEX}' (LeRobot's datasets give it)")
+        rows = demos.rows(batch[INDEX])
+        s, g = current(batch[c.state_key]), current(batch[c.goal_key])
+        demos.check_normalised(c.state_key, s, rows)
+        s_next = demos.observation(c.state_key)[demos.next_row[rows]]
+        real_next = demos.real_next[rows]
+        terminal = demos.done[rows] | ~real_next
+        # What the env executed drives s', where the dataset records it; otherwise the label.
+        a_exec = demos.executed_action[rows] if demos.executed_action is not None else batch[ACTION]
+        mc_return = demos.mc_return[rows] if c.needs_mc_return else None
+        return Transitions(s, a_exec, demos.reward[rows], s_next, g, terminal, real_next, mc_return)
 
     def value_losses(self, t: Transitions) -> tuple[Tensor, dict]:
         """V's whole loss on a minibatch's transitions: L_td (+ mu L_ns, + the weighted L_mc), and its logs."""
@@ -169,7 +185,7 @@ class VinsPolicy(FetchPolicy):
         v_s = self.value(s, g)
         with torch.no_grad():
             v_target_next = self.value_target(s_next, g)
-        return v_s, losses.td_loss(v_s, r, v_target_next, terminal, self.config.gamma, v_min)
+        return v_s, losses.td_loss(v_s, r, v_target_next, terminal, self.config.gamma, v_min, self._v_max(v_min))
 
     def ns_loss(self, s: Tensor, g: Tensor, anchor: Tensor | None = None, v_min: float | None = None) -> Tensor:
         """L_ns on perturbed copies of the (demonstration) states s; the anchor defaults to V_target(s)."""
@@ -177,7 +193,13 @@ class VinsPolicy(FetchPolicy):
         if anchor is None:
             with torch.no_grad():
                 anchor = self.value_target(s, g)
-        return losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, self.config.ns_lambda, v_min)
+        return losses.negative_sampling_loss(self.value(s_tilde, g), anchor, dist, self.config.ns_lambda, v_min,
+                                             self._v_max(v_min))
+
+    def _v_max(self, v_min: float | None) -> float:
+        """The roof of the clipped targets: v_max once the reward range is known (0 for the success reward)."""
+        c = self.config
+        return c.v_max if v_min is not None and c.horizon is not None else 0.0
 
     def interpolate(self, s, s_next, g, r, terminal, real_next, mc_return):
         """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
