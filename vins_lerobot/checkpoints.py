@@ -121,7 +121,8 @@ def check_policy_matches_task(config: dict, task, policy_path: Path | None = Non
     from vins_lerobot.data.check import dataset_env_id
     from vins_lerobot.envs.fetch import ACTION_DIM
 
-    state_shape = config.get("input_features", {}).get(config.get("state_key", "observation.state"), {}).get("shape")
+    state_key = (config.get("state_keys") or [config.get("state_key") or "observation.state"])[0]
+    state_shape = config.get("input_features", {}).get(state_key, {}).get("shape")
     if state_shape and state_shape[0] != task.state_dim:
         raise CheckpointError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
                               " it was trained on another task; pass the matching --env")

@@ -10,8 +10,7 @@ from vins_lerobot.training.in_memory import load_training_tensors, normalised_te
 def value_gap(result, dataset_root):
     """Mean V(s) - V(s~) over demonstration states, and mean lambda ||s - s~||."""
     policy = result.policy
-    s = policy.demos.observation(policy.config.state_key)
-    g = policy.demos.observation(policy.config.goal_key)
+    s, g = policy.demos.state, policy.demos.goal
     torch.manual_seed(0)
     with torch.no_grad():
         s_tilde, dist = policy.perturb(s)
@@ -39,7 +38,7 @@ def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambd
                        mc_value_weight=0.0)
     result = train(cfg, progress=False)
     policy = result.policy
-    s, g = policy.demos.observation(policy.config.state_key), policy.demos.observation(policy.config.goal_key)
+    s, g = policy.demos.state, policy.demos.goal
     mc_return = policy.demos.mc_return
     torch.manual_seed(0)
     with torch.no_grad():
@@ -110,7 +109,7 @@ def test_a_batch_the_policy_cannot_look_up_is_refused(push_demos, train_config, 
         policy.forward({k: v for k, v in batch.items() if k != "index"})
     with pytest.raises(ValueError, match="another dataset"):
         policy.forward({**batch, "index": batch["index"] + 10_000})
-    with pytest.raises(ValueError, match="not the dataset's frame normalised"):  # a raw, unnormalised batch
+    with pytest.raises(ValueError, match="state is not the dataset's frame normalised"):  # a raw, unnormalised batch
         policy.forward(batch)
     bare = VinsPolicy(cfg)  # as from_pretrained builds it for acting: no dataset
     with pytest.raises(ValueError, match="built without them"):

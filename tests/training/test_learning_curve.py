@@ -26,8 +26,8 @@ def noisy_push(tmp_path_factory):
 
 def value_on_demonstrations(result, root):
     c = result.policy.config
-    demos = DatasetTransitions(root, [c.state_key, c.goal_key], result.preprocessor, c.gamma, c.reward)
-    return value_report(result.policy, demos.observation(c.state_key), demos.observation(c.goal_key), demos.mc_return)
+    demos = DatasetTransitions(root, c.state_keys, c.goal_key, result.preprocessor, c.gamma, c.reward)
+    return value_report(result.policy, demos.state, demos.goal, demos.mc_return)
 
 
 def test_the_default_value_function_stays_in_the_range_of_returns_where_the_paper_s_drifts(noisy_push, train_config,

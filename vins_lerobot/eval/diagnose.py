@@ -34,8 +34,8 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
     c = policy.config
     root = require_complete_dataset(dataset_root)
     meta = LeRobotDatasetMetadata(f"local/{Path(root).name}", root=root)
-    demos = DatasetTransitions(root, [c.state_key, c.goal_key], pre, c.gamma, c.reward)
-    s, g = demos.observation(c.state_key), demos.observation(c.goal_key)
+    demos = DatasetTransitions(root, c.state_keys, c.goal_key, pre, c.gamma, c.reward)
+    s, g = demos.state, demos.goal
     s_next, real_next = s[demos.next_row], demos.real_next
     a_expert = demos.action
     a_exec = demos.executed_action if demos.executed_action is not None else a_expert
@@ -50,7 +50,8 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
 
     pred = policy.model(s, a_exec)
     err = (pred - s_next)[real_next]
-    stds = torch.as_tensor(meta.stats[c.state_key]["std"], dtype=torch.float32).clamp(min=c.min_std)
+    stds = torch.cat([torch.as_tensor(meta.stats[k]["std"], dtype=torch.float32).reshape(-1) for k in c.state_keys])
+    stds = stds.clamp(min=c.min_std)
     groups = {
         name: {"rmse_normalised": float(err[:, idx].pow(2).mean().sqrt()),
                "rmse_raw": float((err[:, idx] * stds[idx]).pow(2).mean().sqrt())}
@@ -59,7 +60,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
 
     a_bc = policy.bc(s, g)
     policy.reset()
-    chosen = torch.cat([policy.select_action({c.state_key: s[i:i + 512], c.goal_key: g[i:i + 512]})
+    chosen = torch.cat([policy.select_action(c.observation(s[i:i + 512], g[i:i + 512]))
                         for i in range(0, len(s), 512)])
     v_expert = policy.value(policy.model(s, a_expert), g)
     v_bc = policy.value(policy.model(s, a_bc), g)

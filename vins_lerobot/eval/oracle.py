@@ -36,13 +36,13 @@ def simulate_candidates(env, actions: np.ndarray) -> np.ndarray:
 def oracle_induced_action(policy, preprocessor, envs: list, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """VINS's induced action with V scoring simulated next states instead of M's predictions."""
     c = policy.config
-    s, g = batch[c.state_key], batch[c.goal_key]  # normalised
+    s, g = c.state(batch), c.goal(batch)  # normalised
     candidates = policy.candidates(s, g)  # (B, k, m)
     b, k, _ = candidates.shape
     raw_next = np.stack([simulate_candidates(env, candidates[i].cpu().numpy()) for i, env in enumerate(envs)])
     raw_next = torch.as_tensor(raw_next.reshape(b * k, -1), dtype=torch.float32)
     goal_dummy = torch.zeros(b * k, g.shape[-1])
-    normalised = preprocessor({OBS_STATE: raw_next, OBS_GOAL: goal_dummy})[c.state_key].reshape(b, k, -1)
+    normalised = c.state(preprocessor({OBS_STATE: raw_next, OBS_GOAL: goal_dummy})).reshape(b, k, -1)
     scores = policy.value(normalised, g[:, None].expand(b, k, g.shape[-1]))
     best = policy.choose(scores)
     return candidates[torch.arange(b), best]

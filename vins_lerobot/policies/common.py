@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import functools
 import logging
 from dataclasses import dataclass, field
@@ -35,33 +36,58 @@ from lerobot.utils.constants import (
 )
 from torch import Tensor, nn
 
-from vins_lerobot.data.features import LEGACY_OBS_GOAL, OBS_GOAL, OBS_STATE
-from vins_lerobot.envs.fetch import TASKS
 from vins_lerobot.policies.transitions import DatasetTransitions
 
-MAKE_DEMOS_HINT = "was it made by pipelines/make_demos.py?"
+LEGACY_OBS_GOAL = "observation.goal"  # the goal's key in checkpoints whose datasets an older make_demos.py wrote
+
+
+GOAL_NAMES = ("goal", "desired_goal")  # a feature observation.<one of these> is recognised as the goal
+# Both keep the policy's action box [-1, 1] (BC's tanh, the search's clamp): min-max maps the data's range onto it.
+ACTION_NORMALIZATIONS = ("MIN_MAX", "IDENTITY")
+
+
+def feature_names(feature: dict | None, key: str, dim: int) -> list[str]:
+    """A feature's dim names from a dataset's `names` (a list, or LeRobot's dict of lists), else `key[i]`."""
+    names = (feature or {}).get("names")
+    if isinstance(names, dict):
+        names = [n for group in names.values() for n in (group if isinstance(group, list) else [group])]
+    if isinstance(names, list) and len(names) == dim and all(isinstance(n, str) for n in names):
+        return list(names)
+    return [f"{key}[{i}]" for i in range(dim)]
 
 
 @dataclass
-class FetchPolicyConfig(PreTrainedConfig):
-    """MLP policies on the normalised state and goal of a Fetch dataset (not registered itself).
+class StatePolicyConfig(PreTrainedConfig):
+    """MLP policies on the normalised state (and goal, if the task has one) of any LeRobot state dataset (not
+    registered itself).
 
-    Inputs: `state_key` (the env's observation vector) and `goal_key` (desired_goal), each normalised
-    by the dataset's mean and std in the preprocessor (saved beside the weights); stds below `min_std`
-    are raised to it, since some dims are constant in the demonstrations (Push's fingers) and would
-    otherwise blow up off them. Actions are already in [-1, 1] and are not normalised.
+    Inputs are read from the dataset's features: `state_keys` (every `observation.*` state vector but the goal,
+    concatenated) and `goal_key`; a task preset (`policies/presets.py`, chosen by the dataset's `robot_type`) fills
+    what is left unset. Each is normalised by the dataset's mean and std in the preprocessor (saved beside the
+    weights); stds below `min_std` are raised to it, since some dims are constant in the demonstrations (Push's
+    fingers) and would otherwise blow up off them. Actions are min-max normalised to [-1, 1] unless the preset
+    says they already are.
     """
 
     n_obs_steps: int = 1
-    state_key: str = OBS_STATE  # the state feature
-    goal_key: str = OBS_GOAL  # the goal feature; None-free: every Fetch task is goal-conditioned
+    # The state features, concatenated in this order. None: the preset's, else every observation.* state feature
+    # of the dataset but the goal (resolved when the policy is built on the dataset).
+    state_keys: list[str] | None = None
+    # The goal feature. None: the preset's, else a feature named observation.goal or observation.desired_goal, else
+    # none (the policies then read the state alone).
+    goal_key: str | None = None
+    state_key: str | None = None  # an older checkpoint's single state feature (read as state_keys=[state_key])
     state_names: list[str] | None = None  # names of the state dims, read from the dataset at creation
+    action_names: list[str] | None = None  # names of the action dims, read from the dataset at creation
+    # How actions are normalised: MIN_MAX (the data's range onto [-1, 1], the default) or IDENTITY (already in
+    # [-1, 1]); None: the preset's.
+    action_normalization: str | None = None
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.IDENTITY,
             "STATE": NormalizationMode.MEAN_STD,
             "ENV": NormalizationMode.MEAN_STD,
-            "ACTION": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.MIN_MAX,
         }
     )
     min_std: float = 1e-2  # floor of the normalisation std, in the feature's units
@@ -84,6 +110,45 @@ class FetchPolicyConfig(PreTrainedConfig):
             raise ValueError(f"cpu_threads must be a whole number >= 0 (0: torch's own setting), got {self.cpu_threads}")
         if not self.lr > 0 or not self.min_std > 0:
             raise ValueError(f"lr and min_std must be > 0, got lr={self.lr}, min_std={self.min_std}")
+        if self.action_normalization is not None and self.action_normalization not in ACTION_NORMALIZATIONS:
+            raise ValueError(f"action_normalization must be one of {ACTION_NORMALIZATIONS}, got"
+                             f" {self.action_normalization!r}")
+        if self.state_key is not None and self.state_keys is None:  # an older checkpoint: every one was Fetch's
+            self.state_keys = [self.state_key]
+            self.apply_preset("fetch")
+
+    def apply_preset(self, robot_type: str | None) -> None:
+        """Fill the fields left unset (None) from the task preset of `robot_type`, if there is one."""
+        from vins_lerobot.policies.presets import preset_for
+
+        for name, value in preset_for(robot_type).items():
+            if hasattr(self, name) and getattr(self, name) is None:
+                setattr(self, name, copy.deepcopy(value))
+
+    def resolve_inputs(self, dataset_meta=None) -> None:
+        """State keys, goal, names and the action normalisation, from the preset and the dataset, where unset."""
+        if self.state_keys is None:
+            self.apply_preset(getattr(dataset_meta, "robot_type", None))
+        vectors = [k for k, f in self.input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        if self.state_keys is None:
+            if self.goal_key is None:
+                self.goal_key = next((k for k in vectors if k.split(".", 1)[-1] in GOAL_NAMES), None)
+            self.state_keys = [k for k in vectors if k != self.goal_key]
+        if self.action_normalization is None:
+            self.action_normalization = "MIN_MAX"
+        self.normalization_mapping = {**self.normalization_mapping,
+                                      "ACTION": NormalizationMode(self.action_normalization)}
+        self.validate_features()
+        features = getattr(dataset_meta, "features", {}) or {}
+        if self.state_names is None:
+            self.state_names = [n for k in self.state_keys
+                                for n in feature_names(features.get(k), k, self.input_features[k].shape[0])]
+        if self.action_names is None:
+            self.action_names = feature_names(features.get(ACTION), ACTION, self.action_dim)
+        if len(self.state_names) != self.state_dim or len(self.action_names) != self.action_dim:
+            raise ValueError(f"{len(self.state_names)} state names for a state of {self.state_dim} dims, or"
+                             f" {len(self.action_names)} action names for {self.action_dim}: fix --policy.state_names"
+                             " / --policy.action_names")
 
     @property
     def observation_delta_indices(self) -> list | None:
@@ -105,43 +170,49 @@ class FetchPolicyConfig(PreTrainedConfig):
         return None
 
     def validate_features(self) -> None:
-        if self.goal_key not in self.input_features and LEGACY_OBS_GOAL in self.input_features:
-            raise ValueError(f"the dataset names the goal '{LEGACY_OBS_GOAL}', the key of an older make_demos.py; "
-                             f"these policies read it as '{self.goal_key}': remake it with pipelines/make_demos.py"
-                             " --overwrite")
-        for key in (self.state_key, self.goal_key):
+        vectors = [k for k, f in self.input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        if not self.state_keys:
+            raise ValueError(f"the {self.type} policy reads a state (observation.* vectors) and the dataset has none"
+                             f" (its inputs are {sorted(self.input_features) or 'none'}): these policies need a state"
+                             " dataset; add observation.state or pass --policy.state_keys")
+        for key in [*self.state_keys, *([self.goal_key] if self.goal_key else [])]:
             if key not in self.input_features:
-                raise ValueError(
-                    f"the {self.type} policy needs the input feature '{key}', which the dataset lacks "
-                    f"(it has {sorted(self.input_features)}); {MAKE_DEMOS_HINT}"
-                )
+                raise ValueError(f"the {self.type} policy reads the feature '{key}', which the dataset lacks (its state"
+                                 f" features are {vectors}): pass --policy.state_keys / --policy.goal_key with those")
         if ACTION not in self.output_features:
-            raise ValueError(f"the {self.type} policy needs an 'action' feature; {MAKE_DEMOS_HINT}")
+            raise ValueError(f"the {self.type} policy needs an 'action' feature, which the dataset lacks")
 
     @property
     def state_dim(self) -> int:
-        return self.input_features[self.state_key].shape[0]
+        return sum(self.input_features[k].shape[0] for k in self.state_keys)
 
     @property
     def goal_dim(self) -> int:
-        return self.input_features[self.goal_key].shape[0]
+        return self.input_features[self.goal_key].shape[0] if self.goal_key else 0
 
     @property
     def action_dim(self) -> int:
         return self.output_features[ACTION].shape[0]
 
-    def resolve_state_names(self, dataset_meta=None) -> list[str]:
-        """Names of the state dims: from the dataset, else the Fetch layout of that size, else generic."""
-        if self.state_names is None:
-            names = None
-            if dataset_meta is not None:
-                names = dataset_meta.features.get(self.state_key, {}).get("names")
-            if names is None:
-                names = next((list(t.state_names) for t in TASKS.values() if t.state_dim == self.state_dim), None)
-            self.state_names = list(names) if names else [f"state_{i}" for i in range(self.state_dim)]
-        if len(self.state_names) != self.state_dim:
-            raise ValueError(f"{len(self.state_names)} state names for a state of {self.state_dim} dims")
-        return self.state_names
+    def state(self, batch: dict[str, Tensor]) -> Tensor:
+        """The state of a batch: its state features (frame t), concatenated, (B, D)."""
+        parts = [current(batch[k]) for k in self.state_keys]
+        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+    def goal(self, batch: dict[str, Tensor]) -> Tensor:
+        """The goal of a batch, (B, G); (B, 0) for a task without one."""
+        if self.goal_key:
+            return current(batch[self.goal_key])
+        s = current(batch[self.state_keys[0]])
+        return s.new_zeros(s.shape[0], 0)
+
+    def observation(self, state: Tensor, goal: Tensor) -> dict[str, Tensor]:
+        """The inverse of `state` and `goal`: a batch of the policy's input features."""
+        dims = [self.input_features[k].shape[0] for k in self.state_keys]
+        out = dict(zip(self.state_keys, torch.split(state, dims, dim=-1), strict=True))
+        if self.goal_key:
+            out[self.goal_key] = goal
+        return out
 
 
 def check_policy_config(policy_name: str, config: Any, expected: type) -> None:
@@ -152,23 +223,22 @@ def check_policy_config(policy_name: str, config: Any, expected: type) -> None:
         )
 
 
-class FetchPolicy(PreTrainedPolicy):
-    """What every policy here does first: refuse a config of another type, check the features and resolve the
-    state dims' names (`config.state_names`). Subclasses build their networks after this."""
+class StatePolicy(PreTrainedPolicy):
+    """What every policy here does first: refuse a config of another type, resolve its inputs from the dataset
+    (state features, goal, names, the preset) and check them. Subclasses build their networks after this."""
 
-    config_class = FetchPolicyConfig
-    name = "fetch"  # not registered: only the subclasses' configs are
+    config_class = StatePolicyConfig
+    name = "state"  # not registered: only the subclasses' configs are
 
-    def __init__(self, config: FetchPolicyConfig, dataset_meta=None):
+    def __init__(self, config: StatePolicyConfig, dataset_meta=None):
         check_policy_config(self.name, config, self.config_class)
         super().__init__(config)
-        config.validate_features()
-        config.resolve_state_names(dataset_meta)
+        config.resolve_inputs(dataset_meta)
         if dataset_meta is not None:  # built for training: the trainer's updates run on the process's threads
             set_cpu_threads(config)
 
 
-def set_cpu_threads(config: FetchPolicyConfig) -> None:
+def set_cpu_threads(config: StatePolicyConfig) -> None:
     """The process's torch threads to config.cpu_threads for a policy trained on the CPU, logged when it changes
     anything. Only a policy built for training sets it; acting guards itself (`one_torch_thread`)."""
     if (config.device or "cpu") != "cpu" or config.cpu_threads == 0 or torch.get_num_threads() == config.cpu_threads:
@@ -179,7 +249,7 @@ def set_cpu_threads(config: FetchPolicyConfig) -> None:
     torch.set_num_threads(config.cpu_threads)
 
 
-def dataset_transitions(config: FetchPolicyConfig, dataset_meta, dataset_stats=None, gamma: float = 1.0,
+def dataset_transitions(config: StatePolicyConfig, dataset_meta, dataset_stats=None, gamma: float = 1.0,
                         reward: str = "success") -> DatasetTransitions:
     """The training dataset's transitions by frame index, normalised as the trainer's preprocessor will: by the
     checkpoint's own processors when fine-tuning or resuming, by the dataset's stats otherwise."""
@@ -188,7 +258,7 @@ def dataset_transitions(config: FetchPolicyConfig, dataset_meta, dataset_stats=N
             config.pretrained_path, config_filename=f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json")
     else:
         normalize = make_state_goal_processors(config, dataset_stats)[0]
-    return DatasetTransitions(dataset_meta.root, [config.state_key, config.goal_key], normalize, gamma, reward)
+    return DatasetTransitions(dataset_meta.root, config.state_keys, config.goal_key, normalize, gamma, reward)
 
 
 def mlp(in_dim: int, out_dim: int, hidden_dim: int, n_hidden_layers: int, layer_norm: bool = False) -> nn.Sequential:
@@ -286,7 +356,7 @@ class BatchObservationsStep(ObservationProcessorStep):
 
 
 def make_state_goal_processors(
-    config: FetchPolicyConfig, dataset_stats: dict[str, dict[str, Tensor]] | None = None
+    config: StatePolicyConfig, dataset_stats: dict[str, dict[str, Tensor]] | None = None
 ) -> tuple[PolicyProcessorPipeline[dict[str, Any], dict[str, Any]], PolicyProcessorPipeline[PolicyAction, PolicyAction]]:
     """LeRobot's standard pipeline: rename, batch dim, device, normalise; out: unnormalise, to CPU."""
     stats = floor_std(dataset_stats, config.min_std)
@@ -315,5 +385,5 @@ def make_state_goal_processors(
     )
 
 
-__all__ = ["FeatureType", "FetchPolicyConfig", "check_policy_config", "current", "floor_std",
+__all__ = ["FeatureType", "StatePolicyConfig", "check_policy_config", "current", "floor_std",
            "make_state_goal_processors", "mlp"]

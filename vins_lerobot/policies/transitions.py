@@ -78,15 +78,17 @@ def frame_rewards(columns: dict[str, np.ndarray], source: str) -> Tensor:
 
 
 class DatasetTransitions(nn.Module):
-    """The training dataset's frames by `index`: normalised observations, the next frame, r_t, done and G(s_t)."""
+    """The training dataset's frames by `index`: the normalised state (its features concatenated) and goal, the
+    next frame, r_t, done, G(s_t), and the action label and executed action in the action's normalised units."""
 
-    def __init__(self, root: Path, observation_keys: list[str], normalize: Callable[[dict], dict], gamma: float,
-                 reward: str = "success"):
+    def __init__(self, root: Path, state_keys: list[str], goal_key: str | None, normalize: Callable[[dict], dict],
+                 gamma: float, reward: str = "success"):
         super().__init__()
         import pyarrow.parquet as pq
 
         names = set(pq.read_schema(sorted((Path(root) / "data").glob("*/*.parquet"))[0]).names)
         optional = [k for k in (ACTION, REWARD, DONE, SUCCESS, EXECUTED_ACTION) if k in names]
+        observation_keys = [*state_keys, *([goal_key] if goal_key else [])]
         columns = read_columns(root, [INDEX, EPISODE_INDEX, *observation_keys, *optional])
         index = torch.as_tensor(columns[INDEX], dtype=torch.long)
         episode = torch.as_tensor(columns[EPISODE_INDEX], dtype=torch.long)
@@ -94,12 +96,12 @@ class DatasetTransitions(nn.Module):
         last = torch.cat([episode[1:] != episode[:-1], torch.tensor([True])])  # each episode's last frame
         row_of_index = torch.full((int(index.max()) + 1,), -1, dtype=torch.long)
         row_of_index[index] = torch.arange(n)
-        raw = {k: torch.as_tensor(columns[k], dtype=torch.float32) for k in observation_keys}
+        raw = {k: torch.as_tensor(columns[k], dtype=torch.float32).reshape(n, -1) for k in observation_keys}
         normalised = normalize(dict(raw))
-        self.keys = list(observation_keys)
-        self._buffer_names = {k: f"obs_{i}" for i, k in enumerate(self.keys)}
-        for k in self.keys:
-            self.register_buffer(self._buffer_names[k], normalised[k].reshape(n, -1).float(), persistent=False)
+        self.register_buffer("state", torch.cat([normalised[k].reshape(n, -1).float() for k in state_keys], dim=-1),
+                             persistent=False)
+        goal = normalised[goal_key].reshape(n, -1).float() if goal_key else torch.zeros(n, 0)
+        self.register_buffer("goal", goal, persistent=False)
         self.register_buffer("row_of_index", row_of_index, persistent=False)
         self.register_buffer("next_row", torch.where(last, torch.arange(n), torch.arange(n) + 1), persistent=False)
         self.register_buffer("real_next", ~last, persistent=False)
@@ -111,16 +113,13 @@ class DatasetTransitions(nn.Module):
         for key in (ACTION, EXECUTED_ACTION):  # the label and what was executed, both in the action's units
             value = columns.get(key)
             if value is not None:  # the processors need an observation beside the action
-                value = normalize({**raw, ACTION: torch.as_tensor(value, dtype=torch.float32)})[ACTION]
+                value = normalize({**raw, ACTION: torch.as_tensor(value, dtype=torch.float32).reshape(n, -1)})[ACTION]
                 value = value.reshape(n, -1).float()
             self.register_buffer(key, value, persistent=False)
         self.episode_lengths = torch.bincount(episode - episode.min()).tolist()
 
     def __len__(self) -> int:
         return len(self.reward)
-
-    def observation(self, key: str) -> Tensor:
-        return getattr(self, self._buffer_names[key])
 
     def rows(self, index: Tensor) -> Tensor:
         """The table rows of a batch's frame indices; a frame the table does not hold is an error."""
@@ -131,9 +130,9 @@ class DatasetTransitions(nn.Module):
                              " with that dataset's metadata (make_policy(cfg, ds_meta=...))")
         return rows
 
-    def check_normalised(self, key: str, value: Tensor, rows: Tensor) -> None:
+    def check_normalised(self, state: Tensor, rows: Tensor) -> None:
         """The batch's frame must be the table's, normalised alike; otherwise s and s' would be on two scales."""
-        expected = self.observation(key)[rows]
-        if value.shape != expected.shape or not torch.allclose(value, expected, rtol=1e-4, atol=1e-4):
-            raise ValueError(f"the batch's {key} is not the dataset's frame normalised by this policy's dataset stats:"
+        expected = self.state[rows]
+        if state.shape != expected.shape or not torch.allclose(state, expected, rtol=1e-4, atol=1e-4):
+            raise ValueError("the batch's state is not the dataset's frame normalised by this policy's dataset stats:"
                              " train on the dataset the policy was built on, with its own preprocessor")

@@ -50,7 +50,7 @@ def values_of(policy, preprocessor, states: np.ndarray, goal: np.ndarray) -> np.
     goals = np.repeat(np.asarray(goal, dtype=np.float32)[None], len(states), axis=0)
     batch = preprocessor({OBS_STATE: torch.as_tensor(states), OBS_GOAL: torch.as_tensor(goals)})
     c = policy.config
-    return policy.value(batch[c.state_key], batch[c.goal_key]).cpu().numpy()
+    return policy.value(c.state(batch), c.goal(batch)).cpu().numpy()
 
 
 def value_map(policy, preprocessor, task: FetchTask, state: np.ndarray, goal: np.ndarray, size: int = 48,

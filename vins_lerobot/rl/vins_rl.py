@@ -160,9 +160,9 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
         root = require_complete_dataset(root)
     except IncompleteDatasetError as e:
         raise RLError(str(e)) from None
-    demos = DatasetTransitions(root, [c.state_key, c.goal_key], preprocessor, c.gamma, c.reward)
-    states = demos.observation(c.state_key)
-    return {"s": states, "s_next": states[demos.next_row], "g": demos.observation(c.goal_key),
+    demos = DatasetTransitions(root, c.state_keys, c.goal_key, preprocessor, c.gamma, c.reward)
+    states = demos.state
+    return {"s": states, "s_next": states[demos.next_row], "g": demos.goal,
             "a": demos.executed_action if demos.executed_action is not None else demos.action, "a_label": demos.action,
             "r": demos.reward, "terminal": demos.done | ~demos.real_next,
             "imitate": torch.ones(len(states), dtype=torch.bool), "mc_return": demos.mc_return}
@@ -214,9 +214,9 @@ def collect(policy, preprocessor, postprocessor, envs, seeds: list[int],
         steps = [env.step(a) for env, a in zip(envs, raw, strict=True)]
         observations = [s[0] for s in steps]
         next_batch = preprocessor(observation_batch(observations))
-        out["s"].append(batch[c.state_key])
-        out["s_next"].append(next_batch[c.state_key])
-        out["g"].append(batch[c.goal_key])
+        out["s"].append(c.state(batch))
+        out["s_next"].append(c.state(next_batch))
+        out["g"].append(c.goal(batch))
         out["a"].append(action)
         out["r"].append(torch.tensor([float(s[1]) for s in steps]))
         # Either the time limit ends V's horizon, or (bootstrap_time_limit) s' is an ordinary next state.

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from vins_lerobot.atomic import write_json, write_text
-from vins_lerobot.policies.vins.configuration_vins import DEFAULT_VALUE_STATE_NAMES
+from vins_lerobot.policies.presets import FETCH_VALUE_STATE_NAMES
 from vins_lerobot.study.offline import Profile, dataset_path, git_commit, train_policy
 
 GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]
@@ -34,7 +34,7 @@ TRAIN_VARIANTS = {
     "lambda 30, gripper and object": {"ns_lambda": 30.0, "perturb_state_names": GRIPPER_AND_OBJECT},
     "interpolation augmentation": {"interpolate_states": True},
     "V on the full state": {"value_state_names": ["ALL"]},
-    "M trained on V's dims only": {"model_state_names": list(DEFAULT_VALUE_STATE_NAMES)},
+    "M trained on V's dims only": {"model_state_names": list(FETCH_VALUE_STATE_NAMES)},
 }  # "no negative sampling" is the study's own vins_no_ns run
 # name -> eval-time overrides on the study's default vins checkpoints
 EVAL_VARIANTS = {

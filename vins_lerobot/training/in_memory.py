@@ -184,8 +184,8 @@ def report_value_range(policy) -> None:
     """V's range on the training states against [v_min, v_max], logged at the end; a warning when outside."""
     from vins_lerobot.training.learning_curve import value_report
 
-    c, demos = policy.config, policy.demos
-    report = value_report(policy, demos.observation(c.state_key), demos.observation(c.goal_key), demos.mc_return)
+    demos = policy.demos
+    report = value_report(policy, demos.state, demos.goal, demos.mc_return)
     logging.info("%s", report.line("the training states"))
     warning = report.out_of_bounds()
     if warning:

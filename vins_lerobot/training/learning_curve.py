@@ -129,7 +129,7 @@ class LearningCurve:
             root, exclude, cfg, preprocessor = self._heldout_args
             raw = heldout_expert_episodes(root, HELDOUT_EPISODES, exclude)
             normalised = preprocessor({OBS_STATE: raw[OBS_STATE], OBS_GOAL: raw[OBS_GOAL]})
-            self._heldout = (normalised[cfg.state_key], normalised[cfg.goal_key],
+            self._heldout = (cfg.state(normalised), cfg.goal(normalised),
                              return_to_go(raw[REWARD], raw["episode_index"], cfg.gamma))
         return value_report(policy, *self._heldout)
 

@@ -4,13 +4,13 @@ from dataclasses import dataclass
 
 from lerobot.configs.policies import PreTrainedConfig
 
-from vins_lerobot.policies.common import FetchPolicyConfig
+from vins_lerobot.policies.common import StatePolicyConfig
 
 
 @PreTrainedConfig.register_subclass("bc")
 @dataclass
-class BcConfig(FetchPolicyConfig):
+class BcConfig(StatePolicyConfig):
     """An MLP from the normalised (state, goal) to the action, trained with MSE on the expert's actions.
 
-    Every field is documented on `FetchPolicyConfig`; BC adds none.
+    Every field is documented on `StatePolicyConfig`; BC adds none.
     """

@@ -7,7 +7,7 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
 from vins_lerobot.policies.bc.configuration_bc import BcConfig
-from vins_lerobot.policies.common import FetchPolicy, current, mlp, one_torch_thread
+from vins_lerobot.policies.common import StatePolicy, mlp, one_torch_thread
 
 
 def bc_loss(pi_s: Tensor, a: Tensor) -> Tensor:
@@ -16,7 +16,7 @@ def bc_loss(pi_s: Tensor, a: Tensor) -> Tensor:
 
 
 class BCActor(nn.Module):
-    """pi_BC: MLP on the concatenated normalised state and goal, tanh into the action box."""
+    """pi_BC: MLP on the concatenated normalised state and goal, tanh into the normalised action box [-1, 1]."""
 
     def __init__(self, state_dim: int, goal_dim: int, action_dim: int, hidden_dim: int, n_hidden_layers: int):
         super().__init__()
@@ -26,7 +26,7 @@ class BCActor(nn.Module):
         return torch.tanh(self.net(torch.cat([state, goal], dim=-1)))
 
 
-class BcPolicy(FetchPolicy):
+class BcPolicy(StatePolicy):
     config_class = BcConfig
     name = "bc"
 
@@ -43,14 +43,14 @@ class BcPolicy(FetchPolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         c = self.config
-        loss = bc_loss(self.actor(current(batch[c.state_key]), current(batch[c.goal_key])), batch[ACTION])
+        loss = bc_loss(self.actor(c.state(batch), c.goal(batch)), batch[ACTION])
         return loss, {"bc_loss": loss.item()}
 
     @one_torch_thread
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         c = self.config
-        return self.actor(batch[c.state_key], batch[c.goal_key])
+        return self.actor(c.state(batch), c.goal(batch))
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

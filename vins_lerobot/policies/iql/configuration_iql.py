@@ -9,12 +9,12 @@ from dataclasses import dataclass
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.optim.optimizers import AdamConfig
 
-from vins_lerobot.policies.common import FetchPolicyConfig
+from vins_lerobot.policies.common import StatePolicyConfig
 
 
 @PreTrainedConfig.register_subclass("iql")
 @dataclass
-class IqlConfig(FetchPolicyConfig):
+class IqlConfig(StatePolicyConfig):
     """Q(s, g, a) (two, with Polyak-averaged targets), V(s, g) and a Gaussian actor whose mean is squashed by
     tanh, ReLU MLPs on the normalised state and goal, from the demonstrations' transitions (s, a executed, r, s'),
     with the reward VINS uses (-1 a step until the goal, 0 there) and an episode's last frame as terminal, as

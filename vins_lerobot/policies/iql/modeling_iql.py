@@ -6,12 +6,12 @@ import torch
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
-from vins_lerobot.policies.common import FetchPolicy, current, dataset_transitions, one_torch_thread
+from vins_lerobot.policies.common import StatePolicy, dataset_transitions, one_torch_thread
 from vins_lerobot.policies.iql.configuration_iql import IqlConfig
 from vins_lerobot.policies.transitions import INDEX
 
 
-class IqlPolicy(FetchPolicy):
+class IqlPolicy(StatePolicy):
     config_class = IqlConfig
     name = "iql"
 
@@ -56,7 +56,7 @@ class IqlPolicy(FetchPolicy):
 
     def _observation(self, batch: dict[str, Tensor]) -> Tensor:
         c = self.config
-        return torch.cat([current(batch[c.state_key]), current(batch[c.goal_key])], dim=-1)
+        return torch.cat([c.state(batch), c.goal(batch)], dim=-1)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         from tensordict import TensorDict
@@ -67,9 +67,9 @@ class IqlPolicy(FetchPolicy):
                              " the dataset's metadata (make_policy(cfg, ds_meta=dataset.meta)), as lerobot-train and"
                              " pipelines/train.py do")
         rows = demos.rows(batch[INDEX])
-        demos.check_normalised(c.state_key, current(batch[c.state_key]), rows)
+        demos.check_normalised(c.state(batch), rows)
         nxt = demos.next_row[rows]
-        next_observation = torch.cat([demos.observation(c.state_key)[nxt], demos.observation(c.goal_key)[nxt]], dim=-1)
+        next_observation = torch.cat([demos.state[nxt], demos.goal[nxt]], dim=-1)
         terminal = (demos.done[rows] | ~demos.real_next[rows])[:, None]
         # What the env executed drives s', where the dataset records it; otherwise the label.
         action = demos.executed_action[rows] if demos.executed_action is not None else batch[ACTION]

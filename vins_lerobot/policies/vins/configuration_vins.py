@@ -1,30 +1,18 @@
 """VINS (Luo, Xu, Ma, ICLR 2020): `--policy.type=vins`. Every knob the paper names is a field here."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from lerobot.configs.policies import PreTrainedConfig
 
-from vins_lerobot.envs.fetch import ACTION_NAMES
-from vins_lerobot.policies.common import FetchPolicyConfig
+from vins_lerobot.policies.common import StatePolicyConfig
 from vins_lerobot.policies.transitions import REWARD_SOURCES
 
-# V sees positions, not velocities: the paper found a subset of the state helped, and the relative
-# position is left out because it is derivable from the two positions and would not move consistently
-# under a perturbation of the gripper alone. Names missing from a task's state (Reach has no object)
-# are skipped.
-DEFAULT_VALUE_STATE_NAMES = [
-    "grip_pos_x", "grip_pos_y", "grip_pos_z",
-    "object_pos_x", "object_pos_y", "object_pos_z",
-    "gripper_state_r", "gripper_state_l",
-]
-# Negative samples move the gripper (the part of the state the policy controls directly).
-DEFAULT_PERTURB_STATE_NAMES = ["grip_pos_x", "grip_pos_y", "grip_pos_z"]
 NS_ANCHORS = ("target", "mc_return")
 
 
 @PreTrainedConfig.register_subclass("vins")
 @dataclass
-class VinsConfig(FetchPolicyConfig):
+class VinsConfig(StatePolicyConfig):
     """One policy holding VINS's three learned parts, trained together (Algorithm 2):
 
     - the BC prior pi_BC(s, g) (MSE on actions);
@@ -45,7 +33,9 @@ class VinsConfig(FetchPolicyConfig):
     """
 
     # Value function V and its target network.
-    value_state_names: list[str] = field(default_factory=lambda: list(DEFAULT_VALUE_STATE_NAMES))  # V's inputs (+ goal)
+    # V's inputs (+ the goal) and the dims a negative sample moves: None is every state dim, unless the task preset
+    # names a subset (Fetch's: positions for V, the gripper's for the perturbation; policies/presets.py).
+    value_state_names: list[str] | None = None
     value_layer_norm: bool = True  # LayerNorm in V's hidden layers
     value_lr: float = 1e-3  # Adam learning rate of V
     gamma: float = 1.0  # discount; the paper uses none
@@ -65,7 +55,7 @@ class VinsConfig(FetchPolicyConfig):
     reward_range: list[float] | None = None
     # Negative sampling.
     negative_sampling: bool = True  # false: the "w/o NS" ablation (TD only)
-    perturb_state_names: list[str] = field(default_factory=lambda: list(DEFAULT_PERTURB_STATE_NAMES))  # dims of s~ != s
+    perturb_state_names: list[str] | None = None  # dims of s~ != s (None: every state dim, or the preset's)
     perturb_sigma: float = 0.5  # std of the gaussian perturbation, normalised units
     ns_lambda: float = 5.0  # lambda: value lost per normalised unit of distance (value in steps)
     ns_mu: float = 1.0  # mu: weight of L_ns in the value loss
@@ -135,10 +125,8 @@ class VinsConfig(FetchPolicyConfig):
         super().__post_init__()
         if self.n_candidates < 1:
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
-        unknown = sorted(set(self.search_action_names or []) - set(ACTION_NAMES))
-        if unknown or self.search_action_names == []:
-            raise ValueError(f"search_action_names must be a non-empty subset of {ACTION_NAMES}, got"
-                             f" {self.search_action_names}")
+        if self.search_action_names == []:
+            raise ValueError("search_action_names must name some action dims (None: all of them), got []")
         if not (self.value_lr > 0 and self.model_lr > 0):
             raise ValueError(f"value_lr and model_lr must be > 0, got {self.value_lr} and {self.model_lr}")
         if not self.search_margin >= 0:

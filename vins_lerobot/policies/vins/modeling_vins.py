@@ -9,11 +9,9 @@ import torch
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
-from vins_lerobot.envs.fetch import ACTION_NAMES
 from vins_lerobot.policies.bc.modeling_bc import BCActor
 from vins_lerobot.policies.common import (
-    FetchPolicy,
-    current,
+    StatePolicy,
     dataset_transitions,
     mlp,
     one_torch_thread,
@@ -66,14 +64,18 @@ class Transitions(NamedTuple):
     mc_return: Tensor | None  # G(s), where a loss needs it
 
 
-def _indices(names: list[str], state_names: list[str], what: str) -> list[int]:
-    idx = [state_names.index(n) for n in names if n in state_names]
+def _indices(names: list[str] | None, all_names: list[str], what: str) -> list[int]:
+    """The dims `names` picks (None: all); names a state lacks are skipped (a preset serves tasks with and without an
+    object), but some must be there."""
+    if names is None:
+        return list(range(len(all_names)))
+    idx = [all_names.index(n) for n in names if n in all_names]
     if not idx:
-        raise ValueError(f"none of the {what} {names} is a dim of this state ({state_names[:5]}...)")
+        raise ValueError(f"none of the {what} {names} is a dim here ({all_names[:6]}...): name some of these")
     return idx
 
 
-class VinsPolicy(FetchPolicy):
+class VinsPolicy(StatePolicy):
     config_class = VinsConfig
     name = "vins"
 
@@ -87,6 +89,11 @@ class VinsPolicy(FetchPolicy):
         model_idx = None if c.model_state_names is None else _indices(c.model_state_names, state_names, "model_state_names")
         self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers, model_idx)
         value_idx = _indices(c.value_state_names, state_names, "value_state_names")
+        if c.search_action_names is not None:
+            unknown = sorted(set(c.search_action_names) - set(c.action_names))
+            if unknown or not c.search_action_names:
+                raise ValueError(f"search_action_names must be a non-empty subset of {c.action_names}, got"
+                                 f" {c.search_action_names}")
         self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
         self.value_target = copy.deepcopy(self.value).requires_grad_(False)
         perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
@@ -143,9 +150,9 @@ class VinsPolicy(FetchPolicy):
         if INDEX not in batch:
             raise ValueError(f"a vins training batch needs each frame's '{INDEX}' (LeRobot's datasets give it)")
         rows = demos.rows(batch[INDEX])
-        s, g = current(batch[c.state_key]), current(batch[c.goal_key])
-        demos.check_normalised(c.state_key, s, rows)
-        s_next = demos.observation(c.state_key)[demos.next_row[rows]]
+        s, g = c.state(batch), c.goal(batch)
+        demos.check_normalised(s, rows)
+        s_next = demos.state[demos.next_row[rows]]
         real_next = demos.real_next[rows]
         terminal = demos.done[rows] | ~real_next
         # What the env executed drives s', where the dataset records it; otherwise the label.
@@ -228,7 +235,7 @@ class VinsPolicy(FetchPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         c = self.config
-        s, g = current(batch[c.state_key]), current(batch[c.goal_key])
+        s, g = c.state(batch), c.goal(batch)
         candidates = self.candidates(s, g)  # (B, k, m)
         scores = self.score_candidates(s, g, candidates)  # (B, k)
         best = self.choose(scores)
@@ -252,7 +259,7 @@ class VinsPolicy(FetchPolicy):
         a0 = self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
         xi = torch.rand(s.shape[0], c.n_candidates, c.action_dim, generator=self._generator) * 2 - 1
         if c.search_action_names is not None:  # the other dims keep a0's value
-            xi = xi * torch.tensor([n in c.search_action_names for n in ACTION_NAMES], dtype=xi.dtype)
+            xi = xi * torch.tensor([n in c.search_action_names for n in c.action_names], dtype=xi.dtype)
         cands = (a0[:, None] + c.alpha * xi.to(s.device)).clamp(-1.0, 1.0)
         cands[:, 0] = a0
         return cands
