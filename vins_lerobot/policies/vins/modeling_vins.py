@@ -109,6 +109,9 @@ class VinsPolicy(StatePolicy):
             raise ValueError(f"--policy.reward=dataset reads {REWARD}, which the dataset lacks (it has"
                              f" {sorted(dataset_meta.features)}): use --policy.reward=success or add the column")
         demos = dataset_transitions(config, dataset_meta, dataset_stats, config.gamma, config.reward)
+        if max(demos.episode_lengths) < 2:
+            raise ValueError("every episode of the dataset has one frame: VINS learns M and V from transitions s -> s',"
+                             " which need episodes of 2 frames or more (bc trains on single frames)")
         if config.horizon is None:
             config.horizon = max(demos.episode_lengths)
         if config.reward_range is None:
