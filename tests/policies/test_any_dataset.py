@@ -173,3 +173,31 @@ def test_both_trainers_take_a_user_dataset_with_no_policy_flags(tmp_path, policy
     assert policy.config.goal_key == "observation.goal" and policy.config.state_names == ["s0", "s1"]
     batch = pre({"observation.state": torch.zeros(2), "observation.goal": torch.ones(2)})
     assert post(policy.select_action(batch)).shape == (1, 2)
+
+
+def test_the_policy_modules_import_only_lerobot_and_torch_of_the_project_s_stages():
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "for t in ('bc', 'vins', 'iql'):\n"
+            "    for part in ('configuration', 'modeling', 'processor'):\n"
+            "        __import__(f'vins_lerobot.policies.{t}.{part}_{t}')\n"
+            "print(sorted(m for m in sys.modules if m.startswith('vins_lerobot.') and"
+            " not m.startswith('vins_lerobot.policies')))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip() == "[]", run.stdout  # no env, data, training or eval module
+
+
+def test_a_dataset_of_unknown_origin_trains_to_steps_with_a_note_that_no_validation_env_is_known(tmp_path, caplog):
+    import logging
+
+    root = write_dataset(tmp_path / "ds")
+    cfg = config("vins", root, tmp_path / "run", steps=6)
+    cfg.eval_freq = 3  # pipelines/train.py's default asks for validation; this dataset names no env
+    with caplog.at_level(logging.INFO):
+        result = train(cfg, progress=False)
+    assert result.steps == 6 and result.best_step is None
+    assert any("no validation env is known" in r.getMessage() for r in caplog.records)
+    assert (tmp_path / "run" / "checkpoints" / "last").exists()

@@ -60,12 +60,15 @@ def test_a_search_margin_keeps_a0_unless_a_candidate_is_clearly_better(trained_c
     assert plain.choose(scores).tolist() == [1, 2, 1]
 
 
-def test_bad_search_options_are_refused():
+def test_bad_search_options_are_refused(trained_checkpoints):
     import pytest
 
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
-    with pytest.raises(ValueError, match="search_action_names must be a non-empty subset"):
-        VinsConfig(search_action_names=["yaw"])
+    # The action's names are the dataset's (Fetch's preset here), so a name is checked when the policy is built.
+    with pytest.raises(ValueError, match=r"search_action_names must be a non-empty subset of \['dx', 'dy', 'dz'"):
+        load_policy(trained_checkpoints["vins"], {"search_action_names": ["yaw"]})
+    with pytest.raises(ValueError, match="must name some action dims"):
+        VinsConfig(search_action_names=[])
     with pytest.raises(ValueError, match="search_margin must be >= 0"):
         VinsConfig(search_margin=-1.0)

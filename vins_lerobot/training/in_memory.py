@@ -109,6 +109,13 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     return out
 
 
+def validation_env_known(root: Path) -> bool:
+    """Whether the stopping rule can validate on the dataset's own env (a dataset make_demos wrote names it)."""
+    from vins_lerobot.data.check import dataset_env_id
+
+    return dataset_env_id(root) is not None
+
+
 def check_episodes(cfg: TrainPipelineConfig, root: Path) -> None:
     """--dataset.episodes must name episodes the dataset has (LeRobot's own error names none of them)."""
     import json
@@ -230,7 +237,10 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     n_frames = len(next(iter(data.values())))
     logging.info("training %s on %d frames of %s, in memory; output %s", cfg.policy.type, n_frames, root, cfg.output_dir)
     curve = None
-    if cfg.eval_freq > 0:
+    if cfg.eval_freq > 0 and not validation_env_known(root):
+        logging.info("no validation env is known for %s (its metadata names none): training to --steps=%d without"
+                     " validation; checkpoints/last is the result", root, cfg.steps)
+    elif cfg.eval_freq > 0:
         from vins_lerobot.training.learning_curve import LearningCurve
 
         curve = LearningCurve(cfg.output_dir, root, cfg.policy, preprocessor, cfg.eval.n_episodes)
