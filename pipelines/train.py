@@ -44,9 +44,20 @@ def _value(argv: list, name: str):
     return None
 
 
+def undashed(argv: list[str]) -> list[str]:
+    """--output-dir=X and --eval-freq 5 as LeRobot spells them (--output_dir, --eval_freq): one flag, two spellings."""
+    out = []
+    for arg in argv:
+        if arg.startswith("--") and len(arg) > 2:
+            name, sep, value = arg[2:].partition("=")
+            arg = f"--{name.replace('-', '_')}{sep}{value}"
+        out.append(arg)
+    return out
+
+
 def with_defaults(argv: list[str]) -> list[str]:
     """Our CPU defaults, then the user's flags (which win); repo_id and resume's config_path derived."""
-    argv = list(argv)
+    argv = undashed(argv)
     resume = (_value(argv, "resume") or "").lower() in ("true", "1")
     if resume:  # the checkpoint's train_config.json holds the run's settings; flags given still win
         extra = []

@@ -5,6 +5,7 @@ its own (signals, a kill) runs one."""
 
 import hashlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -73,6 +74,23 @@ def world(tmp_path_factory, push_demos, trained_checkpoints):
     weights = load_file(root / "other_weights/model.safetensors")
     first = next(k for k, v in weights.items() if v.ndim == 2)
     save_file({**weights, first: weights[first][:, :-3].contiguous()}, root / "other_weights/model.safetensors")
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    shutil.copytree(d, root / "nan_data")  # one NaN in observation.state
+    data = root / "nan_data/data/chunk-000/file-000.parquet"
+    table = pq.read_table(data)
+    states = table.column("observation.state").to_pylist()
+    states[7][0] = float("nan")
+    column = pa.array(states, type=table.schema.field("observation.state").type)
+    pq.write_table(table.set_column(table.schema.get_field_index("observation.state"), "observation.state", column),
+                   data)
+    shutil.copytree(d, root / "nan_stats")  # a NaN in stats.json
+    stats = json.loads((root / "nan_stats/meta/stats.json").read_text())
+    stats["observation.state"]["mean"][0] = float("nan")
+    (root / "nan_stats/meta/stats.json").write_text(json.dumps(stats))
+    shutil.copytree(c, root / "bc_weights")  # a vins checkpoint holding a bc policy's model.safetensors
+    shutil.copy(trained_checkpoints["bc"] / "model.safetensors", root / "bc_weights/model.safetensors")
     pick = make_demos(DemoConfig(task="pick", n=2, seed=1, out=root / "pick"), progress=False).out
     result = root / "result"
     result.mkdir()
@@ -186,6 +204,25 @@ CASES = [
         ("evaluate", ["--output_dir", "{root}/e11"]), ("diagnose", ["--dataset.root={D}"]),
         ("replay", ["--env", "push", "--seed", "1", "--out", "{root}/r4.rrd"]),
         ("train_rl", ["--env", "push", "--output_dir", "{root}/rl7"])]],
+    *[(f"{tool}-a-bc-policy-s-weights", tool, ["--policy.path={root}/bc_weights", *more], 2,
+       "holds the weights of a bc policy, not of the vins policy", []) for tool, more in [
+        ("evaluate", ["--output_dir", "{root}/e12"]), ("train_rl", ["--env", "push", "--output_dir", "{root}/rl9"])]],
+    # Non-finite data or stats, found before any training step.
+    *[(f"train-{policy}-nan-data", "train", [f"--policy.type={policy}", "--dataset.root={root}/nan_data",
+                                               f"--output_dir={{root}}/o_nan_{policy}"], 2,
+       "observation.state holds NaN or inf", []) for policy in ("bc", "vins")],
+    ("train-nan-stats", "train", ["--policy.type=vins", "--dataset.root={root}/nan_stats", "--output_dir={root}/o12"],
+     2, "holds NaN or inf in observation.state's mean", []),
+    # --set values typed by the config's fields, refused before any rollout.
+    ("evaluate-set-bool-not-a-bool", "evaluate", ["--policy.path={C}", "--set", "use_bc_prior=maybe", "--output_dir",
+                                                  "{root}/e13"], 2, "use_bc_prior takes bool", []),
+    ("evaluate-set-int-not-a-number", "evaluate", ["--policy.path={C}", "--set", "n_candidates=abc", "--output_dir",
+                                                   "{root}/e14"], 2, "n_candidates takes int", []),
+    ("evaluate-set-int-fractional", "evaluate", ["--policy.path={C}", "--set", "n_candidates=2.5", "--output_dir",
+                                                 "{root}/e15"], 2, "n_candidates takes int", []),
+    ("evaluate-set-unknown-action-dim", "evaluate", ["--policy.path={C}", "--set", "search_action_names=[yaw]",
+                                                     "--output_dir", "{root}/e16"], 2,
+     "search_action_names must be a non-empty subset of ['dx', 'dy', 'dz', 'gripper']", []),
     ("replay-push-policy-on-pick", "replay", ["--policy.path={C}", "--env", "pick", "--seed", "0", "--out",
                                               "{root}/r5.rrd"], 2, "the policy was trained on FetchPush-v4", []),
     ("diagnose-push-policy-on-pick", "diagnose", ["--policy.path={C}", "--dataset.root={pick}"], 2,
@@ -248,6 +285,9 @@ def test_hostile_input_is_refused_in_one_line_and_nothing_changes(world, case, m
     last = stderr.strip().splitlines()[-1]
     assert words in last and "Traceback" not in stderr, stderr[-2000:]
     assert {k: digest(world[k]) for k in unchanged} == before
+    kept = {str(world[k]) for k in ("result", "D", "notes")}
+    for out in (a for flag, a in zip(args, args[1:], strict=False) if flag in ("--output_dir", "--out")):
+        assert out in kept or not os.path.lexists(out), out  # a refused run makes no output folder
 
 
 def _wait_for(path: Path, timeout: float = 300) -> None:
@@ -347,3 +387,16 @@ def test_a_valid_250_character_name_is_written_in_full(tmp_path):
     write_text(tmp_path / ("r" * 250 + ".md"), "x")
     assert (tmp_path / ("r" * 250 + ".md")).read_text() == "x"
 
+
+
+@pytest.mark.slow
+def test_stock_lerobot_train_refuses_a_dataset_without_stats_instead_of_training_unnormalised(world, tmp_path):
+    out = tmp_path / "stock"
+    run = subprocess.run([str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=bc",
+                          "--dataset.repo_id=local/no_stats", f"--dataset.root={world['root'] / 'no_stats'}",
+                          f"--output_dir={out}", "--steps=2", "--batch_size=8", "--num_workers=0", "--eval_freq=0",
+                          "--wandb.enable=false"], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    assert run.returncode != 0
+    assert "has no statistics for observation.state" in run.stderr.strip().splitlines()[-1], run.stderr[-2000:]
+    assert not (out / "checkpoints").exists()

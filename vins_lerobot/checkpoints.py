@@ -43,11 +43,27 @@ def check_weights_fit(path: Path) -> None:
     config = policy_config(path)
     with contextlib.redirect_stdout(io.StringIO()):
         expected = {k: list(v.shape) for k, v in get_policy_class(config.type)(config).state_dict().items()}
+    held = set(header) - {"__metadata__"}
+    missing = sorted(set(expected) - held)
+    if missing:
+        raise CheckpointError(f"{path / 'model.safetensors'} holds the weights of {weights_owner(held)}, not of the"
+                              f" {config.type} policy its config.json names ({len(missing)} of its parameters are"
+                              f" absent, e.g. {missing[0]}); use the checkpoint they were saved with")
     for key, spec in header.items():
         if key in expected and spec.get("shape") != expected[key]:
             raise CheckpointError(f"{path / 'model.safetensors'} holds {key} of shape {spec.get('shape')} where its"
                                   f" config.json builds {expected[key]}: the weights belong to another checkpoint"
                                   " (another task?); use the checkpoint they were saved with")
+
+
+def weights_owner(keys: set[str]) -> str:
+    """Which policy type a state dict's keys belong to, from their top-level modules."""
+    tops = {k.split(".", 1)[0] for k in keys}
+    for name, modules in (("a vins policy", {"bc", "model", "value"}), ("a bc policy", {"actor"}),
+                          ("an iql policy", {"iql"}), ("a diffusion policy", {"diffusion"})):
+        if modules <= tops:
+            return name
+    return f"another policy (modules {sorted(tops)[:4]})"
 
 
 def read_json(path: Path) -> dict:
@@ -158,7 +174,55 @@ def policy_config(path: str | Path, overrides: dict | None = None):
     for key in overrides or {}:
         if not any(f.name == key for f in dataclasses.fields(config)):
             raise ValueError(f"a {config.type} policy has no option '{key}'")
-    return dataclasses.replace(config, **(overrides or {})) if overrides else config
+    if not overrides:
+        return config
+    return dataclasses.replace(config, **{k: typed_override(config, k, v) for k, v in overrides.items()})
+
+
+def typed_override(config, key: str, value):
+    """An eval-time option's value as its config field's type (bool, int, float, str, a list of them, or None where
+    the field allows it); a value of another type is refused, naming the option and what it takes."""
+    import types
+    import typing
+
+    hint = typing.get_type_hints(type(config))[key]
+    options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+        if type(None) in options:
+            return None
+    for option in (o for o in options if o is not type(None)):
+        converted = _as_type(option, value)
+        if converted is not _NOT:
+            return converted
+    wanted = " or ".join(getattr(o, "__name__", str(o)) for o in options).replace("NoneType", "none")
+    raise ValueError(f"--set {key}={value!r}: {key} takes {wanted}")
+
+
+_NOT = object()
+
+
+def _as_type(kind, value):
+    import typing
+
+    if typing.get_origin(kind) is list:
+        (item,) = typing.get_args(kind) or (object,)
+        if not isinstance(value, list):
+            return _NOT
+        items = [value if item is object else _as_type(item, v) for v in value]
+        return _NOT if any(i is _NOT for i in items) else items
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            return value.lower() == "true"
+        return _NOT
+    if kind is int:
+        return value if isinstance(value, int) and not isinstance(value, bool) else _NOT
+    if kind is float:
+        return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else _NOT
+    if kind is str:
+        return value if isinstance(value, str) else _NOT
+    return value
 
 
 def load_policy(path: str | Path, overrides: dict | None = None):

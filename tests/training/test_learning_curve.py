@@ -120,12 +120,13 @@ def test_a_learning_curve_that_cannot_be_evaluated_is_one_clear_error(flags, mes
 def test_a_resumed_run_continues_its_learning_curve(push_demos, tmp_path):
     out = tmp_path / "o"
     base = [sys.executable, str(ROOT / "pipelines/train.py")]
-    first = subprocess.run(base + ["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={out}",
-                                   "--steps=20", "--save_freq=10", "--eval_freq=10", "--eval.n_episodes=2"],
+    # The dashed spellings the README promises (--output-dir, --eval-freq) are the same flags.
+    first = subprocess.run(base + ["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output-dir={out}",
+                                   "--steps=20", "--save-freq", "10", "--eval-freq=10", "--eval.n-episodes=2"],
                            capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert first.returncode == 0, first.stderr[-2000:]
     resumed = subprocess.run(base + ["--resume=true", f"--output_dir={out}", "--steps=30"],
                              capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     with (out / "learning_curve.csv").open() as f:
-        assert [int(float(r["step"])) for r in csv.DictReader(f)] == [10, 20, 30]
+        assert [r["step"] for r in csv.DictReader(f)] == ["10", "20", "30"]  # whole steps, before the resume too

@@ -230,12 +230,33 @@ class StatePolicy(PreTrainedPolicy):
     config_class = StatePolicyConfig
     name = "state"  # not registered: only the subclasses' configs are
 
-    def __init__(self, config: StatePolicyConfig, dataset_meta=None):
+    def __init__(self, config: StatePolicyConfig, dataset_meta=None, dataset_stats=None):
         check_policy_config(self.name, config, self.config_class)
         super().__init__(config)
         config.resolve_inputs(dataset_meta)
         if dataset_meta is not None:  # built for training: the trainer's updates run on the process's threads
+            if not config.pretrained_path:  # a fresh policy is normalised by the dataset's stats
+                check_stats(config, dataset_stats, dataset_meta)
             set_cpu_threads(config)
+
+
+def check_stats(config: StatePolicyConfig, stats: dict | None, dataset_meta) -> None:
+    """The dataset's stats for every feature the policy normalises, finite, before any training: without them
+    LeRobot's normaliser passes values through unnormalised, and a NaN in them poisons every step."""
+    root = getattr(dataset_meta, "root", "the dataset")
+    where = f"{root}/meta/stats.json"
+    normalised = {k: f for k, f in {**config.input_features, **config.output_features}.items()
+                  if config.normalization_mapping.get(f.type.value, NormalizationMode.IDENTITY)
+                  is not NormalizationMode.IDENTITY}
+    for key in normalised:
+        feature_stats = (stats or {}).get(key)
+        if feature_stats is None:
+            raise ValueError(f"{where} has no statistics for {key}, which the {config.type} policy normalises by:"
+                             " recompute the dataset's stats (LeRobot's compute_stats) or rewrite the dataset")
+        for name, value in feature_stats.items():
+            if name in ("mean", "std", "min", "max") and not torch.isfinite(torch.as_tensor(value, dtype=torch.float64)).all():
+                raise ValueError(f"{where} holds NaN or inf in {key}'s {name}: the data it was computed from has"
+                                 " non-finite values; fix the data and recompute the stats")
 
 
 def set_cpu_threads(config: StatePolicyConfig) -> None:

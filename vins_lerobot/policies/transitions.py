@@ -97,6 +97,12 @@ class DatasetTransitions(nn.Module):
         row_of_index = torch.full((int(index.max()) + 1,), -1, dtype=torch.long)
         row_of_index[index] = torch.arange(n)
         raw = {k: torch.as_tensor(columns[k], dtype=torch.float32).reshape(n, -1) for k in observation_keys}
+        for key in [*observation_keys, *(k for k in (ACTION, EXECUTED_ACTION, REWARD) if k in columns)]:
+            values = raw[key] if key in raw else torch.as_tensor(columns[key], dtype=torch.float32)
+            bad = ~torch.isfinite(values.reshape(n, -1)).all(dim=1)
+            if bad.any():
+                raise ValueError(f"the dataset's {key} holds NaN or inf (frame index {int(index[bad][0])}, and"
+                                 f" {int(bad.sum()) - 1} more): fix or drop those frames before training")
         normalised = normalize(dict(raw))
         self.register_buffer("state", torch.cat([normalised[k].reshape(n, -1).float() for k in state_keys], dim=-1),
                              persistent=False)

@@ -100,6 +100,16 @@ def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torc
     return tensors
 
 
+def check_finite(tensors: dict[str, torch.Tensor]) -> None:
+    """NaN or inf in a column would poison every update it reaches: named before any training step."""
+    for key, values in tensors.items():
+        if values.is_floating_point():
+            bad = ~torch.isfinite(values.reshape(len(values), -1)).all(dim=1)
+            if bad.any():
+                raise TrainingError(f"the dataset's {key} holds NaN or inf (row {int(bad.nonzero()[0])}, and"
+                                    f" {int(bad.sum()) - 1} more): fix or drop those frames before training")
+
+
 def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[str, torch.Tensor]:
     """Run the policy's own preprocessor once over the whole dataset; keep columns it does not know."""
     processed = preprocessor(dict(tensors))
@@ -233,6 +243,7 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
 
     device = torch.device(cfg.policy.device or "cpu")
     raw = load_training_tensors(dataset, cfg.policy)
+    check_finite(raw)
     data = {k: v.to(device) for k, v in normalised_tensors(raw, preprocessor).items()}
     n_frames = len(next(iter(data.values())))
     logging.info("training %s on %d frames of %s, in memory; output %s", cfg.policy.type, n_frames, root, cfg.output_dir)

@@ -176,7 +176,8 @@ class LearningCurve:
 
 def read_curve(path: Path) -> list[dict]:
     with Path(path).open() as f:
-        return [{k: float(v) for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
+        return [{k: int(float(v)) if k == "step" else float(v) for k, v in r.items() if v != ""}
+                for r in csv.DictReader(f)]
 
 
 def plot_curves(curves: dict[str, list[dict]], out: Path, title: str | None = None) -> None:

@@ -31,7 +31,7 @@ class BcPolicy(StatePolicy):
     name = "bc"
 
     def __init__(self, config: BcConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        super().__init__(config, dataset_meta)
+        super().__init__(config, dataset_meta, dataset_stats)
         self.actor = BCActor(config.state_dim, config.goal_dim, config.action_dim, config.hidden_dim,
                              config.n_hidden_layers)
 

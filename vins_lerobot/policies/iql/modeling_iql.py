@@ -20,7 +20,7 @@ class IqlPolicy(StatePolicy):
         from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
         from torchrl.objectives import IQLLoss, SoftUpdate
 
-        super().__init__(config, dataset_meta)
+        super().__init__(config, dataset_meta, dataset_stats)
         # Built for training: (s', r, done, the executed action) of every frame, looked up by its index.
         self.demos = None if dataset_meta is None else dataset_transitions(config, dataset_meta, dataset_stats,
                                                                            config.gamma)

@@ -87,6 +87,15 @@ class VinsConfig(StatePolicyConfig):
     search_action_names: list[str] | None = None
     search_margin: float = 0.0
 
+    def check_search_action_names(self) -> None:
+        """search_action_names must be action dims, once the action's names are known (read from the dataset)."""
+        if self.search_action_names is None or self.action_names is None:
+            return
+        unknown = sorted(set(self.search_action_names) - set(self.action_names))
+        if unknown:
+            raise ValueError(f"search_action_names must be a non-empty subset of {self.action_names}, got"
+                             f" {self.search_action_names}")
+
     def _discounted_steps(self) -> float:
         """sum_{t < horizon} gamma^t: what a reward of 1 every step sums to."""
         if self.horizon is None:
@@ -127,6 +136,7 @@ class VinsConfig(StatePolicyConfig):
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
         if self.search_action_names == []:
             raise ValueError("search_action_names must name some action dims (None: all of them), got []")
+        self.check_search_action_names()
         if not (self.value_lr > 0 and self.model_lr > 0):
             raise ValueError(f"value_lr and model_lr must be > 0, got {self.value_lr} and {self.model_lr}")
         if not self.search_margin >= 0:

@@ -80,7 +80,7 @@ class VinsPolicy(StatePolicy):
     name = "vins"
 
     def __init__(self, config: VinsConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        super().__init__(config, dataset_meta)
+        super().__init__(config, dataset_meta, dataset_stats)
         # Built for training (LeRobot passes the dataset's metadata): the dataset's transitions, by frame index.
         self.demos = None if dataset_meta is None else self.dataset_transitions(config, dataset_meta, dataset_stats)
         state_names = config.state_names
@@ -89,11 +89,7 @@ class VinsPolicy(StatePolicy):
         model_idx = None if c.model_state_names is None else _indices(c.model_state_names, state_names, "model_state_names")
         self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers, model_idx)
         value_idx = _indices(c.value_state_names, state_names, "value_state_names")
-        if c.search_action_names is not None:
-            unknown = sorted(set(c.search_action_names) - set(c.action_names))
-            if unknown or not c.search_action_names:
-                raise ValueError(f"search_action_names must be a non-empty subset of {c.action_names}, got"
-                                 f" {c.search_action_names}")
+        c.check_search_action_names()
         self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
         self.value_target = copy.deepcopy(self.value).requires_grad_(False)
         perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
@@ -115,10 +111,7 @@ class VinsPolicy(StatePolicy):
         if config.horizon is None:
             config.horizon = max(demos.episode_lengths)
         if config.reward_range is None:
-            lo, hi = float(demos.reward.min()), float(demos.reward.max())
-            if not (torch.isfinite(demos.reward).all()):
-                raise ValueError(f"the dataset's {REWARD} holds NaN or inf, so V cannot be bounded: fix the column or"
-                                 " use --policy.reward=success")
+            lo, hi = float(demos.reward.min()), float(demos.reward.max())  # finite: the table refuses NaN and inf
             config.reward_range = [-1.0, 0.0] if config.reward == "success" else [lo, hi]
         return demos
 
