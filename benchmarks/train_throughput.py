@@ -4,14 +4,12 @@
 
 Rows: pipelines/train.py's in-memory loop for vins (its bounded value function: clipped targets and the
 regression on the return) and for the paper-literal value function (`clip_targets=false mc_value_weight=0`); a bare
-PyTorch loop with the same networks and losses on in-memory tensors; stock lerobot-train (timed as the
-difference of a long and a short run, so its start-up cancels). Targets: pipelines/train.py >= 0.8x the bare
-loop and >= 30x stock lerobot-train; bounding V costs <= 5% (bounded / paper-literal >= 0.95); vins
-select_action <= 2 ms a call at the default k on one thread.
+PyTorch loop with the same networks and losses on in-memory tensors. Targets: pipelines/train.py >= 0.8x the bare
+loop; bounding V costs <= 5% (bounded / paper-literal >= 0.95); vins select_action <= 2 ms a call at the default k on
+one thread. Stock lerobot-train against pipelines/train.py: benchmarks/stock_train.py.
 """
 
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -63,20 +61,6 @@ def bare_rate(root: Path, steps: int, batch: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def stock_rate(root: Path, batch: int, tmp: Path, short: int = 5, long: int = 25) -> float:
-    def wall(steps: int) -> float:
-        out = tmp / f"stock_{steps}"
-        cmd = [str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=vins",
-               f"--dataset.repo_id=local/{root.name}", f"--dataset.root={root}", f"--output_dir={out}",
-               f"--steps={steps}", f"--batch_size={batch}", "--num_workers=0", "--eval_freq=0",
-               "--save_checkpoint=false", "--wandb.enable=false", "--log_freq=1000"]
-        start = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
-        return time.perf_counter() - start
-
-    return (long - short) / (wall(long) - wall(short))
-
-
 def select_action_latency_ms(root: Path, calls: int = 500) -> float:
     cfg = VinsConfig()
     ds = LeRobotDataset(f"local/{root.name}", root=root)
@@ -107,13 +91,11 @@ def main() -> None:
             pipeline = max(pipeline, pipeline_rate(a.dataset, a.steps, a.batch, Path(tmp) / f"pipeline{r}"))
             paper = max(paper, pipeline_rate(a.dataset, a.steps, a.batch, Path(tmp) / f"paper{r}", **PAPER_LITERAL))
             bare = max(bare, bare_rate(a.dataset, a.steps, a.batch))
-        stock = stock_rate(a.dataset, a.batch, Path(tmp))
     latency = select_action_latency_ms(a.dataset)
     print(f"vins training on {a.dataset.name}, batch {a.batch}, one thread:")
     print(f"  pipelines/train.py   {pipeline:8.1f} steps/s")
     print(f"  paper-literal V      {paper:8.1f} steps/s   bounded/paper  = {pipeline / paper:5.2f}  (target >= 0.95)")
     print(f"  bare PyTorch loop    {bare:8.1f} steps/s   pipeline/bare  = {pipeline / bare:5.2f}  (target >= 0.8)")
-    print(f"  stock lerobot-train  {stock:8.2f} steps/s   pipeline/stock = {pipeline / stock:5.1f}  (target >= 30)")
     print(f"vins select_action at k={VinsConfig().n_candidates}: {latency:.2f} ms a call (target <= 2 ms)")
 
 
