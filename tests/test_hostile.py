@@ -279,15 +279,17 @@ def test_hostile_input_is_refused_in_one_line_and_nothing_changes(world, case, m
     places = {k: str(v) for k, v in world.items()}
     args = [a.format(**places) for a in args]
     before = {k: digest(world[k]) for k in unchanged}
+    outputs = [a for flag, a in zip(args, args[1:], strict=False) if flag in ("--output_dir", "--out")]
+    outputs += [a.split("=", 1)[1] for a in args if a.startswith("--output_dir=")]
+    existed = {out: os.path.lexists(out) for out in outputs}
     monkeypatch.chdir(world["root"])
     returncode, stderr = run_in_process(name, args, monkeypatch, capsys)
     assert returncode == code, stderr[-2000:]
     last = stderr.strip().splitlines()[-1]
     assert words in last and "Traceback" not in stderr, stderr[-2000:]
     assert {k: digest(world[k]) for k in unchanged} == before
-    kept = {str(world[k]) for k in ("result", "D", "notes")}
-    for out in (a for flag, a in zip(args, args[1:], strict=False) if flag in ("--output_dir", "--out")):
-        assert out in kept or not os.path.lexists(out), out  # a refused run makes no output folder
+    for out in outputs:
+        assert existed[out] or not os.path.lexists(out), out  # a refused run leaves no output folder behind
 
 
 def _wait_for(path: Path, timeout: float = 300) -> None:

@@ -201,3 +201,24 @@ def test_a_dataset_of_unknown_origin_trains_to_steps_with_a_note_that_no_validat
     assert result.steps == 6 and result.best_step is None
     assert any("no validation env is known" in r.getMessage() for r in caplog.records)
     assert (tmp_path / "run" / "checkpoints" / "last").exists()
+
+
+def test_a_run_that_fails_or_is_interrupted_before_writing_leaves_no_output_folder(tmp_path, monkeypatch):
+    one_frame = write_dataset(tmp_path / "one", frames=1)
+    with pytest.raises(ValueError, match="one frame"):
+        train(config("vins", one_frame, tmp_path / "failed"), progress=False)
+    assert not (tmp_path / "failed").exists()  # it blocked both --resume and a fresh run
+
+    from vins_lerobot.policies.bc.modeling_bc import BcPolicy
+
+    def interrupted(self, batch):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(BcPolicy, "forward", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(config("bc", write_dataset(tmp_path / "ds"), tmp_path / "interrupted"), progress=False)
+    assert not (tmp_path / "interrupted").exists()
+    (tmp_path / "kept").mkdir()  # a folder that was there before is left alone
+    with pytest.raises(FileExistsError):
+        train(config("bc", tmp_path / "ds", tmp_path / "kept"), progress=False)
+    assert (tmp_path / "kept").is_dir()

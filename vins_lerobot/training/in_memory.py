@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -210,6 +211,28 @@ def report_value_range(policy) -> None:
 
 
 def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False) -> TrainResult:
+    """`train_in_memory`, and a run that fails or is interrupted before it writes any file leaves no output folder
+    behind (one would block both --resume and a fresh run)."""
+    existed = cfg.output_dir is not None and os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
+    try:
+        return train_in_memory(cfg, progress, stop_at_ceiling)
+    except BaseException:
+        if not existed and cfg.output_dir is not None:
+            remove_if_empty(Path(cfg.output_dir))
+        raise
+
+
+def remove_if_empty(folder: Path) -> None:
+    """Delete `folder` if it holds folders only (no file, no link): what a run that wrote nothing leaves."""
+    import shutil
+
+    if name_too_long(folder):
+        return
+    if folder.is_dir() and not folder.is_symlink() and all(p.is_dir() and not p.is_symlink() for p in folder.rglob("*")):
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False) -> TrainResult:
     """Train `cfg.policy` on `cfg.dataset` into `cfg.output_dir` (LeRobot's checkpoint layout).
 
     With `cfg.eval_freq` > 0, the policy is also evaluated every `eval_freq` steps on `cfg.eval.n_episodes`
