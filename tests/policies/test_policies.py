@@ -166,13 +166,17 @@ def test_iql_is_deterministic_on_the_cpu_and_refuses_bad_options(push_demos, tra
             IqlConfig(**bad)
 
 
-def test_a_dataset_with_the_goal_under_its_older_key_is_refused_naming_the_fix():
+def test_a_goal_named_observation_goal_is_recognised_and_the_rest_is_the_state():
     from lerobot.configs.types import FeatureType, PolicyFeature
 
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.bc.modeling_bc import BcPolicy
 
     config = BcConfig(input_features={"observation.state": PolicyFeature(FeatureType.STATE, (25,)),
-                                      "observation.goal": PolicyFeature(FeatureType.STATE, (3,))},
+                                      "observation.goal": PolicyFeature(FeatureType.STATE, (3,)),
+                                      "observation.environment_state": PolicyFeature(FeatureType.ENV, (6,))},
                       output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))})
-    with pytest.raises(ValueError, match="names the goal 'observation.goal'.*make_demos.py --overwrite"):
-        config.validate_features()
+    policy = BcPolicy(config)
+    assert config.goal_key == "observation.goal"
+    assert config.state_keys == ["observation.state", "observation.environment_state"] and config.state_dim == 31
+    assert policy.actor.net[0].in_features == 31 + 3

@@ -171,6 +171,9 @@ class StatePolicyConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         vectors = [k for k, f in self.input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        if self.state_keys is None:
+            raise ValueError(f"the {self.type} policy's inputs are read from the dataset when the policy is built"
+                             " (resolve_inputs); build it, or pass --policy.state_keys")
         if not self.state_keys:
             raise ValueError(f"the {self.type} policy reads a state (observation.* vectors) and the dataset has none"
                              f" (its inputs are {sorted(self.input_features) or 'none'}): these policies need a state"

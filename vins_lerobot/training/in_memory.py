@@ -27,7 +27,6 @@ from lerobot.utils.train_utils import (
     get_step_checkpoint_dir,
     load_training_state,
     save_checkpoint,
-    update_last_checkpoint,
 )
 
 from vins_lerobot.atomic import name_too_long
@@ -184,6 +183,14 @@ def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, opt
         save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
 
 
+def update_last_link(checkpoint_dir: Path) -> None:
+    """Point checkpoints/last at `checkpoint_dir` in one rename (LeRobot's own update unlinks, then links: a kill
+    between the two leaves no `last`)."""
+    from vins_lerobot.atomic import point_symlink
+
+    point_symlink(checkpoint_dir.parent / "last", checkpoint_dir.name)
+
+
 def update_best_checkpoint(checkpoint_dir: Path) -> None:
     """Point checkpoints/best at `checkpoint_dir`, replacing the link in one rename."""
     from vins_lerobot.atomic import point_symlink
@@ -296,7 +303,7 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
             logs = logs or {}  # stock policies (Diffusion) return None
             if not math.isfinite(loss.item()):
                 if last_good is not None and last_good != last_saved:  # --resume continues from good weights
-                    update_last_checkpoint(last_good)
+                    update_last_link(last_good)
                 elif last_good is None and last_saved is not None:  # every checkpoint of this run is bad
                     (last_saved.parent / "last").unlink(missing_ok=True)
                 where = f"; the last good checkpoint is {last_good}" if last_good else "; no good checkpoint was written"
@@ -331,7 +338,7 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
                 checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
                 save_checkpoint_atomically(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor,
                                            postprocessor)
-                update_last_checkpoint(checkpoint_dir)
+                update_last_link(checkpoint_dir)
                 last_saved = checkpoint_dir
                 if evaluated and best_curve_step(curve.rows) == step:
                     update_best_checkpoint(checkpoint_dir)
