@@ -18,7 +18,6 @@ episodes); training itself is unchanged by them. --eval_freq=0 turns both off.
 
 import contextlib
 import logging
-import os
 import sys
 from pathlib import Path
 
@@ -75,29 +74,9 @@ def with_defaults(argv: list[str]) -> list[str]:
         from vins_lerobot.checkpoints import check_resumable
 
         last = Path(out) / "checkpoints" / "last"
-        restore_last_link(last)
         check_resumable(last)  # a CheckpointError naming what is missing or damaged
         extra.append(f"--config_path={last / 'pretrained_model' / 'train_config.json'}")
     return extra + argv
-
-
-def restore_last_link(last: Path) -> None:
-    """A kill inside stock LeRobot's update of checkpoints/last (unlink, then link) leaves none: link the newest
-    complete checkpoint again, and say so."""
-    from vins_lerobot.atomic import point_symlink
-    from vins_lerobot.checkpoints import CheckpointError, check_resumable
-
-    if os.path.lexists(last) or not last.parent.is_dir():
-        return
-    for candidate in sorted((p for p in last.parent.iterdir() if p.name.isdigit() and p.is_dir()), reverse=True):
-        try:
-            check_resumable(candidate)
-        except CheckpointError:
-            continue
-        point_symlink(last, candidate.name)
-        print(f"note: {last} was missing; resuming from {candidate.name}, the newest complete checkpoint",
-              file=sys.stderr)
-        return
 
 
 @contextlib.contextmanager

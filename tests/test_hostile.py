@@ -333,7 +333,10 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
-    assert err.strip().splitlines()[-1].startswith("interrupted: ") and "Traceback" not in err
+    # multiprocessing's resource tracker is a process of its own: on a loaded machine its warning about a semaphore
+    # may land after our last line; every line of ours ends with the interrupted one.
+    ours = [line for line in err.strip().splitlines() if "resource_tracker" not in line]
+    assert ours[-1].startswith("interrupted: ") and "Traceback" not in err
     deadline = time.time() + 20  # the pool's resource tracker exits a moment after its parent
     while [pid for pid in children if Path(f"/proc/{pid}").exists()] and time.time() < deadline:
         time.sleep(0.2)

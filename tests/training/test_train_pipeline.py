@@ -42,19 +42,6 @@ def test_resume_continues_exactly_where_an_uninterrupted_run_goes(push_demos, tr
     assert steps["step"] == 20
 
 
-def test_resume_finds_the_newest_complete_checkpoint_when_a_kill_left_no_last_link(push_demos, train_config,
-                                                                                 tmp_path):
-    straight = train(train_config("bc", push_demos.out, tmp_path / "straight", steps=20), progress=False)
-    train(train_config("bc", push_demos.out, tmp_path / "run", steps=10), progress=False)  # 000005 and 000010
-    (tmp_path / "run/checkpoints/last").unlink()  # what a kill between LeRobot's unlink and symlink leaves
-    result = run(["--resume=true", f"--output_dir={tmp_path / 'run'}", "--steps=20", "--save_freq=10"], tmp_path)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "resuming from 000010, the newest complete checkpoint" in result.stderr
-    resumed = load_file(tmp_path / "run/checkpoints/last/pretrained_model/model.safetensors")
-    expected = straight.policy.state_dict()
-    assert all(torch.equal(resumed[k], expected[k]) for k in resumed)
-
-
 def test_missing_dataset_root_is_one_clear_error(tmp_path):
     result = run(["--policy.type=vins", f"--dataset.root={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'o'}"],
                  tmp_path)
