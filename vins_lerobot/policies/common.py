@@ -129,7 +129,7 @@ class StatePolicyConfig(PreTrainedConfig):
         """State keys, goal, names and the action normalisation, from the preset and the dataset, where unset."""
         if self.state_keys is None:
             self.apply_preset(getattr(dataset_meta, "robot_type", None))
-        vectors = [k for k, f in self.input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        vectors = self.vector_features
         if self.state_keys is None:
             if self.goal_key is None:
                 self.goal_key = next((k for k in vectors if k.split(".", 1)[-1] in GOAL_NAMES), None)
@@ -169,8 +169,13 @@ class StatePolicyConfig(PreTrainedConfig):
     def get_scheduler_preset(self):
         return None
 
+    @property
+    def vector_features(self) -> list[str]:
+        """The input features that are state vectors (LeRobot's STATE and ENV types), in the dataset's order."""
+        return [k for k, f in self.input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+
     def validate_features(self) -> None:
-        vectors = [k for k, f in self.input_features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)]
+        vectors = self.vector_features
         if self.state_keys is None:
             raise ValueError(f"the {self.type} policy's inputs are read from the dataset when the policy is built"
                              " (resolve_inputs); build it, or pass --policy.state_keys")
@@ -248,9 +253,9 @@ def check_stats(config: StatePolicyConfig, stats: dict | None, dataset_meta) -> 
     LeRobot's normaliser passes values through unnormalised, and a NaN in them poisons every step."""
     root = getattr(dataset_meta, "root", "the dataset")
     where = f"{root}/meta/stats.json"
-    normalised = {k: f for k, f in {**config.input_features, **config.output_features}.items()
+    normalised = [k for k, f in {**config.input_features, **config.output_features}.items()
                   if config.normalization_mapping.get(f.type.value, NormalizationMode.IDENTITY)
-                  is not NormalizationMode.IDENTITY}
+                  is not NormalizationMode.IDENTITY]
     for key in normalised:
         feature_stats = (stats or {}).get(key)
         if feature_stats is None:
