@@ -57,7 +57,7 @@ def main() -> None:
     with torch.no_grad():
         for i in range(a.calls):
             start = time.perf_counter()
-            action = post(policy.select_action(pre(observation_batch([observation]))))
+            action = post(policy.select_action(pre(observation_batch(task, [observation]))))
             latencies.append(1000 * (time.perf_counter() - start))
             observation, *_ = env.step(action[0].numpy())
             if i % 50 == 49:

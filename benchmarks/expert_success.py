@@ -24,7 +24,7 @@ def measure(task: str, episodes: int, noise: float, seed: int) -> dict:
     start = time.perf_counter()
     for _ in range(episodes):
         s = next(seeds)
-        ep = rollout(env, expert, s, noise, np.random.default_rng([s, 1]))
+        ep = rollout(env, get_task(task), expert, s, noise, np.random.default_rng([s, 1]))
         final += ep.success
         any_step += ep.success_any
         if not ep.success:

@@ -16,7 +16,7 @@ import numpy as np
 from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.data.demos import DemoConfig, make_demos
 from vins_lerobot.data.rollout import rollout
-from vins_lerobot.envs.fetch import make_env
+from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.experts import make_expert
 from vins_lerobot.seeds import reset_seeds
 
@@ -29,7 +29,7 @@ def bare_rollouts(task: str, n: int, seed: int) -> tuple[int, float]:
     for s in reset_seeds(seed):
         if kept == n:
             break
-        episode = rollout(env, expert, s, 0.0, np.random.default_rng([s, 1]))
+        episode = rollout(env, get_task(task), expert, s, 0.0, np.random.default_rng([s, 1]))
         kept += episode.success
         frames += episode.length * episode.success
     return frames, time.perf_counter() - start

@@ -43,7 +43,7 @@ def main() -> None:
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     import vins_lerobot.policies  # noqa: F401
-    from vins_lerobot.envs.fetch import make_env
+    from vins_lerobot.envs.fetch import get_task, make_env
     from vins_lerobot.eval.rollout import observation_batch
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.policies.vins.modeling_vins import VinsPolicy
@@ -53,7 +53,7 @@ def main() -> None:
     ds = LeRobotDataset(f"local/{a.dataset.name}", root=a.dataset)
     policy = make_policy(cfg, ds_meta=ds.meta).eval()
     pre, _ = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
-    batch = pre(observation_batch([make_env("push").reset(seed=1)[0]]))
+    batch = pre(observation_batch(get_task("push"), [make_env("push").reset(seed=1)[0]]))
     unguarded = VinsPolicy.select_action.__wrapped__.__get__(policy)
 
     stop = mp.Event()

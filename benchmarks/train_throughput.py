@@ -26,7 +26,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.policies.factory import make_policy, make_pre_post_processors  # noqa: E402
 
 from vins_lerobot.cli import ArgumentParser  # noqa: E402
-from vins_lerobot.envs.fetch import make_env  # noqa: E402
+from vins_lerobot.envs.fetch import get_task, make_env  # noqa: E402
 from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E402
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
@@ -67,7 +67,7 @@ def select_action_latency_ms(root: Path, calls: int = 500) -> float:
     policy = make_policy(cfg, ds_meta=ds.meta).eval()
     pre, _ = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
     env = make_env("push")
-    batch = pre(observation_batch([env.reset(seed=1)[0]]))
+    batch = pre(observation_batch(get_task("push"), [env.reset(seed=1)[0]]))
     for _ in range(50):
         policy.select_action(batch)
     start = time.perf_counter()

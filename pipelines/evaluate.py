@@ -67,7 +67,8 @@ def main(argv=None) -> int:
                         " --perturb_duration steps) or object:M (the object moved M metres); 0 = none")
     p.add_argument("--perturb_step", type=int, default=DEFAULT_STEP, help="the env step the perturbation starts at")
     p.add_argument("--perturb_duration", type=int, default=DEFAULT_DURATION, help="steps of the gripper push")
-    p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
+    p.add_argument("--env", default=None, metavar="TASK",
+                   help=f"{', '.join(sorted(TASKS))} or metaworld/<task> (default: the task of the policy's dataset)")
     p.add_argument("--eval.n_episodes", dest="n_episodes", type=int, default=500, help="evaluation episodes")
     p.add_argument("--oracle_model", action="store_true", help="vins: score candidates with the true simulator")
     p.add_argument("--set", dest="overrides", type=parse_override, action="append", default=[], metavar="KEY=VALUE",

@@ -1,4 +1,5 @@
-"""Scripted Fetch experts into a LeRobot dataset: `python pipelines/make_demos.py --env push --n 200`."""
+"""Scripted experts into a LeRobot dataset: `python pipelines/make_demos.py --env push --n 200` (Fetch) or
+`--env metaworld/push-v3 --n 10` (Meta-World v3)."""
 
 from __future__ import annotations
 
@@ -48,10 +49,12 @@ def non_negative_float(text: str) -> float:
 
 def parse_args(argv=None) -> tuple[argparse.ArgumentParser, DemoConfig]:
     p = ArgumentParser(description=__doc__)
-    p.add_argument("--env", choices=sorted(TASKS), default="push", help="Fetch task (default: push)")
+    p.add_argument("--env", default="push", metavar="TASK",
+                   help=f"a Fetch task ({', '.join(sorted(TASKS))}) or metaworld/<task>, e.g. metaworld/push-v3"
+                   " (default: push)")
     p.add_argument("--n", type=positive_int, default=200, help="successful episodes to keep (default: 200)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="draws the reset seeds and the noise (default: 0)")
-    p.add_argument("--out", type=Path, default=None, help="dataset folder (default: datasets/fetch_<env>_<n>)")
+    p.add_argument("--out", type=Path, default=None, help="dataset folder (default: datasets/<family>_<task>_<n>[_noise<sigma>])")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     p.add_argument("--noise", type=non_negative_float, default=0.0, metavar="SIGMA",
                    help="gaussian noise std on the executed action; the clean action is the label")

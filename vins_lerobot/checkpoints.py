@@ -135,15 +135,14 @@ def check_policy_matches_task(config: dict, task, policy_path: Path | None = Non
     from lerobot.utils.constants import ACTION
 
     from vins_lerobot.data.check import dataset_env_id
-    from vins_lerobot.envs.fetch import ACTION_DIM
-
     state_key = (config.get("state_keys") or [config.get("state_key") or "observation.state"])[0]
     state_shape = config.get("input_features", {}).get(state_key, {}).get("shape")
     if state_shape and state_shape[0] != task.state_dim:
         raise CheckpointError(f"the policy takes a {state_shape[0]}-dim state but {task.env_id} has {task.state_dim}:"
                               " it was trained on another task; pass the matching --env")
-    if config.get("output_features", {}).get(ACTION, {}).get("shape", [ACTION_DIM])[0] != ACTION_DIM:
-        raise CheckpointError(f"the policy's action is not the {ACTION_DIM}-dim Fetch action")
+    if config.get("output_features", {}).get(ACTION, {}).get("shape", [task.action_dim])[0] != task.action_dim:
+        raise CheckpointError(f"the policy's action is not {task.env_id}'s {task.action_dim}-dim action: it was trained"
+                              " on another task; pass the matching --env")
     trained_on = checkpoint_dataset_root(Path(policy_path)) if policy_path is not None else None
     if trained_on is not None and (trained_on / "meta/info.json").is_file():
         env_id = dataset_env_id(trained_on)

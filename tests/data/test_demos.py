@@ -108,7 +108,7 @@ def test_bulk_writer_writes_what_stock_save_episode_writes(tmp_path):
 
     task = get_task("pick")
     env, expert = make_env(task), make_expert("pick")
-    episodes = [rollout(env, expert, s, 0.1, np.random.default_rng(s)) for s in range(3)]
+    episodes = [rollout(env, task, expert, s, 0.1, np.random.default_rng(s)) for s in range(3)]
     features = demo_features(task)
     bulk = EpisodeWriter(tmp_path / "bulk", "local/bulk", features, FPS, task.instruction, flush_every=2)
     for e in episodes:

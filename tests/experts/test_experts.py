@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from vins_lerobot.data.rollout import rollout
-from vins_lerobot.envs.fetch import make_env
+from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.experts import make_expert
 from vins_lerobot.seeds import reset_seeds
 
@@ -13,7 +13,7 @@ from vins_lerobot.seeds import reset_seeds
 def test_expert_succeeds_on_fresh_seeds(task):
     env, expert = make_env(task), make_expert(task)
     seeds = reset_seeds(777)
-    episodes = [rollout(env, expert, next(seeds)) for _ in range(30)]
+    episodes = [rollout(env, get_task(task), expert, next(seeds)) for _ in range(30)]
     assert sum(e.success for e in episodes) >= 29
     assert all(e.length == 50 for e in episodes)
 

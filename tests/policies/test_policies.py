@@ -9,7 +9,7 @@ import torch
 from lerobot.policies.factory import get_policy_class
 
 from vins_lerobot.checkpoints import load_policy
-from vins_lerobot.envs.fetch import make_env
+from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.eval.rollout import observation_batch
 from vins_lerobot.training.in_memory import train
 
@@ -22,7 +22,7 @@ def env_observations(n=4):
     obs = [env.reset(seed=100 + i)[0] for i in range(n)]
     for _ in range(5):  # a few off-reset states too
         obs.append(env.step(env.action_space.sample())[0])
-    return observation_batch(obs)
+    return observation_batch(get_task("push"), obs)
 
 
 def act(policy, preprocessor, postprocessor, batch):

@@ -1,4 +1,4 @@
-"""The demonstration stage: scripted-expert rollouts of a Fetch task into a LeRobot dataset."""
+"""The demonstration stage: scripted-expert rollouts of a Fetch or Meta-World task into a LeRobot dataset."""
 
 from __future__ import annotations
 
@@ -13,13 +13,13 @@ from vins_lerobot.atomic import name_too_long, unwritable
 from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
-from vins_lerobot.envs.fetch import FPS, TASKS, get_task, make_env
-from vins_lerobot.experts import make_expert
+from vins_lerobot.envs.tasks import get_task, make_env, make_expert
 from vins_lerobot.seeds import reset_seeds
 
 PROVENANCE_KEY = "vins_lerobot"  # the key of our record in meta/info.json
 DEFAULT_DATASETS_DIR = Path("datasets")
-_VERSIONED_PACKAGES = ("lerobot_policy_vins", "lerobot", "mujoco", "gymnasium", "gymnasium-robotics", "numpy")
+_VERSIONED_PACKAGES = ("lerobot_policy_vins", "lerobot", "mujoco", "gymnasium", "gymnasium-robotics", "metaworld",
+                       "numpy")
 
 
 class DemoError(ValueError):
@@ -32,7 +32,7 @@ class ExpertFailedError(RuntimeError):
 
 @dataclass
 class DemoConfig:
-    task: str = "push"  # reach, push or pick (or a FetchX-v4 id)
+    task: str = "push"  # reach, push or pick (or a FetchX-v4 id), or metaworld/<task>-v3
     n: int = 200  # successful episodes to keep
     seed: int = 0  # draws the env.reset seeds and the action noise
     out: Path | None = None  # default: datasets/fetch_<task>_<n>[_noise<sigma>]
@@ -46,7 +46,8 @@ class DemoConfig:
     def resolved_out(self) -> Path:
         if self.out is not None:
             return Path(self.out)
-        name = f"fetch_{get_task(self.task).name}_{self.n}"
+        task = get_task(self.task)
+        name = f"{task.family}_{task.name}_{self.n}"
         if self.noise > 0:
             name += f"_noise{self.noise:g}"
         return DEFAULT_DATASETS_DIR / name
@@ -78,11 +79,10 @@ class DemoReport:
 
 def validate(cfg: DemoConfig) -> None:
     """Every check that needs no simulation, so bad input fails before any work is done."""
-    if cfg.task not in TASKS:
-        try:
-            get_task(cfg.task)
-        except ValueError as e:
-            raise DemoError(str(e)) from None
+    try:
+        get_task(cfg.task)
+    except ValueError as e:
+        raise DemoError(str(e)) from None
     if cfg.n <= 0:
         raise DemoError(f"--n must be a positive number of episodes, got {cfg.n}")
     if not np.isfinite(cfg.noise) or cfg.noise < 0:
@@ -130,14 +130,15 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
         env = make_env(task, render_mode="rgb_array", width=cfg.video_size, height=cfg.video_size)
     else:
         env = make_env(task)
-    expert = make_expert(task.name)
+    expert = make_expert(task)
     features = demo_features(task, cfg.video_size if cfg.video else None)
     budget = cfg.attempt_budget()
     attempts = successes = successes_any = frames = 0
     kept_seeds: list[int] = []
     attempted_seeds: list[int] = []
     try:
-        writer = EpisodeWriter(out, f"local/{out.name}", features, FPS, task.instruction, overwrite=cfg.overwrite)
+        writer = EpisodeWriter(out, f"local/{out.name}", features, task.fps, task.instruction, overwrite=cfg.overwrite,
+                               robot_type=task.robot_type)
     except FileExistsError as e:  # another run holds the lock
         raise DemoError(str(e)) from None
     bar = tqdm(total=cfg.n, desc=f"{task.env_id} demos", unit="ep", disable=not progress, dynamic_ncols=True)
@@ -153,7 +154,7 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
                         " Lower --noise, or pass --keep_failures to keep failed episodes. Nothing was written."
                     )
                 noise_rng = np.random.default_rng([seed, 1])
-                episode = rollout(env, expert, seed, cfg.noise, noise_rng, render=cfg.video)
+                episode = rollout(env, task, expert, seed, cfg.noise, noise_rng, render=cfg.video)
                 attempts += 1
                 attempted_seeds.append(seed)
                 successes += episode.success

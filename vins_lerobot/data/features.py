@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-from vins_lerobot.envs.fetch import (
-    ACHIEVED_GOAL_NAMES,
-    ACTION_DIM,
-    ACTION_NAMES,
-    GOAL_NAMES,
-    FetchTask,
-)
+import numpy as np
+
+from vins_lerobot.envs import metaworld
+from vins_lerobot.envs.fetch import ACHIEVED_GOAL_NAMES, ACTION_NAMES, GOAL_NAMES
 
 OBS_STATE = "observation.state"  # the env's `observation` vector
 # desired_goal, under LeRobot's key for what the robot's state does not hold: stock policies (Diffusion) read it
 # as their environment input, and lerobot-eval hands an env's `environment_state` over under it.
-OBS_GOAL = "observation.environment_state"
+OBS_GOAL = "observation.environment_state"  # Meta-World: everything but the hand, the goal last
 LEGACY_OBS_GOAL = "observation.goal"  # the goal's key in datasets and checkpoints made before
 OBS_ACHIEVED_GOAL = "observation.achieved_goal"
 OBS_IMAGE = "observation.images.front"
@@ -28,14 +25,36 @@ SUCCESS = "next.success"
 DEFAULT_VIDEO_SIZE = 128  # pixels, square
 
 
-def demo_features(task: FetchTask, video_size: int | None = None) -> dict[str, dict]:
-    """Features of a demonstration dataset of `task`; `video_size` adds the camera stream."""
-    features = {
+def observation_features(task) -> dict[str, dict]:
+    """The observation features of a task's datasets, in the order `observation_frames` gives them."""
+    if task.family == metaworld.FAMILY:
+        return {
+            OBS_STATE: {"dtype": "float32", "shape": (metaworld.STATE_DIMS,), "names": list(metaworld.STATE_NAMES)},
+            OBS_GOAL: {"dtype": "float32", "shape": (len(metaworld.ENVIRONMENT_STATE_NAMES),),
+                       "names": list(metaworld.ENVIRONMENT_STATE_NAMES)},
+        }
+    return {
         OBS_STATE: {"dtype": "float32", "shape": (task.state_dim,), "names": list(task.state_names)},
         OBS_GOAL: {"dtype": "float32", "shape": (3,), "names": list(GOAL_NAMES)},
         OBS_ACHIEVED_GOAL: {"dtype": "float32", "shape": (3,), "names": list(ACHIEVED_GOAL_NAMES)},
-        ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
-        EXECUTED_ACTION: {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
+    }
+
+
+def observation_frames(task, obs) -> dict[str, np.ndarray]:
+    """One env observation as the dataset's observation features (Fetch: a dict; Meta-World: the 39-dim vector)."""
+    if task.family == metaworld.FAMILY:
+        obs = np.asarray(obs, dtype=np.float32)
+        return {OBS_STATE: obs[:metaworld.STATE_DIMS], OBS_GOAL: obs[metaworld.STATE_DIMS:]}
+    return {OBS_STATE: obs["observation"], OBS_GOAL: obs["desired_goal"], OBS_ACHIEVED_GOAL: obs["achieved_goal"]}
+
+
+def demo_features(task, video_size: int | None = None) -> dict[str, dict]:
+    """Features of a demonstration dataset of `task`; `video_size` adds the camera stream."""
+    action_names = list(metaworld.ACTION_NAMES if task.family == metaworld.FAMILY else ACTION_NAMES)
+    features = {
+        **observation_features(task),
+        ACTION: {"dtype": "float32", "shape": (task.action_dim,), "names": action_names},
+        EXECUTED_ACTION: {"dtype": "float32", "shape": (task.action_dim,), "names": action_names},
         REWARD: {"dtype": "float32", "shape": (1,), "names": None},
         DONE: {"dtype": "bool", "shape": (1,), "names": None},
         SUCCESS: {"dtype": "bool", "shape": (1,), "names": None},

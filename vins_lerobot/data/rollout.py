@@ -11,12 +11,11 @@ from vins_lerobot.data.features import (
     ACTION,
     DONE,
     EXECUTED_ACTION,
-    OBS_ACHIEVED_GOAL,
-    OBS_GOAL,
     OBS_IMAGE,
-    OBS_STATE,
     REWARD,
     SUCCESS,
+    observation_features,
+    observation_frames,
 )
 
 
@@ -24,7 +23,7 @@ from vins_lerobot.data.features import (
 class Episode:
     seed: int  # the env.reset seed
     frames: dict[str, np.ndarray]  # feature key -> array of shape (T, *feature shape)
-    success: bool  # info["is_success"] at the last step
+    success: bool  # the task's success at the last step
     success_any: bool  # at any step (the paper's metric)
 
     @property
@@ -34,6 +33,7 @@ class Episode:
 
 def rollout(
     env: gym.Env,
+    task,
     expert,
     seed: int,
     noise: float = 0.0,
@@ -42,9 +42,8 @@ def rollout(
 ) -> Episode:
     """One episode: the expert's clean action is the label, `noise` * N(0, 1) is added to what is executed."""
     obs, _ = env.reset(seed=seed)
-    columns: dict[str, list] = {
-        k: [] for k in (OBS_STATE, OBS_GOAL, OBS_ACHIEVED_GOAL, ACTION, EXECUTED_ACTION, REWARD, DONE, SUCCESS)
-    }
+    observation_keys = list(observation_features(task))
+    columns: dict[str, list] = {k: [] for k in (*observation_keys, ACTION, EXECUTED_ACTION, REWARD, DONE, SUCCESS)}
     if render:
         columns[OBS_IMAGE] = []
     success_any = False
@@ -54,14 +53,13 @@ def rollout(
         executed = label
         if noise > 0:
             executed = np.clip(label + noise * noise_rng.standard_normal(label.shape), -1.0, 1.0)
-        columns[OBS_STATE].append(obs["observation"])
-        columns[OBS_GOAL].append(obs["desired_goal"])
-        columns[OBS_ACHIEVED_GOAL].append(obs["achieved_goal"])
+        for key, value in observation_frames(task, obs).items():
+            columns[key].append(value)
         if render:
             columns[OBS_IMAGE].append(env.render())
         obs, reward, terminated, truncated, info = env.step(executed)
         done = terminated or truncated
-        success = bool(info["is_success"])
+        success = task.success(info)
         success_any |= success
         columns[ACTION].append(label)
         columns[EXECUTED_ACTION].append(executed)

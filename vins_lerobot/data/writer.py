@@ -114,6 +114,7 @@ class EpisodeWriter:
         task_text: str,
         overwrite: bool = False,
         flush_every: int = 100,
+        robot_type: str = "fetch",
     ):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -130,7 +131,7 @@ class EpisodeWriter:
         self.has_video = any(ft["dtype"] in ("video", "image") for ft in features.values())
         try:
             self.dataset = LeRobotDataset.create(
-                repo_id, fps, features, root=self.tmp, use_videos=self.has_video, robot_type="fetch"
+                repo_id, fps, features, root=self.tmp, use_videos=self.has_video, robot_type=robot_type
             )
         except BaseException:  # interrupted before the `with` block that would clean up
             shutil.rmtree(self.tmp, ignore_errors=True)

@@ -7,6 +7,7 @@ import io
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numpy as np
 
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
 FPS = 25
@@ -53,10 +54,27 @@ class FetchTask:
     state_names: tuple[str, ...]
     has_object: bool
     instruction: str  # the LeRobot `task` string of every frame
+    family: str = "fetch"
+    fps: int = FPS
+    episode_steps: int = EPISODE_STEPS
+    action_dim: int = ACTION_DIM
+    robot_type: str = "fetch"
 
     @property
     def state_dim(self) -> int:
         return len(self.state_names)
+
+    @staticmethod
+    def success(info: dict) -> bool:
+        return bool(info["is_success"])
+
+    @staticmethod
+    def object_pos(obs: dict) -> np.ndarray:
+        return obs["observation"][OBJECT_POS]
+
+    @staticmethod
+    def gripper_pos(obs: dict) -> np.ndarray:
+        return obs["observation"][GRIP_POS]
 
 
 TASKS: dict[str, FetchTask] = {

@@ -26,7 +26,7 @@ from vins_lerobot.checkpoints import (
 from vins_lerobot.cli import as_completed
 from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
 from vins_lerobot.data.demos import dataset_seeds
-from vins_lerobot.envs.fetch import get_task
+from vins_lerobot.envs.tasks import get_task, make_expert
 from vins_lerobot.eval.perturb import Perturbation
 from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, run_episodes
 from vins_lerobot.seeds import EVAL_SEED_STREAM, evaluation_seeds
@@ -89,7 +89,10 @@ def resolve(request: EvalRequest):
         env_id = dataset_env_id(root) if root is not None else None
     except IncompleteDatasetError as e:
         raise EvalError(str(e)) from None
-    task = get_task(request.task or env_id or "")
+    try:
+        task = get_task(request.task or env_id or "")
+    except ValueError as e:
+        raise EvalError(str(e)) from None
     if request.workers is not None and request.workers < 1:
         raise EvalError(f"--workers must be >= 1 (default: every core), got {request.workers}")
     if not request.expert:
@@ -119,8 +122,6 @@ def _run_batch(policy_path: str | None, overrides: dict, task_name: str, perturb
                seeds: list[int], oracle: bool) -> list[dict]:
     """One batch of episodes in a worker process; the policy is loaded once per process (none: the expert)."""
     import torch
-
-    from vins_lerobot.experts.scripted import make_expert
 
     torch.set_num_threads(1)
     perturb = Perturbation(**perturbation) if perturbation else None
@@ -165,7 +166,7 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
     results: dict[int, list[dict]] = {}
     bar = tqdm(total=len(seeds), desc=f"eval {task.env_id}", unit="ep", disable=not progress, dynamic_ncols=True)
     wins = done = 0
-    args = (None if request.expert else str(request.policy_path), dict(request.overrides), task.name,
+    args = (None if request.expert else str(request.policy_path), dict(request.overrides), task.env_id,
             request.perturbation.to_dict() if request.perturbation else None)
     if workers == 1:
         for i, b in enumerate(batches):

@@ -42,6 +42,9 @@ class Perturbation:
 
     def check(self, task: FetchTask | None = None) -> None:
         """A ValueError naming the problem, before any episode runs."""
+        if task is not None and task.family != "fetch":
+            raise ValueError(f"perturbations are implemented for the Fetch tasks only, not {task.env_id}; evaluate"
+                             " without --perturb")
         if self.kind not in PERTURB_KINDS:
             raise ValueError(f"unknown perturbation kind {self.kind!r}; choose one of {', '.join(PERTURB_KINDS)}")
         if not math.isfinite(self.magnitude) or self.magnitude < 0:

@@ -7,11 +7,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from vins_lerobot.data.features import OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_STATE
-from vins_lerobot.envs.fetch import OBJECT_POS, FetchTask, make_env
+from vins_lerobot.data.features import observation_frames
+from vins_lerobot.envs.tasks import make_env
 
-# Below this height the block has fallen off the table (the table top is at z ~0.4 m).
-OFF_TABLE_Z = 0.3
+# Below this height the block has fallen off the table (Fetch's table top is at z ~0.4 m, Meta-World's at 0).
+OFF_TABLE_Z = {"fetch": 0.3, "metaworld": -0.1}
 MOVED_DISTANCE = 0.01  # m: less than this, the object was never moved
 OUTCOMES = ("success", "reached_goal_then_left", "moved_not_to_goal", "never_moved_object", "knocked_off_table")
 
@@ -29,31 +29,29 @@ class EpisodeRecord:
         return asdict(self)
 
 
-def classify(first_success: int | None, final_success: bool, object_path: np.ndarray | None) -> str:
+def classify(first_success: int | None, final_success: bool, object_path: np.ndarray | None,
+             family: str = "fetch") -> str:
     """Where an episode ended up; for Reach (no object) only the success classes and 'moved_not_to_goal'."""
     if final_success:
         return "success"
     if first_success is not None:
         return "reached_goal_then_left"
     if object_path is not None:
-        if object_path[:, 2].min() < OFF_TABLE_Z:
+        if object_path[:, 2].min() < OFF_TABLE_Z[family]:
             return "knocked_off_table"
         if np.linalg.norm(object_path - object_path[0], axis=1).max() < MOVED_DISTANCE:
             return "never_moved_object"
     return "moved_not_to_goal"
 
 
-def observation_batch(observations: list[dict]) -> dict[str, torch.Tensor]:
-    """Fetch observation dicts -> the dataset's feature keys, batched."""
-    return {
-        OBS_STATE: torch.as_tensor(np.stack([o["observation"] for o in observations]), dtype=torch.float32),
-        OBS_GOAL: torch.as_tensor(np.stack([o["desired_goal"] for o in observations]), dtype=torch.float32),
-        OBS_ACHIEVED_GOAL: torch.as_tensor(np.stack([o["achieved_goal"] for o in observations]), dtype=torch.float32),
-    }
+def observation_batch(task, observations: list) -> dict[str, torch.Tensor]:
+    """Env observations -> the dataset's feature keys, batched."""
+    frames = [observation_frames(task, o) for o in observations]
+    return {k: torch.as_tensor(np.stack([f[k] for f in frames]), dtype=torch.float32) for k in frames[0]}
 
 
 @torch.no_grad()
-def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: list[int], oracle: bool = False,
+def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], oracle: bool = False,
                  envs: list | None = None, perturbation=None, expert=None) -> list[EpisodeRecord]:
     """Roll `policy` out once per seed, all seeds stepped together; records in the order of `seeds`.
 
@@ -75,7 +73,7 @@ def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: li
         returns = np.zeros(n)
         first_success: list[int | None] = [None] * n
         final = [False] * n
-        paths = [[o["observation"][OBJECT_POS]] for o in observations] if task.has_object else None
+        paths = [[task.object_pos(o)] for o in observations] if task.has_object else None
         done, t = False, 0
         while not done:
             if perturbation is not None:
@@ -83,7 +81,7 @@ def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: li
             if expert is not None:
                 action = np.stack([expert(o) for o in observations])
             else:
-                batch = preprocessor(observation_batch(observations))
+                batch = preprocessor(observation_batch(task, observations))
                 if oracle:
                     action = oracle_induced_action(policy, preprocessor, envs, batch)
                 else:
@@ -97,15 +95,15 @@ def run_episodes(policy, preprocessor, postprocessor, task: FetchTask, seeds: li
                 obs, reward, terminated, truncated, info = env.step(action[i])
                 observations.append(obs)
                 returns[i] += reward
-                final[i] = bool(info["is_success"])
+                final[i] = task.success(info)
                 if final[i] and first_success[i] is None:
                     first_success[i] = t
                 if paths is not None:
-                    paths[i].append(obs["observation"][OBJECT_POS])
+                    paths[i].append(task.object_pos(obs))
                 done = terminated or truncated
         return [
             EpisodeRecord(seeds[i], first_success[i] is not None, final[i], first_success[i], float(returns[i]),
-                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None))
+                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None, task.family))
             for i in range(n)
         ]
     finally:

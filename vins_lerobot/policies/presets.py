@@ -19,6 +19,14 @@ FETCH_VALUE_STATE_NAMES = [*(f"grip_pos_{c}" for c in _XYZ), *(f"object_pos_{c}"
 # Negative samples move the gripper (the part of the state the policy controls directly).
 FETCH_PERTURB_STATE_NAMES = [f"grip_pos_{c}" for c in _XYZ]
 
+# Meta-World v3 (`make_demos.py --env metaworld/<task>` writes robot_type "metaworld"): observation.state is the hand
+# and gripper, observation.environment_state the objects, the previous frame and the goal. As for Fetch, V sees the
+# current positions and the goal (not the previous frame, which a perturbation of the hand would contradict), and
+# negative samples move the hand.
+METAWORLD_VALUE_STATE_NAMES = [*(f"hand_{c}" for c in _XYZ), "gripper_opening", *(f"object1_{c}" for c in _XYZ),
+                               *(f"object2_{c}" for c in _XYZ), *(f"goal_{c}" for c in _XYZ)]
+METAWORLD_PERTURB_STATE_NAMES = [f"hand_{c}" for c in _XYZ]
+
 PRESETS: dict[str, dict] = {
     "fetch": {
         "state_keys": ["observation.state"],  # the env's observation vector; achieved_goal is derivable from it
@@ -27,6 +35,13 @@ PRESETS: dict[str, dict] = {
         "action_names": FETCH_ACTION_NAMES,
         "value_state_names": FETCH_VALUE_STATE_NAMES,
         "perturb_state_names": FETCH_PERTURB_STATE_NAMES,
+    },
+    "metaworld": {
+        "state_keys": ["observation.state", "observation.environment_state"],
+        "action_normalization": "IDENTITY",  # already in [-1, 1]
+        "action_names": FETCH_ACTION_NAMES,  # the same dx, dy, dz, gripper
+        "value_state_names": METAWORLD_VALUE_STATE_NAMES,
+        "perturb_state_names": METAWORLD_PERTURB_STATE_NAMES,
     },
 }
 

@@ -184,7 +184,7 @@ def replay_rollouts(policy, preprocessor, postprocessor, task: FetchTask, seeds:
                 policy.reset()
                 t, done, first_success = 0, False, None
                 while not done:
-                    batch = preprocessor(observation_batch([obs]))
+                    batch = preprocessor(observation_batch(task, [obs]))
                     if is_vins:
                         action_norm, search = vins_step(policy, batch)
                     else:

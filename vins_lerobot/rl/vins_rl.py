@@ -203,17 +203,18 @@ def collect(policy, preprocessor, postprocessor, envs, seeds: list[int],
     """One batch of whole episodes in lockstep with the induced policy; their transitions, normalised."""
     from vins_lerobot.eval.rollout import observation_batch
 
+    FETCH_PUSH = get_task("push")  # VINS+RL runs on Fetch only; every Fetch task shares the observation layout
     c = policy.config
     observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
     policy.reset(seed=seeds[0])  # fresh search noise for every batch, reproducible from its seeds
-    batch = preprocessor(observation_batch(observations))
+    batch = preprocessor(observation_batch(FETCH_PUSH, observations))
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
     for t in range(EPISODE_STEPS):
         action = policy.select_action(batch)
         raw = postprocessor(action).cpu().numpy()
         steps = [env.step(a) for env, a in zip(envs, raw, strict=True)]
         observations = [s[0] for s in steps]
-        next_batch = preprocessor(observation_batch(observations))
+        next_batch = preprocessor(observation_batch(FETCH_PUSH, observations))
         out["s"].append(c.state(batch))
         out["s_next"].append(c.state(next_batch))
         out["g"].append(c.goal(batch))

@@ -20,13 +20,12 @@ from lerobot.datasets.utils import load_info
 
 from vins_lerobot.atomic import save_figure, write_csv
 from vins_lerobot.data.demos import PROVENANCE_KEY, dataset_seeds
-from vins_lerobot.data.features import OBS_GOAL, OBS_STATE, REWARD
+from vins_lerobot.data.features import REWARD, SUCCESS, observation_features
 from vins_lerobot.data.rollout import rollout
-from vins_lerobot.envs.fetch import get_task, make_env
+from vins_lerobot.envs.tasks import get_task, make_env, make_expert
 from vins_lerobot.eval.evaluate import BATCH_ENVS
 from vins_lerobot.eval.rollout import run_episodes
-from vins_lerobot.experts import make_expert
-from vins_lerobot.policies.transitions import return_to_go
+from vins_lerobot.policies.transitions import frame_rewards, return_to_go
 from vins_lerobot.seeds import VALIDATION_SEED_STREAM, evaluation_seeds
 
 CURVE_CSV = "learning_curve.csv"
@@ -77,21 +76,22 @@ def value_report(policy, s: torch.Tensor, g: torch.Tensor, mc_return: torch.Tens
 
 
 def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[int]) -> dict[str, torch.Tensor]:
-    """Successful rollouts of the dataset's expert (its task and noise) on validation seeds: the raw state,
-    goal, reward and episode index of every frame."""
+    """Successful rollouts of the dataset's expert (its task and noise) on validation seeds: the raw observation
+    features, reward and episode index of every frame."""
     record = load_info(Path(dataset_root)).get(PROVENANCE_KEY, {})
     task = get_task(record.get("env_id", ""))
     noise = float(record.get("config", {}).get("noise", 0.0))
-    env, expert = make_env(task), make_expert(task.name)
-    columns: dict[str, list] = {OBS_STATE: [], OBS_GOAL: [], REWARD: [], "episode_index": []}
+    env, expert = make_env(task), make_expert(task)
+    observation_keys = list(observation_features(task))
+    columns: dict[str, list] = {k: [] for k in (*observation_keys, REWARD, SUCCESS, "episode_index")}
     # Seeds past the first 10,000 of the validation stream: the policy's own validation episodes use the first.
     seeds = evaluation_seeds(10_000 + 4 * n_episodes, exclude, VALIDATION_SEED_STREAM)[10_000:]
     try:
         for seed in seeds:
-            episode = rollout(env, expert, seed, noise, np.random.default_rng([seed, 1]))
+            episode = rollout(env, task, expert, seed, noise, np.random.default_rng([seed, 1]))
             if not episode.success:
                 continue  # the demonstrations keep successes only
-            for key in (OBS_STATE, OBS_GOAL, REWARD):
+            for key in (*observation_keys, REWARD, SUCCESS):
                 columns[key].append(episode.frames[key])
             columns["episode_index"].append(np.full(episode.length, len(columns["episode_index"])))
             if len(columns["episode_index"]) == n_episodes:
@@ -128,9 +128,10 @@ class LearningCurve:
         if self._heldout is None:
             root, exclude, cfg, preprocessor = self._heldout_args
             raw = heldout_expert_episodes(root, HELDOUT_EPISODES, exclude)
-            normalised = preprocessor({OBS_STATE: raw[OBS_STATE], OBS_GOAL: raw[OBS_GOAL]})
+            normalised = preprocessor({k: v for k, v in raw.items() if k in cfg.input_features})
+            rewards = frame_rewards({k: raw[k].numpy() for k in (REWARD, SUCCESS, "episode_index")}, cfg.reward)
             self._heldout = (cfg.state(normalised), cfg.goal(normalised),
-                             return_to_go(raw[REWARD], raw["episode_index"], cfg.gamma))
+                             return_to_go(rewards, raw["episode_index"], cfg.gamma))
         return value_report(policy, *self._heldout)
 
     def record(self, step: int, policy, preprocessor, postprocessor, logs: dict) -> dict:

@@ -1,0 +1,173 @@
+"""Meta-World v3 tasks with state observations: the env, its feature layout and names, and its scripted experts.
+
+The 39-dim observation is split as LeRobot splits it: `observation.state` is the hand position and gripper
+opening (LeRobot's `agent_pos`, obs[:4]); `observation.environment_state` is the rest (the objects, the previous
+frame, and the goal at its end). Each `reset(seed=s)` draws the object and goal positions from `s` (Meta-World's
+own goal sampler, seeded), so a seed is one of the task's goals; episodes last Meta-World's 500 steps and go on
+after success, which is `info["success"]`.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+
+import gymnasium as gym
+import numpy as np
+
+FAMILY = "metaworld"
+FPS = 80  # 0.0025 s timestep x frame_skip 5
+EPISODE_STEPS = 500  # Meta-World's max_path_length
+ACTION_DIM = 4
+ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+HAND = slice(0, 3)
+GRIPPER = 3
+OBJECT_POS = slice(4, 7)  # the first object's position, in the full observation
+GOAL = slice(36, 39)
+STATE_DIMS = 4  # observation.state = obs[:4]
+
+_XYZ = ("x", "y", "z")
+_QUAT = ("qw", "qx", "qy", "qz")
+
+
+def _frame_names(prefix: str = "") -> list[str]:
+    return ([f"{prefix}hand_{c}" for c in _XYZ] + [f"{prefix}gripper_opening"]
+            + [f"{prefix}object1_{c}" for c in _XYZ] + [f"{prefix}object1_{q}" for q in _QUAT]
+            + [f"{prefix}object2_{c}" for c in _XYZ] + [f"{prefix}object2_{q}" for q in _QUAT])
+
+
+OBSERVATION_NAMES = _frame_names() + _frame_names("prev_") + [f"goal_{c}" for c in _XYZ]
+STATE_NAMES = OBSERVATION_NAMES[:STATE_DIMS]
+ENVIRONMENT_STATE_NAMES = OBSERVATION_NAMES[STATE_DIMS:]
+
+# The study's tasks: MT10's ten and four of the hard set (LeRobot's difficulty groups).
+MT10 = ["reach-v3", "push-v3", "pick-place-v3", "door-open-v3", "drawer-open-v3", "drawer-close-v3",
+        "button-press-topdown-v3", "peg-insert-side-v3", "window-open-v3", "window-close-v3"]
+HARD = ["assembly-v3", "hand-insert-v3", "pick-out-of-hole-v3", "push-back-v3"]
+OBJECTLESS = {"reach-v3"}  # tasks whose first object slot holds no object the hand moves
+
+
+@cache
+def _lerobot_config() -> dict:
+    """LeRobot's own table of Meta-World tasks: descriptions and the scripted policy of each."""
+    return json.loads(resources.files("lerobot.envs").joinpath("metaworld_config.json").read_text())
+
+
+def task_names() -> list[str]:
+    return sorted(_lerobot_config()["TASK_POLICY_MAPPING"])
+
+
+@dataclass(frozen=True)
+class MetaWorldTask:
+    name: str  # the Meta-World task, e.g. push-v3
+    family: str = FAMILY
+    fps: int = FPS
+    episode_steps: int = EPISODE_STEPS
+    action_dim: int = ACTION_DIM
+    robot_type: str = FAMILY
+    state_names: tuple[str, ...] = tuple(STATE_NAMES)
+
+    @property
+    def env_id(self) -> str:
+        return f"{FAMILY}/{self.name}"
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def has_object(self) -> bool:
+        return self.name not in OBJECTLESS
+
+    @property
+    def instruction(self) -> str:
+        return _lerobot_config()["TASK_DESCRIPTIONS"].get(self.name, self.name)
+
+    @staticmethod
+    def success(info: dict) -> bool:
+        return bool(info["success"])
+
+    @staticmethod
+    def object_pos(obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs[OBJECT_POS])
+
+    @staticmethod
+    def gripper_pos(obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs[HAND])
+
+
+def get_task(name_or_env_id: str) -> MetaWorldTask:
+    """`push-v3` or `metaworld/push-v3`."""
+    name = name_or_env_id.removeprefix(f"{FAMILY}/")
+    if name not in _lerobot_config()["TASK_POLICY_MAPPING"]:
+        raise ValueError(f"unknown Meta-World task {name_or_env_id!r}; choose one of: "
+                         + ", ".join(f"{FAMILY}/{n}" for n in task_names()))
+    return MetaWorldTask(name)
+
+
+class MetaWorldEnv(gym.Env):
+    """One Meta-World v3 task with its goal visible, seeded by `reset(seed=...)`, never terminating early."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+
+    def __init__(self, task: str, render_mode: str | None = None, width: int = 480, height: int = 480):
+        from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+        self.task = get_task(task)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # mujoco's deprecation notices from Meta-World's constructors
+            self.env = ALL_V3_ENVIRONMENTS[self.task.name](render_mode=render_mode, width=width, height=height)
+        # What MT1 does per goal, with the goal drawn from the env's seeded generator rather than a fixed list of 50.
+        self.env._partially_observable = False
+        self.env.__dict__.pop("sawyer_observation_space", None)
+        self.env._freeze_rand_vec = False
+        self.env.seeded_rand_vec = True
+        self.env._set_task_called = True
+        self.env.max_path_length = EPISODE_STEPS
+        self.render_mode = render_mode
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        space = self.env.sawyer_observation_space
+        self.observation_space = gym.spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32),
+                                                dtype=np.float32)
+        self._seeded = False
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None or not self._seeded:
+            self.env.seed(0 if seed is None else int(seed))
+            self._seeded = True
+        obs, info = self.env.reset()
+        return obs.astype(np.float32), info
+
+    def step(self, action):
+        obs, reward, _, truncated, info = self.env.step(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0))
+        return obs.astype(np.float32), float(reward), False, bool(truncated), info
+
+    def render(self):
+        return self.env.render()
+
+    def close(self):
+        self.env.close()
+
+
+def make_env(task: MetaWorldTask | str, render_mode: str | None = None, **kwargs) -> MetaWorldEnv:
+    return MetaWorldEnv(task.name if isinstance(task, MetaWorldTask) else task, render_mode=render_mode, **kwargs)
+
+
+class MetaWorldExpert:
+    """Meta-World's scripted policy of a task (the one LeRobot maps it to), as a function of one observation."""
+
+    version = "metaworld-3.0.0"
+
+    def __init__(self, task: MetaWorldTask):
+        from metaworld import policies
+
+        self.name = _lerobot_config()["TASK_POLICY_MAPPING"][task.name]
+        self.policy = getattr(policies, self.name)()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "Constant(s) may be too high": the env clips to [-1, 1], as do we
+            return np.asarray(self.policy.get_action(np.asarray(obs, dtype=np.float64)), dtype=np.float64)
