@@ -8,6 +8,7 @@
     python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
     python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
     python pipelines/reproduce.py --peers             # Diffusion Policy and IQL against VINS (results/peers.md)
+    python pipelines/reproduce.py --metaworld         # BC, VINS, VINS w/o NS on 14 Meta-World tasks (results/metaworld.md)
 
 Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported and the run exits 1.
 """
@@ -205,9 +206,11 @@ MODE_FLAGS = {  # what each part of the study reads; any other flag given would 
                               "curve_methods"},
     "peers": SHARED_FLAGS | {"peers", "peer_methods", "quick", "full", "datasets", "regimes", "tables_only",
                              *PROFILE_FLAGS},
+    "metaworld": SHARED_FLAGS | {"metaworld", "metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps",
+                                 "eval_freq", "eval_episodes"},
 }
-MODE_NAMES = {"study": "the offline study (no --rl, --curves or --peers)", "rl": "--rl", "curves": "--curves",
-              "peers": "--peers"}
+MODE_NAMES = {"study": "the offline study (no --rl, --curves, --peers or --metaworld)", "rl": "--rl",
+              "curves": "--curves", "peers": "--peers", "metaworld": "--metaworld"}
 
 
 def refuse_ignored_flags(a, p, mode: str) -> None:
@@ -258,14 +261,24 @@ def main(argv=None) -> int:
                    help="LeRobot's Diffusion Policy and IQL (torchrl) against VINS and BC on Push 100 and Pick 100"
                         " (--seeds default 3)")
     p.add_argument("--peer_methods", nargs="+", default=None, metavar="PEER", help="default: diffusion iql")
+    p.add_argument("--metaworld", action="store_true",
+                   help="BC, VINS and VINS w/o NS on Meta-World from 10 demonstrations a task (--seeds default 3,"
+                        " --trials 50, --steps 5000, --eval_freq 2500, --eval_episodes 10)")
+    p.add_argument("--metaworld_tasks", nargs="+", default=None, metavar="TASK",
+                   help="default: MT10's ten and assembly-v3 hand-insert-v3 pick-out-of-hole-v3 push-back-v3")
     a = p.parse_args(argv)
-    refuse_ignored_flags(a, p, "curves" if a.curves else "rl" if a.rl else "peers" if a.peers else "study")
+    parts = [name for name in ("curves", "rl", "peers", "metaworld") if getattr(a, name)]
+    if len(parts) > 1:
+        p.error(f"--{parts[0]} and --{parts[1]} are two parts of the study: run them one at a time")
+    refuse_ignored_flags(a, p, parts[0] if parts else "study")
     if a.out is None:
         a.out = Path("results") / "quick" if a.quick else Path("results")
     if a.curves:
         return run_curves(a, p)
     if a.rl:
         return run_rl(a, p)
+    if a.metaworld:
+        return run_metaworld(a, p)
     profile = PROFILES["full" if a.full else "quick" if a.quick else "standard"]
     peer_seeds = None
     if a.peers:  # the peers' own seed count: the profile, shared with the study's BC and VINS jobs, keeps its own
@@ -332,6 +345,69 @@ def run_study(a, profile, datasets) -> int:
                       time.time() - start)
     if failed:
         print(f"{failed} job(s) failed; rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0
+
+
+def run_metaworld(a, p) -> int:
+    from vins_lerobot.envs.metaworld import task_names
+    from vins_lerobot.study.metaworld import (
+        METAWORLD_DEMOS,
+        METAWORLD_PROFILE,
+        METAWORLD_TASKS,
+        plan_metaworld,
+        write_metaworld,
+    )
+    from vins_lerobot.study.offline import git_commit, make_study_datasets, missing_methods, run_job, stale_results
+    from vins_lerobot.study.tables import time_shares
+
+    tasks = a.metaworld_tasks or METAWORLD_TASKS
+    unknown = sorted(set(tasks) - set(task_names()))
+    if unknown:
+        p.error(f"unknown --metaworld_tasks {unknown}: name Meta-World v3 tasks such as push-v3 (vins_lerobot/envs/"
+                "metaworld.py: task_names() lists them)")
+    overrides = {k: getattr(a, k) for k in ("seeds", "trials", "steps", "eval_freq", "eval_episodes")
+                 if getattr(a, k) is not None}
+    profile = replace(METAWORLD_PROFILE, **overrides)
+    try:
+        profile.check()
+    except ValueError as e:
+        p.error(str(e))
+    work = (a.work_dir or a.out) / "metaworld"
+    jobs = plan_metaworld(work, tasks, a.regimes, profile)
+    stale = stale_results(jobs)
+    if stale:
+        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
+        p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
+                " another --out / --work_dir")
+    start = time.time()
+    todo = [] if a.tables_only else [j for j in jobs if missing_methods(j)]
+    if todo:
+        print(f"datasets under {work / 'datasets'} ...", flush=True)
+        make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
+    print(f"{len(jobs)} Meta-World jobs, {len(jobs) - len(todo)} already done; profile {asdict(profile)}", flush=True)
+    failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
+                     lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
+    finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
+    core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
+    header = (f"# Meta-World: BC vs VINS from {METAWORLD_DEMOS} demonstrations a task\n\nWritten by `python"
+              f" pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()}"
+              f" from the {len(finished)} of {len(jobs)} planned jobs finished under {work / 'raw'}"
+              f" ({core_hours:.1f} core-hours by the jobs' own timings). Profile: {profile.seeds} training seeds x"
+              f" {profile.trials} evaluation episodes of 500 steps (each episode one of the task's goals, drawn by its"
+              f" seed; disjoint from the demonstrations'), {profile.steps} training steps with the stopping rule"
+              f" validating every {profile.eval_freq} steps on {profile.eval_episodes} episodes. Scripted"
+              " demonstrations act for all 500 steps (past success); a failed one is dropped and counted.")
+    out = a.out / "metaworld"
+    if work != out:
+        import shutil
+
+        shutil.copytree(work / "raw", out / "raw", dirs_exist_ok=True)
+    for path in write_metaworld(out, a.out, header, tasks, tuple(a.regimes)):
+        print(f"wrote {path}")
+    print_time_shares(time_shares(finished), time.time() - start)
+    if failed:
+        print(f"{failed} Meta-World job(s) failed; rerun the same command to retry them", file=sys.stderr)
         return 1
     return 0
 

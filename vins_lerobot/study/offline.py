@@ -146,7 +146,7 @@ class TrainingJob:
 
     @property
     def dataset(self) -> str:
-        return f"{self.task}_{self.n_demos}_{self.regime}"
+        return f"{self.task.replace('/', '_')}_{self.n_demos}_{self.regime}"
 
     @property
     def result_path(self) -> Path:
@@ -166,7 +166,8 @@ class Job(TrainingJob):
     seed: int
     root: str  # the study's output folder
     profile: dict = field(hash=False, compare=False, default_factory=dict)
-    part: str = "tables"  # "tables" (Tables 1-2, perturbations), "demos" (a demo-count curve point) or "peers"
+    # "tables" (Tables 1-2, perturbations), "demos" (a demo-count curve point), "peers" or "metaworld"
+    part: str = "tables"
 
     @property
     def trained(self) -> str:
@@ -178,6 +179,8 @@ class Job(TrainingJob):
         if self.part == "peers":
             return [m for m, (v, _, _) in PEER_METHODS.items() if v == self.variant]
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
+        if self.part == "metaworld":
+            return [m for m in names if m in CURVE_METHODS]
         if self.part == "demos":
             return [m for m in names if m in DEMO_CURVE_METHODS]
         return [m for m in names if m in TABLE1_METHODS + [MARGIN_METHOD]] if self.task == "reach" else names
@@ -213,7 +216,10 @@ def stale_results(jobs: list[Job]) -> list[Path]:
 
 
 def dataset_path(root: Path, task: str, n: int, regime: str) -> Path:
-    return Path(root) / "datasets" / f"fetch_{task}_{n}_{regime}"
+    from vins_lerobot.envs.tasks import get_task
+
+    t = get_task(task)
+    return Path(root) / "datasets" / f"{t.family}_{t.name}_{n}_{regime}"
 
 
 def make_study_datasets(root: Path, datasets: list[tuple[str, int]], regimes: list[str]) -> None:

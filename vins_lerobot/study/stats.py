@@ -78,3 +78,20 @@ def difference_of_drops(a: dict[int, np.ndarray], a0: dict[int, np.ndarray], b: 
     n = min(len(x[s]) for x in (a, a0, b, b0) for s in common)
     cut = [np.stack([x[s][:n] for s in common]) for x in (a, a0, b, b0)]
     return bootstrap_mean((cut[0] - cut[1]) - (cut[2] - cut[3]))
+
+
+def mean_of_differences(diffs: list[np.ndarray], n_boot: int = N_BOOTSTRAP, seed: int = BOOTSTRAP_SEED) -> Difference:
+    """The mean over settings (tasks) of each setting's paired difference (seeds, episodes), with a 95% interval
+    that resamples seeds then episodes within every setting (the settings are fixed: the study's chosen tasks)."""
+    rng = np.random.default_rng(seed)
+    totals = np.zeros(n_boot)
+    for d in diffs:
+        d = 100 * np.asarray(d, dtype=float)
+        k, n = d.shape
+        seeds = rng.integers(k, size=(n_boot, k))
+        episodes = rng.integers(n, size=(n_boot, k, n))
+        totals += d[seeds[:, :, None], episodes].mean(axis=(1, 2))
+    means = totals / len(diffs)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return Difference(float(np.mean([100 * np.mean(d) for d in diffs])), float(low), float(high),
+                      min(d.shape[0] for d in diffs), min(d.shape[1] for d in diffs))

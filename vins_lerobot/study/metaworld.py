@@ -1,0 +1,139 @@
+"""The Meta-World table: BC, VINS and VINS w/o negative sampling on MT10's ten tasks and four of the hard set,
+from 10 scripted demonstrations a task, clean and noisy, trained by the stopping rule.
+
+Jobs are the offline study's (`study/offline.py: Job`, part "metaworld"): one (task, regime, variant, training
+seed) each, evaluated on the same evaluation seeds (each seed one of the task's goals), resumable.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from vins_lerobot.atomic import save_figure, write_text
+from vins_lerobot.envs.metaworld import HARD, MT10
+from vins_lerobot.study.offline import CURVE_METHODS, Job, Profile
+from vins_lerobot.study.stats import difference, mean_of_differences
+
+METAWORLD_TASKS = MT10 + HARD
+METAWORLD_DEMOS = 10
+METAWORLD_VARIANTS = ("bc", "vins", "vins_no_ns")
+METAWORLD_METHODS = CURVE_METHODS  # BC, VINS, VINS w/o negative sampling
+# Meta-World's protocol: 50 evaluation episodes a task and seed. 5,000 steps are 256 passes over the 5,000 frames
+# of 10 demonstrations; the stopping rule validates twice on 10 episodes of 500 steps.
+METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval_episodes=10, perturb_seeds=0,
+                            demo_counts=())
+
+
+def plan_metaworld(root: Path, tasks: list[str], regimes: list[str], profile: Profile,
+                   n_demos: int = METAWORLD_DEMOS) -> list[Job]:
+    """Regime by regime (clean first), seed by seed, every task: a partial run covers every task before it adds
+    seeds."""
+    p = asdict(profile)
+    return [Job(f"metaworld/{task}", n_demos, regime, variant, seed, str(root), p, part="metaworld")
+            for regime in regimes for seed in range(profile.seeds) for task in tasks for variant in METAWORLD_VARIANTS]
+
+
+def load_metaworld_results(root: Path) -> list[dict]:
+    """Every finished Meta-World job's result under root/raw."""
+    return [json.loads(p.read_text()) for p in sorted((Path(root) / "raw").glob("metaworld_*/*/seed*.json"))]
+
+
+def collect(root: Path) -> dict:
+    """(regime, task, method) -> {measure: {seed: per-episode 0/1 array}}."""
+    table: dict = {}
+    for r in load_metaworld_results(root):
+        job = r["job"]
+        for method, summary in r["methods"].items():
+            cell = table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), method),
+                                    {"success": {}, "final_success": {}})
+            for measure in cell:
+                cell[measure][job["seed"]] = np.array([c == "1" for c in summary["episodes"][measure]], dtype=float)
+    return table
+
+
+MEASURES = {"success": "at any step", "final_success": "held at the last step"}
+
+
+def rate(cell: dict, measure: str) -> float:
+    """The mean over training seeds of each seed's success rate, in %."""
+    return float(np.mean([100 * v.mean() for v in cell[measure].values()]))
+
+
+def _rate(cell: dict | None, measure: str) -> str:
+    return f"{rate(cell, measure):.0f}" if cell else ""
+
+
+def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
+    methods = METAWORLD_METHODS
+    rows = [t for t in tasks if all((regime, t, m) in table for m in methods[:2])]
+    if not rows:
+        return [f"No finished {regime} jobs yet."]
+    lines = []
+    for measure, label in MEASURES.items():
+        lines += [f"**Success {label}** (%, mean over training seeds; VINS - BC paired, 95% interval)", "",
+                  "| task | seeds x episodes | " + " | ".join(methods) + " | VINS - BC | verdict |",
+                  "|---|---|" + "---|" * len(methods) + "---|---|"]
+        diffs = []
+        for task in rows:
+            bc, vins = table[(regime, task, methods[0])], table[(regime, task, methods[1])]
+            d = difference(vins[measure], bc[measure])
+            if d is not None:
+                diffs.append(np.stack([vins[measure][s][:d.n_episodes] - bc[measure][s][:d.n_episodes]
+                                       for s in sorted(set(vins[measure]) & set(bc[measure]))]))
+            cells = [_rate(table.get((regime, task, m)), measure) for m in methods]
+            lines.append(f"| {task} | {d.n_seeds} x {d.n_episodes} | " + " | ".join(cells)
+                         + f" | {d.cell()} | {d.verdict} |")
+        if len(diffs) > 1:
+            mean = mean_of_differences(diffs)
+            avg = [np.mean([rate(table[(regime, t, m)], measure) for t in rows if (regime, t, m) in table])
+                   for m in methods]
+            lines.append(f"| **mean over {len(rows)} tasks** | | " + " | ".join(f"{a:.0f}" for a in avg)
+                         + f" | {mean.cell()} | {mean.verdict} |")
+        lines.append("")
+    return lines
+
+
+def write_metaworld(root: Path, out_dir: Path, header: str, tasks: list[str] = METAWORLD_TASKS,
+                    regimes: tuple[str, ...] = ("clean", "noisy")) -> list[Path]:
+    """results/metaworld.md and metaworld.png from every finished job under root/raw."""
+    table = collect(root)
+    lines = [header, ""]
+    for regime in regimes:
+        lines += [f"## {regime.capitalize()} demonstrations", "", *regime_markdown(table, regime, tasks)]
+    md, png = Path(out_dir) / "metaworld.md", Path(out_dir) / "metaworld.png"
+    write_text(md, "\n".join(lines).rstrip() + "\n")
+    chart(table, tasks, regimes, png)
+    return [md, png]
+
+
+def chart(table: dict, tasks: list[str], regimes: tuple[str, ...], path: Path) -> None:
+    """Success at any step (bars) and held at the end (dots) per task, one panel per regime."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(regimes), 1, figsize=(13, 3.6 * len(regimes)), squeeze=False)
+    width = 0.8 / len(METAWORLD_METHODS)
+    for ax, regime in zip(axes[:, 0], regimes, strict=True):
+        shown = [t for t in tasks if (regime, t, METAWORLD_METHODS[0]) in table]
+        x = np.arange(len(shown))
+        for i, method in enumerate(METAWORLD_METHODS):
+            for measure, style in (("success", "bar"), ("final_success", "dot")):
+                values = [rate(table[(regime, t, method)], measure) if (regime, t, method) in table else np.nan
+                          for t in shown]
+                pos = x + (i - (len(METAWORLD_METHODS) - 1) / 2) * width
+                if style == "bar":
+                    ax.bar(pos, values, width, color=f"C{i}", label=f"{method} (any step)")
+                else:
+                    ax.plot(pos, values, "k.", ms=5, label="held at the last step" if i == 0 else None)
+        ax.set_xticks(x, [t.removesuffix("-v3") for t in shown], rotation=30, ha="right", fontsize=8)
+        ax.set(ylabel="success %", ylim=(0, 100), title=f"Meta-World, 10 {regime} demonstrations")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=4, loc="upper right")
+    fig.tight_layout()
+    save_figure(fig, path)
