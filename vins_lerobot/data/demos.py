@@ -149,7 +149,7 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
                     break
                 if len(kept_seeds) + (budget - attempts) < cfg.n:
                     raise ExpertFailedError(
-                        f"the {task.name} expert succeeded in only {successes} of {attempts} attempts"
+                        f"the {task.name} expert succeeded in only {len(kept_seeds)} of {attempts} attempts"
                         f" (noise {cfg.noise:g}); it cannot reach --n {cfg.n} within {budget} attempts."
                         " Lower --noise, or pass --keep_failures to keep failed episodes. Nothing was written."
                     )
@@ -159,7 +159,7 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
                 attempted_seeds.append(seed)
                 successes += episode.success
                 successes_any += episode.success_any
-                if episode.success or cfg.keep_failures:
+                if episode.succeeded(task) or cfg.keep_failures:
                     writer.add(episode)
                     kept_seeds.append(seed)
                     frames += episode.length

@@ -30,6 +30,10 @@ class Episode:
     def length(self) -> int:
         return len(self.frames[ACTION])
 
+    def succeeded(self, task) -> bool:
+        """Whether the episode counts as a success by the task's rule for keeping demonstrations."""
+        return self.success_any if task.demo_success == "any" else self.success
+
 
 def rollout(
     env: gym.Env,

@@ -59,6 +59,7 @@ class FetchTask:
     episode_steps: int = EPISODE_STEPS
     action_dim: int = ACTION_DIM
     robot_type: str = "fetch"
+    demo_success: str = "final"  # a demonstration is kept when the goal is held at its last step
 
     @property
     def state_dim(self) -> int:

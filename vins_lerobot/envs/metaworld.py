@@ -69,6 +69,9 @@ class MetaWorldTask:
     action_dim: int = ACTION_DIM
     robot_type: str = FAMILY
     state_names: tuple[str, ...] = tuple(STATE_NAMES)
+    # A demonstration is kept when the goal was reached at any step (Meta-World's measure): some scripted policies
+    # reach it and then nudge the object off (push-back-v3's expert: 20 of 20 at any step, 1 of 20 at the end).
+    demo_success: str = "any"
 
     @property
     def env_id(self) -> str:

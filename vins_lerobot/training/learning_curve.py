@@ -89,7 +89,7 @@ def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[in
     try:
         for seed in seeds:
             episode = rollout(env, task, expert, seed, noise, np.random.default_rng([seed, 1]))
-            if not episode.success:
+            if not episode.succeeded(task):
                 continue  # the demonstrations keep successes only
             for key in (*observation_keys, REWARD, SUCCESS):
                 columns[key].append(episode.frames[key])
