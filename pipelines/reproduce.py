@@ -267,10 +267,8 @@ def main(argv=None) -> int:
     p.add_argument("--metaworld_tasks", nargs="+", default=None, metavar="TASK",
                    help="default: MT10's ten and assembly-v3 hand-insert-v3 pick-out-of-hole-v3 push-back-v3")
     a = p.parse_args(argv)
-    parts = [name for name in ("curves", "rl", "peers", "metaworld") if getattr(a, name)]
-    if len(parts) > 1:
-        p.error(f"--{parts[0]} and --{parts[1]} are two parts of the study: run them one at a time")
-    refuse_ignored_flags(a, p, parts[0] if parts else "study")
+    refuse_ignored_flags(a, p, next((part for part in ("curves", "rl", "peers", "metaworld") if getattr(a, part)),
+                                    "study"))
     if a.out is None:
         a.out = Path("results") / "quick" if a.quick else Path("results")
     if a.curves:

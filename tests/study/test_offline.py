@@ -194,6 +194,9 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--peers", "--peer_methods", "sac"], "unknown --peer_methods ['sac']; choose from ['diffusion', 'iql']"),
     (["--peers", "--demo_counts", "5"], "--demo_counts has no effect with --peers"),
     (["--peers", "--curves"], "--peers has no effect with --curves"),
+    (["--metaworld", "--metaworld_tasks", "pushh-v3"], "unknown --metaworld_tasks ['pushh-v3']"),
+    (["--metaworld", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
+    (["--metaworld", "--datasets", "push:100"], "--datasets has no effect with --metaworld"),
 ])
 def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
     proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],

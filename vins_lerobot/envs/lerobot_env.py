@@ -136,6 +136,7 @@ class MetaWorldStateEnvConfig(EnvConfig):
     fps: int = metaworld.FPS
     episode_length: int = metaworld.EPISODE_STEPS
     render_mode: str = "rgb_array"
+    render_size: int = 128  # pixels of lerobot-eval's videos (Meta-World's default 480 costs more than the step)
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
@@ -160,7 +161,7 @@ class MetaWorldStateEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        return {"render_mode": self.render_mode}
+        return {"render_mode": self.render_mode, "width": self.render_size, "height": self.render_size}
 
 
 register_gym_ids()

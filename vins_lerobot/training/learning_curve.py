@@ -30,7 +30,7 @@ from vins_lerobot.seeds import VALIDATION_SEED_STREAM, evaluation_seeds
 
 CURVE_CSV = "learning_curve.csv"
 CURVE_PNG = "learning_curve.png"
-HELDOUT_EPISODES = 20  # expert episodes V is checked on; about 1,000 frames
+HELDOUT_FRAMES = 1000  # V is checked on this many held-out expert frames: 20 Fetch episodes, 2 of Meta-World
 
 
 @dataclass
@@ -127,7 +127,7 @@ class LearningCurve:
             return None
         if self._heldout is None:
             root, exclude, cfg, preprocessor = self._heldout_args
-            raw = heldout_expert_episodes(root, HELDOUT_EPISODES, exclude)
+            raw = heldout_expert_episodes(root, max(2, HELDOUT_FRAMES // self.task.episode_steps), exclude)
             normalised = preprocessor({k: v for k, v in raw.items() if k in cfg.input_features})
             rewards = frame_rewards({k: raw[k].numpy() for k in (REWARD, SUCCESS, "episode_index")}, cfg.reward)
             self._heldout = (cfg.state(normalised), cfg.goal(normalised),

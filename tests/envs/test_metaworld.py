@@ -1,0 +1,113 @@
+"""Meta-World v3 as the second task family: the env, demonstrations, training, evaluation and stock lerobot-eval."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vins_lerobot.data.demos import DemoConfig, DemoError, dataset_seeds, make_demos, validate
+from vins_lerobot.data.features import OBS_GOAL, OBS_STATE
+from vins_lerobot.envs.metaworld import ENVIRONMENT_STATE_NAMES, EPISODE_STEPS, STATE_NAMES
+from vins_lerobot.envs.tasks import get_task, make_env
+
+
+@pytest.fixture(scope="module")
+def reach_demos(tmp_path_factory):
+    root = tmp_path_factory.mktemp("mw") / "metaworld_reach_2"
+    return make_demos(DemoConfig(task="metaworld/reach-v3", n=2, seed=0, out=root), progress=False)
+
+
+def test_a_seed_is_one_goal_and_the_goal_is_visible():
+    env = make_env("metaworld/push-v3")
+    a, _ = env.reset(seed=5)
+    b, _ = env.reset(seed=5)
+    c, _ = env.reset(seed=6)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a[36:39], c[36:39])
+    assert np.allclose(c[36:39], env.env._target_pos)  # the goal is in the observation, not zeroed
+    assert len(STATE_NAMES) + len(ENVIRONMENT_STATE_NAMES) == a.shape[0] == 39
+    assert ENVIRONMENT_STATE_NAMES[-3:] == ["goal_x", "goal_y", "goal_z"]
+
+
+def test_make_demos_writes_full_episodes_that_go_on_past_success(reach_demos):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    info = json.loads((reach_demos.out / "meta/info.json").read_text())
+    assert info["robot_type"] == "metaworld" and info["fps"] == 80
+    assert info["features"][OBS_STATE]["names"] == STATE_NAMES
+    assert info["features"][OBS_GOAL]["names"] == ENVIRONMENT_STATE_NAMES
+    assert info["vins_lerobot"]["env_id"] == "metaworld/reach-v3"
+    ds = LeRobotDataset("local/metaworld_reach_2", root=reach_demos.out)
+    assert reach_demos.frames == 2 * EPISODE_STEPS == ds.num_frames
+    success = ds.hf_dataset["next.success"]
+    first = int(np.argmax(np.asarray(success[:EPISODE_STEPS]).reshape(-1)))
+    assert 0 < first < EPISODE_STEPS - 100  # reached early; the expert kept acting to step 500
+
+
+def test_the_same_seed_gives_the_same_metaworld_dataset(reach_demos, tmp_path):
+    import pyarrow.parquet as pq
+
+    again = make_demos(DemoConfig(task="metaworld/reach-v3", n=2, seed=0, out=tmp_path / "again"), progress=False)
+    tables = [pq.read_table(sorted((r / "data").glob("*/*.parquet"))[0]) for r in (reach_demos.out, again.out)]
+    assert tables[0].equals(tables[1])
+
+
+def test_unknown_metaworld_task_is_refused_before_any_work(tmp_path):
+    with pytest.raises(DemoError, match="unknown Meta-World task 'metaworld/pushh-v3'"):
+        validate(DemoConfig(task="metaworld/pushh-v3", n=2, out=tmp_path / "x"))
+    assert not (tmp_path / "x").exists()
+
+
+def test_bc_and_vins_train_on_metaworld_and_evaluate_on_fresh_goals(reach_demos, tmp_path, train_config):
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, resolve
+    from vins_lerobot.eval.perturb import Perturbation
+    from vins_lerobot.training.in_memory import train
+
+    for policy_type in ("bc", "vins"):
+        result = train(train_config(policy_type, reach_demos.out, tmp_path / policy_type, steps=20), progress=False)
+        checkpoint = result.output_dir / "checkpoints" / "last" / "pretrained_model"
+        policy, _, _ = load_policy(checkpoint, {})
+        c = policy.config
+        assert c.state_keys == [OBS_STATE, OBS_GOAL] and c.goal_key is None  # the Meta-World preset
+        if policy_type == "vins":
+            assert c.horizon == EPISODE_STEPS and c.v_min < -EPISODE_STEPS / 2
+            assert "goal_x" in c.value_state_names and c.perturb_state_names == ["hand_x", "hand_y", "hand_z"]
+        summary = evaluate(EvalRequest(checkpoint, n_episodes=2, workers=1, out_dir=tmp_path / f"eval_{policy_type}"),
+                           progress=False)
+        assert summary["env_id"] == "metaworld/reach-v3" and summary["n_episodes"] == 2
+        seeds = [json.loads(line)["seed"] for line in (tmp_path / f"eval_{policy_type}/records.jsonl").open()]
+        assert not set(seeds) & dataset_seeds(reach_demos.out)
+    with pytest.raises(EvalError, match="Fetch tasks only"):
+        resolve(EvalRequest(checkpoint, perturbation=Perturbation("gripper", 0.1)))
+    with pytest.raises(EvalError, match="another task"):
+        resolve(EvalRequest(checkpoint, task="push"))  # a 4-dim Meta-World state against Fetch's 25
+
+
+def test_the_expert_reference_row_runs_on_metaworld():
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+
+    summary = evaluate(EvalRequest(None, task="metaworld/reach-v3", expert=True, n_episodes=2, workers=1),
+                       progress=False)
+    assert summary["success_rate"] == 1.0
+    assert get_task("metaworld/reach-v3").episode_steps == EPISODE_STEPS
+
+
+@pytest.mark.slow
+def test_stock_lerobot_eval_runs_a_metaworld_checkpoint(reach_demos, tmp_path, train_config):
+    from vins_lerobot.training.in_memory import train
+
+    result = train(train_config("vins", reach_demos.out, tmp_path / "vins", steps=10), progress=False)
+    checkpoint = result.output_dir / "checkpoints" / "last" / "pretrained_model"
+    run = subprocess.run(
+        [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--env.type=meta_world",
+         "--env.task=reach-v3", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'le'}"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path,
+        env={**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"})
+    assert run.returncode == 0, run.stderr[-3000:]
+    info = json.loads((tmp_path / "le/eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1

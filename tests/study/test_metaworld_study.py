@@ -1,0 +1,55 @@
+"""The Meta-World table: its plan, the mean over tasks with its interval, and the CLI end to end."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vins_lerobot.study.metaworld import METAWORLD_PROFILE, plan_metaworld
+from vins_lerobot.study.stats import bootstrap_mean, mean_of_differences
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
+    jobs = plan_metaworld(tmp_path, ["reach-v3", "push-v3"], ["clean", "noisy"], METAWORLD_PROFILE)
+    assert len(jobs) == 2 * 2 * 3 * METAWORLD_PROFILE.seeds
+    first = jobs[:6]
+    assert {j.task for j in first} == {"metaworld/reach-v3", "metaworld/push-v3"} and {j.seed for j in first} == {0}
+    assert all(j.regime == "clean" for j in jobs[:len(jobs) // 2])  # the clean table fills first
+    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS"]
+    assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
+
+
+def test_mean_over_tasks_is_the_mean_of_their_differences_and_its_interval_covers_it():
+    rng = np.random.default_rng(0)
+    exact = [np.full((3, 50), 0.2), np.full((3, 50), 0.4)]
+    d = mean_of_differences(exact)
+    assert (d.mean, d.low, d.high) == pytest.approx((30.0, 30.0, 30.0))
+    # Bernoulli differences of known means: the interval covers the mean over tasks at about its nominal rate.
+    covered = 0
+    for _ in range(100):
+        diffs = [rng.binomial(1, p, (3, 50)) - rng.binomial(1, 0.5, (3, 50)) for p in (0.6, 0.7, 0.5)]
+        m = mean_of_differences(diffs, n_boot=400, seed=int(rng.integers(1 << 30)))
+        covered += m.low <= 10.0 <= m.high
+    assert 85 <= covered <= 100
+    one = mean_of_differences([exact[0] + rng.normal(0, 0.1, (3, 50))])
+    assert one.mean == pytest.approx(bootstrap_mean(exact[0]).mean, abs=2)
+
+
+@pytest.mark.slow
+def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
+    args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--metaworld", "--metaworld_tasks", "reach-v3",
+            "--regimes", "clean", "--seeds", "2", "--trials", "2", "--steps", "10", "--eval_freq", "10",
+            "--eval_episodes", "1", "--workers", "2", "--out", str(tmp_path / "out")]
+    first = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert first.returncode == 0, first.stderr[-3000:]
+    table = (tmp_path / "out/metaworld.md").read_text()
+    assert "| reach-v3 | 2 x 2 |" in table and "core-hours" in table and "git commit" in table
+    assert (tmp_path / "out/metaworld.png").is_file()
+    raw = sorted((tmp_path / "out/metaworld/raw").glob("*/*/seed*.json"))
+    assert len(raw) == 6
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "6 Meta-World jobs, 6 already done" in again.stdout
