@@ -21,6 +21,7 @@ import logging
 import sys
 from pathlib import Path
 
+import vins_lerobot.envs.lerobot_env  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
 import vins_lerobot.policies  # noqa: F401  (registers bc and vins before the parser runs)
 
 DEFAULTS = {

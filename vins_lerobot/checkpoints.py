@@ -149,6 +149,22 @@ def check_policy_matches_task(config: dict, task, policy_path: Path | None = Non
         if env_id and env_id != task.env_id:  # Push and Pick share the state layout: the size cannot tell
             raise CheckpointError(f"the policy was trained on {env_id} (its dataset {trained_on} says so), not"
                                   f" {task.env_id}; pass the matching --env or --dataset.root")
+    elif policy_path is not None and (recorded := recorded_demonstrations(Path(policy_path))) is not None:
+        if recorded[0] != task.env_id:
+            raise CheckpointError(f"the policy was trained on {recorded[0]} (its {DEMONSTRATION_SEEDS} says so), not"
+                                  f" {task.env_id}; pass the matching --env")
+
+
+DEMONSTRATION_SEEDS = "demonstration_seeds.json"  # the training dataset's env and reset seeds, beside the weights
+
+
+def recorded_demonstrations(policy_path: Path) -> tuple[str, set[int]] | None:
+    """(env id, reset seeds) of the checkpoint's training dataset as recorded at training time, or None."""
+    path = Path(policy_path) / DEMONSTRATION_SEEDS
+    if not path.is_file():
+        return None
+    record = read_json(path)
+    return record["env_id"], set(record["seeds"])
 
 
 def checkpoint_dataset_root(policy_path: Path) -> Path | None:

@@ -111,3 +111,22 @@ def test_stock_lerobot_eval_runs_a_metaworld_checkpoint(reach_demos, tmp_path, t
     assert run.returncode == 0, run.stderr[-3000:]
     info = json.loads((tmp_path / "le/eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
+
+
+def test_a_checkpoint_names_its_env_and_evaluates_with_its_dataset_gone(tmp_path, train_config):
+    import shutil
+
+    from vins_lerobot.eval.evaluate import EvalError, EvalRequest, resolve
+    from vins_lerobot.training.in_memory import train
+
+    demos = make_demos(DemoConfig(task="metaworld/reach-v3", n=1, seed=4, out=tmp_path / "demos"), progress=False)
+    result = train(train_config("bc", demos.out, tmp_path / "bc", steps=4), progress=False)
+    checkpoint = result.output_dir / "checkpoints" / "last" / "pretrained_model"
+    saved = json.loads((checkpoint / "train_config.json").read_text())["env"]
+    assert (saved["type"], saved["task"]) == ("meta_world", "reach-v3")  # LeRobot's own record of the env
+    seeds = dataset_seeds(demos.out)
+    shutil.rmtree(demos.out)
+    task, eval_seeds, root = resolve(EvalRequest(checkpoint, n_episodes=20))
+    assert task.env_id == "metaworld/reach-v3" and root is None and not set(eval_seeds) & seeds
+    with pytest.raises(EvalError, match="trained on metaworld/reach-v3"):
+        resolve(EvalRequest(checkpoint, task="metaworld/push-v3"))

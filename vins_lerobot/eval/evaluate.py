@@ -22,6 +22,7 @@ from vins_lerobot.checkpoints import (
     checkpoint_dataset_root,
     load_policy,
     policy_config,
+    recorded_demonstrations,
 )
 from vins_lerobot.cli import as_completed
 from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
@@ -81,12 +82,16 @@ def resolve(request: EvalRequest):
         except CheckpointError as e:
             raise EvalError(str(e)) from None
         root = request.dataset_root or checkpoint_dataset_root(Path(request.policy_path))
+    recorded = None if request.expert else recorded_demonstrations(Path(request.policy_path))
+    if (request.dataset_root is None and recorded is not None and root is not None
+            and not (Path(root) / "meta/info.json").is_file()):
+        root = None  # the training dataset is gone: the checkpoint's own record of its env and seeds serves
     if root is not None and not (Path(root) / "meta/info.json").is_file():
         raise EvalError(f"cannot read the demonstration seeds: no dataset at {root}; pass --dataset.root")
-    if root is None and not request.expert:
+    if root is None and not request.expert and recorded is None:
         raise EvalError("cannot read the demonstration seeds: the checkpoint names no dataset; pass --dataset.root")
     try:
-        env_id = dataset_env_id(root) if root is not None else None
+        env_id = dataset_env_id(root) if root is not None else recorded[0] if recorded else None
     except IncompleteDatasetError as e:
         raise EvalError(str(e)) from None
     try:
@@ -111,7 +116,7 @@ def resolve(request: EvalRequest):
             request.perturbation.check(task)
         except ValueError as e:
             raise EvalError(str(e)) from None
-    exclude = dataset_seeds(Path(root)) if root is not None else set()
+    exclude = dataset_seeds(Path(root)) if root is not None else recorded[1] if recorded else set()
     return task, evaluation_seeds(request.n_episodes, exclude, request.seed_stream), Path(root) if root else None
 
 

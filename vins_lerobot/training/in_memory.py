@@ -21,7 +21,7 @@ from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.optim.factory import make_optimizer_and_scheduler
 from lerobot.policies.factory import make_policy, make_pre_post_processors
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, PRETRAINED_MODEL_DIR
 from lerobot.utils.random_utils import set_seed
 from lerobot.utils.train_utils import (
     get_step_checkpoint_dir,
@@ -181,6 +181,35 @@ def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, opt
 
     with writing(checkpoint_dir) as partial:
         save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
+        if cfg.env is not None:
+            record_demonstration_seeds(partial / PRETRAINED_MODEL_DIR, Path(cfg.dataset.root))
+
+
+def record_demonstration_seeds(pretrained_dir: Path, root: Path) -> None:
+    """The env and the reset seeds of the training dataset, beside the weights: evaluation leaves them out, and can
+    do so with the dataset gone."""
+    import json
+
+    from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS
+    from vins_lerobot.data.check import dataset_env_id
+    from vins_lerobot.data.demos import dataset_seeds
+
+    if (env_id := dataset_env_id(root)) is not None:
+        (pretrained_dir / DEMONSTRATION_SEEDS).write_text(json.dumps({"env_id": env_id,
+                                                                      "seeds": sorted(dataset_seeds(root))}))
+
+
+def env_config(root: Path):
+    """The LeRobot env config of a dataset make_demos wrote (None for a dataset of unknown origin)."""
+    from vins_lerobot.data.check import dataset_env_id
+    from vins_lerobot.envs.lerobot_env import FetchEnvConfig, MetaWorldStateEnvConfig
+    from vins_lerobot.envs.tasks import get_task
+
+    env_id = dataset_env_id(root)
+    if env_id is None:
+        return None
+    task = get_task(env_id)
+    return MetaWorldStateEnvConfig(task=task.name) if task.family == "metaworld" else FetchEnvConfig(task=task.env_id)
 
 
 def update_last_link(checkpoint_dir: Path) -> None:
@@ -258,6 +287,8 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     check_training_flags(cfg)
     check_learning_curve_flags(cfg)
     check_output_dir_writable(Path(cfg.output_dir))
+    if cfg.env is None:  # recorded in train_config.json, so the checkpoint names its env as LeRobot's do
+        cfg.env = env_config(root)
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
