@@ -23,12 +23,15 @@ system-deps:
 demo: $(STAMP)
 	$(PY) pipelines/make_demos.py --defaults
 
+# Test files are spread over TEST_WORKERS processes (each test runs on one torch thread).
+TEST_WORKERS ?= 2
+
 test: $(STAMP) system-deps
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # For development: everything but the end-to-end runs (`make test`, the full suite, is what CI runs).
 test-fast: $(STAMP) system-deps
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow"
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
