@@ -126,7 +126,12 @@ def main() -> int:
 
     @parser.wrap()
     def run(cfg: TrainPipelineConfig):
-        return train(cfg)
+        from vins_lerobot.eval.learning_curve import dataset_validation
+
+        root = Path(cfg.dataset.root) if cfg.dataset.root else None
+        # Validation for the stopping rule when the dataset names its env (a dataset make_demos wrote).
+        validation = dataset_validation(root) if root is not None and (root / "meta/info.json").is_file() else None
+        return train(cfg, validation=validation)
 
     try:
         with help_text_only_for_help(sys.argv[1:]):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from vins_lerobot.eval.learning_curve import dataset_validation
 from vins_lerobot.training.in_memory import train
 
 EPISODES, FRAMES, SPEED = 8, 30, 0.05
@@ -188,6 +189,12 @@ def test_the_policy_modules_import_only_lerobot_and_torch_of_the_project_s_stage
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.strip() == "[]", run.stdout  # no env, data, training or eval module
+    # The trainer rolls nothing out: validation is passed in by its caller (pipelines/train.py, the study).
+    code = ("import sys, vins_lerobot.training.in_memory\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('vins_lerobot.eval', 'vins_lerobot.experts',"
+            " 'vins_lerobot.study', 'vins_lerobot.rl'))))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stdout.strip() == "[]", run.stdout + run.stderr[-2000:]
 
 
 def test_a_dataset_of_unknown_origin_trains_to_steps_with_a_note_that_no_validation_env_is_known(tmp_path, caplog):
@@ -197,7 +204,7 @@ def test_a_dataset_of_unknown_origin_trains_to_steps_with_a_note_that_no_validat
     cfg = config("vins", root, tmp_path / "run", steps=6)
     cfg.eval_freq = 3  # pipelines/train.py's default asks for validation; this dataset names no env
     with caplog.at_level(logging.INFO):
-        result = train(cfg, progress=False)
+        result = train(cfg, progress=False, validation=dataset_validation(root))
     assert result.steps == 6 and result.best_step is None
     assert any("no validation env is known" in r.getMessage() for r in caplog.records)
     assert (tmp_path / "run" / "checkpoints" / "last").exists()

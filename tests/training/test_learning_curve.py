@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from vins_lerobot.eval.learning_curve import dataset_validation
 from vins_lerobot.policies.transitions import DatasetTransitions
+from vins_lerobot.policies.vins.value_report import ValueReport, value_report
 from vins_lerobot.training.in_memory import best_curve_step, train
-from vins_lerobot.training.learning_curve import ValueReport, value_report
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -61,7 +62,7 @@ def test_a_learning_curve_records_validation_success_and_v_s_bias_without_changi
 
     with_curve = train_config("vins", push_demos.out, tmp_path / "curve", steps=40)
     with_curve.eval_freq, with_curve.eval = 20, EvalConfig(n_episodes=3, batch_size=3)
-    curved = train(with_curve, progress=False)
+    curved = train(with_curve, progress=False, validation=dataset_validation(push_demos.out))
     plain = train(train_config("vins", push_demos.out, tmp_path / "plain", steps=40), progress=False)
     a, b = curved.policy.state_dict(), plain.policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)  # evaluating leaves the training RNG streams untouched
@@ -97,7 +98,7 @@ def test_stopping_at_a_perfect_validation_keeps_the_checkpoint_the_full_run_keep
     for stop in (True, False):
         cfg = train_config("bc", reach, tmp_path / f"stop_{stop}", steps=600)
         cfg.eval_freq, cfg.eval = 150, EvalConfig(n_episodes=5, batch_size=5)
-        runs[stop] = train(cfg, progress=False, stop_at_ceiling=stop)
+        runs[stop] = train(cfg, progress=False, stop_at_ceiling=stop, validation=dataset_validation(reach))
     stopped, full = runs[True], runs[False]
     assert full.steps == 600 and stopped.best_step == full.best_step  # this Reach run reaches 100% before 600
     assert stopped.steps == stopped.best_step < 600

@@ -15,7 +15,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.data.check import require_complete_dataset
 from vins_lerobot.policies.transitions import DatasetTransitions
-from vins_lerobot.training.learning_curve import value_report
+from vins_lerobot.policies.vins.value_report import value_report
 
 
 def dim_groups(state_names: list[str]) -> "OrderedDict[str, list[int]]":

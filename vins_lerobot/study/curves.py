@@ -77,8 +77,8 @@ def run_curve_job(job: CurveJob) -> dict:
     from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
 
+    from vins_lerobot.eval.learning_curve import dataset_validation, read_curve
     from vins_lerobot.training.in_memory import train
-    from vins_lerobot.training.learning_curve import read_curve
 
     torch.set_num_threads(1)
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
@@ -93,7 +93,7 @@ def run_curve_job(job: CurveJob) -> dict:
         batch_size=job.batch_size, save_freq=job.steps, num_workers=0, eval_freq=job.eval_freq,
         eval=EvalConfig(n_episodes=job.episodes, batch_size=min(10, job.episodes)), seed=job.seed,
     )
-    trained = train(cfg, progress=False)
+    trained = train(cfg, progress=False, validation=dataset_validation(data))
     value_fields = ("ns_anchor", "clip_targets", "mc_value_weight", "tau", "ns_lambda", "ns_mu", "negative_sampling")
     resolved = {k: getattr(trained.policy.config, k) for k in value_fields if hasattr(trained.policy.config, k)}
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "train_seconds": trained.seconds,

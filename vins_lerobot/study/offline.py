@@ -312,6 +312,7 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     from lerobot.configs.default import DatasetConfig, EvalConfig
     from lerobot.configs.train import TrainPipelineConfig
 
+    from vins_lerobot.eval.learning_curve import dataset_validation
     from vins_lerobot.training.in_memory import train
 
     if not (data / "meta" / "info.json").is_file():  # LeRobotDataset would go to the Hugging Face Hub instead
@@ -324,7 +325,7 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
         num_workers=0, eval_freq=profile.eval_freq, seed=seed,
         eval=EvalConfig(n_episodes=profile.eval_episodes, batch_size=min(10, profile.eval_episodes)),
     )
-    return train(cfg, progress=False, stop_at_ceiling=True)
+    return train(cfg, progress=False, stop_at_ceiling=True, validation=dataset_validation(data))
 
 
 def episode_outcomes(out_dir: Path) -> dict:

@@ -13,6 +13,7 @@ import logging
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -117,13 +118,6 @@ def normalised_tensors(tensors: dict[str, torch.Tensor], preprocessor) -> dict[s
     if EXECUTED_ACTION in tensors:  # not a LeRobot batch key: the preprocessor drops it
         out[EXECUTED_ACTION] = tensors[EXECUTED_ACTION]
     return out
-
-
-def validation_env_known(root: Path) -> bool:
-    """Whether the stopping rule can validate on the dataset's own env (a dataset make_demos wrote names it)."""
-    from vins_lerobot.data.check import dataset_env_id
-
-    return dataset_env_id(root) is not None
 
 
 def check_episodes(cfg: TrainPipelineConfig, root: Path) -> None:
@@ -236,7 +230,7 @@ def best_curve_step(rows: list[dict]) -> int | None:
 
 def report_value_range(policy) -> None:
     """V's range on the training states against [v_min, v_max], logged at the end; a warning when outside."""
-    from vins_lerobot.training.learning_curve import value_report
+    from vins_lerobot.policies.vins.value_report import value_report
 
     demos = policy.demos
     report = value_report(policy, demos.state, demos.goal, demos.mc_return)
@@ -246,12 +240,13 @@ def report_value_range(policy) -> None:
         logging.warning("%s", warning)
 
 
-def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False) -> TrainResult:
+def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False,
+          validation: Callable | None = None) -> TrainResult:
     """`train_in_memory`, and a run that fails or is interrupted before it writes any file leaves no output folder
     behind (one would block both --resume and a fresh run)."""
     existed = cfg.output_dir is not None and os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
     try:
-        return train_in_memory(cfg, progress, stop_at_ceiling)
+        return train_in_memory(cfg, progress, stop_at_ceiling, validation)
     except BaseException:
         if not existed and cfg.output_dir is not None:
             remove_if_empty(Path(cfg.output_dir))
@@ -268,11 +263,14 @@ def remove_if_empty(folder: Path) -> None:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False) -> TrainResult:
+def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False,
+                    validation: Callable | None = None) -> TrainResult:
     """Train `cfg.policy` on `cfg.dataset` into `cfg.output_dir` (LeRobot's checkpoint layout).
 
-    With `cfg.eval_freq` > 0, the policy is also evaluated every `eval_freq` steps on `cfg.eval.n_episodes`
-    validation episodes, into `learning_curve.csv` / `.png` (see `learning_curve.py`). With `stop_at_ceiling`,
+    With `cfg.eval_freq` > 0 and a `validation` (a class like `eval/learning_curve.py: LearningCurve`, built as
+    `validation(output_dir, dataset_root, policy_cfg, preprocessor, n_episodes)`; the caller passes one when the
+    dataset's env is known), the policy is also evaluated every `eval_freq` steps on `cfg.eval.n_episodes`
+    validation episodes, into `learning_curve.csv` / `.png`. With `stop_at_ceiling`,
     training ends at the first validation success of 100%: the stopping rule keeps the earliest best step, so
     no later step could be chosen and checkpoints/best is the one the full run would keep.
     """
@@ -309,13 +307,11 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     n_frames = len(next(iter(data.values())))
     logging.info("training %s on %d frames of %s, in memory; output %s", cfg.policy.type, n_frames, root, cfg.output_dir)
     curve = None
-    if cfg.eval_freq > 0 and not validation_env_known(root):
+    if cfg.eval_freq > 0 and validation is None:
         logging.info("no validation env is known for %s (its metadata names none): training to --steps=%d without"
                      " validation; checkpoints/last is the result", root, cfg.steps)
     elif cfg.eval_freq > 0:
-        from vins_lerobot.training.learning_curve import LearningCurve
-
-        curve = LearningCurve(cfg.output_dir, root, cfg.policy, preprocessor, cfg.eval.n_episodes)
+        curve = validation(cfg.output_dir, root, cfg.policy, preprocessor, cfg.eval.n_episodes)
         curve.resume(step)
     warned_bounds = False
 

@@ -1,5 +1,6 @@
-"""Learning curves during training: every `--eval_freq` steps, the current policy is rolled out on the
-validation seed stream and, for vins, V is compared with the Monte-Carlo return on held-out expert episodes.
+"""Validation during training (the stopping rule's learning curves), passed to the trainer by its caller when the
+dataset's env is known: every `--eval_freq` steps, the current policy is rolled out on the validation seed stream
+and, for vins, V is compared with the Monte-Carlo return on held-out expert episodes.
 
 The held-out episodes are fresh rollouts of the dataset's own scripted expert (same task, same action noise)
 on validation seeds, so no second dataset is needed and none of them was trained on. Evaluating leaves the
@@ -11,7 +12,6 @@ from __future__ import annotations
 import csv
 import random
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,53 +26,12 @@ from vins_lerobot.envs.tasks import get_task, make_env, make_expert
 from vins_lerobot.eval.evaluate import BATCH_ENVS
 from vins_lerobot.eval.rollout import run_episodes
 from vins_lerobot.policies.transitions import frame_rewards, return_to_go
+from vins_lerobot.policies.vins.value_report import ValueReport, value_report
 from vins_lerobot.seeds import VALIDATION_SEED_STREAM, evaluation_seeds
 
 CURVE_CSV = "learning_curve.csv"
 CURVE_PNG = "learning_curve.png"
 HELDOUT_FRAMES = 1000  # V is checked on this many held-out expert frames: 20 Fetch episodes, 2 of Meta-World
-
-
-@dataclass
-class ValueReport:
-    """V on held-out expert states against their Monte-Carlo return G, and against V's bounds [v_min, v_max]."""
-
-    mean_v: float
-    mean_return: float
-    bias: float  # mean(V - G), in steps
-    min_v: float
-    max_v: float
-    v_min: float  # the lowest return possible
-    q01: float  # V's 1st and 99th percentiles: a few extreme states are fitting noise, not divergence
-    q99: float
-    clipped: bool = True  # whether the policy's targets were clipped to [v_min, v_max]
-    v_max: float = 0.0  # the highest return possible
-
-    def out_of_bounds(self) -> str | None:
-        """A plain-words warning when V's mean or 1st / 99th percentile leaves the range every return lies in
-        by more than fitting noise (5% of the range, at least one step)."""
-        slack = max(1.0, 0.05 * abs(self.v_min))
-        if self.q01 >= self.v_min - slack and self.q99 <= self.v_max + slack and self.v_min <= self.mean_v <= self.v_max:
-            return None
-        fix = ("train with --policy.clip_targets=true --policy.ns_anchor=mc_return (the defaults)" if not self.clipped
-               else "check the dataset's rewards (--policy.reward) and lower --policy.value_lr")
-        return (f"V is outside [{self.v_min:g}, {self.v_max:g}], the range every return lies in (V's 1st-99th percentiles"
-                f" {self.q01:.1f} to {self.q99:.1f}, mean {self.mean_v:.1f} against a mean return of {self.mean_return:.1f}):"
-                f" the value function is diverging; {fix}")
-
-    def line(self, where: str = "held-out expert states") -> str:
-        return (f"V on {where}: mean {self.mean_v:.2f} (return {self.mean_return:.2f}, bias"
-                f" {self.bias:+.2f} steps), range [{self.min_v:.2f}, {self.max_v:.2f}] (every return lies in [{self.v_min:g}, {self.v_max:g}])")
-
-
-@torch.no_grad()
-def value_report(policy, s: torch.Tensor, g: torch.Tensor, mc_return: torch.Tensor) -> ValueReport:
-    """V(s, g) on normalised states against their returns."""
-    v = policy.value(s, g)
-    c = policy.config
-    q01, q99 = torch.quantile(v.float(), torch.tensor([0.01, 0.99])).tolist()
-    return ValueReport(float(v.mean()), float(mc_return.mean()), float((v - mc_return).mean()), float(v.min()),
-                       float(v.max()), c.v_min, q01, q99, c.clip_targets, c.v_max)
 
 
 def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[int]) -> dict[str, torch.Tensor]:
@@ -209,3 +168,10 @@ def plot_curves(curves: dict[str, list[dict]], out: Path, title: str | None = No
     fig.suptitle(title or next(iter(curves)))
     fig.tight_layout()
     save_figure(fig, out)
+
+
+def dataset_validation(root: Path):
+    """The validation `train()` takes for a dataset whose metadata names its env (make_demos wrote it), else None."""
+    from vins_lerobot.data.check import dataset_env_id
+
+    return LearningCurve if dataset_env_id(Path(root)) is not None else None
