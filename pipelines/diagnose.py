@@ -25,7 +25,7 @@ def main(argv=None) -> int:
         require_complete_dataset(a.dataset_root)
         from vins_lerobot.checkpoints import check_policy_matches_task
         from vins_lerobot.data.check import dataset_env_id
-        from vins_lerobot.envs.fetch import get_task
+        from vins_lerobot.envs.tasks import get_task
 
         env_id = dataset_env_id(a.dataset_root)
         if env_id:

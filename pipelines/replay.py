@@ -34,7 +34,9 @@ def main(argv=None) -> int:
                    help="a dataset made by make_demos (with --episode: what to replay; else the value maps' overlay)")
     p.add_argument("--episode", nargs="+", default=None, help="episode indices (3, '1 4 7', '1,4,7') or 'all'")
     p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
-    p.add_argument("--env", choices=sorted(TASKS), default=None, help="the rollouts' task (default: the policy's dataset's)")
+    p.add_argument("--env", default=None, metavar="TASK",
+                   help=f"the rollouts' task: {', '.join(sorted(TASKS))} or metaworld/<task> (default: the policy's"
+                        " dataset's)")
     p.add_argument("--seed", type=int, nargs="+", default=[0], help="reset seeds of the rollouts")
     p.add_argument("--value_map", action="store_true", help="add maps of V over gripper x-y (needs a vins policy)")
     p.add_argument("--value_map_vs", type=Path, default=None, metavar="PATH",
@@ -83,9 +85,12 @@ def main(argv=None) -> int:
             if root is not None and (root / "meta/info.json").is_file():
                 dataset, task = open_dataset(root)  # the training data: the value maps' overlay
         if a.env is not None:
-            from vins_lerobot.envs.fetch import get_task
+            from vins_lerobot.envs.tasks import get_task
 
-            task = get_task(a.env)
+            try:
+                task = get_task(a.env)
+            except ValueError as e:
+                raise ReplayError(str(e)) from None
         if task is None:
             raise ReplayError("pass --env: the policy's dataset is not found to tell its task")
         from vins_lerobot.checkpoints import CheckpointError, check_policy_matches_task
@@ -103,12 +108,12 @@ def main(argv=None) -> int:
     loaded = [load_policy(path) for path in paths]
     maps = None
     if want_map:
-        from vins_lerobot.replay.replay import dataset_states
+        from vins_lerobot.replay.replay import dataset_observations
 
         maps = ValueMapRequest(every=a.value_map_every, size=a.value_map_size, png_prefix=a.out.with_suffix(""),
                                policies=[(policy_title(pol, path), pol, pre) for path, (pol, pre, _) in
                                          zip(paths, loaded, strict=True)],
-                               demo_states=dataset_states(dataset) if dataset is not None else None)
+                               demo_frames=dataset_observations(dataset, task) if dataset is not None else None)
     if a.episode is not None:
         result = replay_dataset(a.dataset_root, a.episode, a.out, maps)
         print(f"recorded {len(result['frames'])} episode(s) of {a.dataset_root}, "

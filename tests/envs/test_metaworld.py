@@ -130,3 +130,26 @@ def test_a_checkpoint_names_its_env_and_evaluates_with_its_dataset_gone(tmp_path
     assert task.env_id == "metaworld/reach-v3" and root is None and not set(eval_seeds) & seeds
     with pytest.raises(EvalError, match="trained on metaworld/reach-v3"):
         resolve(EvalRequest(checkpoint, task="metaworld/push-v3"))
+
+
+def test_replay_records_metaworld_rollouts_and_episodes_with_value_maps_over_the_hand(reach_demos, tmp_path,
+                                                                                      train_config):
+    import rerun.dataframe as rdf
+
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.replay.replay import ValueMapRequest, dataset_observations, open_dataset, replay_dataset
+    from vins_lerobot.replay.replay import replay_rollouts
+    from vins_lerobot.training.in_memory import train
+
+    result = train(train_config("vins", reach_demos.out, tmp_path / "vins", steps=10), progress=False)
+    policy, pre, post = load_policy(result.output_dir / "checkpoints" / "last" / "pretrained_model")
+    dataset, task = open_dataset(reach_demos.out)
+    maps = ValueMapRequest(every=250, size=5, png_prefix=tmp_path / "maps", policies=[("vins", policy, pre)],
+                           demo_frames=dataset_observations(dataset, task))
+    rolled = replay_rollouts(policy, pre, post, task, [7], tmp_path / "rollout.rrd", maps)
+    assert rolled["rollouts"]["rollout_seed_7"]["frames"] == EPISODE_STEPS
+    names = {c.entity_path for c in rdf.load_recording(str(tmp_path / "rollout.rrd")).schema().component_columns()}
+    assert {"/rollout_seed_7/scene/gripper", "/rollout_seed_7/scene/candidates", "/rollout_seed_7/value_map"} <= names
+    assert len(rolled["pngs"]) == 2  # steps 0 and 250
+    replayed = replay_dataset(reach_demos.out, ["0"], tmp_path / "episode.rrd", maps)
+    assert replayed["frames"] == {"episode_0": EPISODE_STEPS}

@@ -11,6 +11,7 @@ import rerun.dataframe as rdf
 from tests.conftest import small_train_config
 from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, OBJECT_REL_POS, get_task, make_env
+from vins_lerobot.data.features import OBS_GOAL, OBS_STATE, observation_frames
 from vins_lerobot.replay.replay import ReplayError, parse_episodes
 from vins_lerobot.replay.value_map import grid_states, value_map, values_of
 from vins_lerobot.training.in_memory import train
@@ -99,16 +100,17 @@ def test_the_value_map_grid_equals_v_evaluated_directly(trained_checkpoints, pus
     task = get_task("push")
     obs, _ = make_env(task).reset(seed=11)
     state, goal = obs["observation"], obs["desired_goal"]
-    m = value_map(policy, pre, task, state, goal, size=7)
+    frames = observation_frames(task, obs)
+    m = value_map(policy, pre, task, frames, size=7)
     assert m.values.shape == (7, 7) and m.xs.shape == (7,) and m.ys.shape == (7,)
     for i, j in [(0, 0), (3, 5), (6, 2)]:
         s = state.astype(np.float32).copy()
         s[0], s[1] = m.xs[j], m.ys[i]
         s[OBJECT_REL_POS] = s[OBJECT_POS] - s[GRIP_POS]
-        direct = values_of(policy, pre, s[None], goal)[0]
+        direct = values_of(policy, pre, {OBS_STATE: s[None], OBS_GOAL: goal[None].astype(np.float32)})[0]
         assert np.isclose(m.values[i, j], direct, atol=1e-5), (i, j, m.values[i, j], direct)
     # Only the gripper x-y (and the relative position, recomputed from it) change across the grid.
-    states = grid_states(task, state, m.xs, m.ys)
+    states = grid_states(task, frames, m.xs, m.ys)[OBS_STATE]
     untouched = [d for d in range(task.state_dim) if d not in (0, 1, 6, 7, 8)]  # 6-8: recomputed
     assert np.array_equal(states[:, untouched], np.repeat(state[None, untouched].astype(np.float32), 49, axis=0))
 

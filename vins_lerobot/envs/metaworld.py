@@ -101,6 +101,25 @@ class MetaWorldTask:
     def gripper_pos(obs: np.ndarray) -> np.ndarray:
         return np.asarray(obs[HAND])
 
+    # The replay's scene: the table top at z = 0 under Meta-World's hand space, which value maps cover.
+    table = ((0.0, 0.7, -0.02), (0.55, 0.35, 0.02))
+    workspace_xy = ((-0.5, 0.5), (0.35, 1.0))
+    action_metres = 0.01  # Meta-World's action_scale: a unit moves the mocap 1 cm
+
+    def scene(self, frames: dict) -> dict:
+        """Hand, goal and first object's positions of (a batch of) dataset frames."""
+        hand, rest = frames["observation.state"], frames["observation.environment_state"]
+        obj = rest[..., OBJECT_POS.start - STATE_DIMS:OBJECT_POS.stop - STATE_DIMS]
+        return {"grip": hand[..., HAND], "goal": rest[..., GOAL.start - STATE_DIMS:],
+                "achieved": obj if self.has_object else hand[..., HAND], "object": obj if self.has_object else None}
+
+    def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
+        """Copies of one frame's observation features with the hand at each (x, y): a value map's states."""
+        hand = np.repeat(np.asarray(frames["observation.state"], dtype=np.float32)[None], len(x), axis=0)
+        hand[:, 0], hand[:, 1] = x, y
+        rest = np.repeat(np.asarray(frames["observation.environment_state"], dtype=np.float32)[None], len(x), axis=0)
+        return {"observation.state": hand, "observation.environment_state": rest}
+
 
 def get_task(name_or_env_id: str) -> MetaWorldTask:
     """`push-v3` or `metaworld/push-v3`."""

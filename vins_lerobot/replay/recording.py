@@ -1,4 +1,5 @@
-"""Rerun recordings of Fetch episodes: a 3D scene, scalar plots and the camera, on a `frame` timeline."""
+"""Rerun recordings of episodes (Fetch, Meta-World): a 3D scene, scalar plots and the camera, on a `frame`
+timeline."""
 
 from __future__ import annotations
 
@@ -14,11 +15,7 @@ from vins_lerobot.envs.fetch import ACTION_NAMES
 
 TIMELINE = "frame"
 APP_ID = "vins_lerobot"
-# table0 in gymnasium-robotics' Fetch scenes: centre and half sizes in metres (its top is at z = 0.4).
-TABLE_CENTER = (1.3, 0.75, 0.2)
-TABLE_HALF_SIZES = (0.25, 0.35, 0.2)
-OBJECT_HALF_SIZE = 0.025  # the block is 5 cm on a side
-ACTION_METRES = 0.05  # a unit action moves the gripper's target by 5 cm (Fetch's position-control scale)
+OBJECT_HALF_SIZE = 0.025  # the object is drawn as a 5 cm box
 GRIPPER_COLOR, OBJECT_COLOR, GOAL_COLOR = (60, 120, 255), (240, 170, 40), (230, 40, 40)
 
 
@@ -62,11 +59,13 @@ def value_colors(values: np.ndarray) -> np.ndarray:
 class EpisodeRecorder:
     """Logs one episode under `prefix`: scene/, plots/, camera/, and for vins vins/."""
 
-    def __init__(self, rec: rr.RecordingStream, prefix: str):
+    def __init__(self, rec: rr.RecordingStream, prefix: str, task):
         self.rec, self.prefix = rec, prefix
+        self.action_metres = task.action_metres  # a unit action moves the gripper's target this far
         self.grip_trail: list[np.ndarray] = []
         self.object_trail: list[np.ndarray] = []
-        rec.log(f"{prefix}/scene/table", rr.Boxes3D(centers=[TABLE_CENTER], half_sizes=[TABLE_HALF_SIZES],
+        center, half_sizes = task.table
+        rec.log(f"{prefix}/scene/table", rr.Boxes3D(centers=[center], half_sizes=[half_sizes],
                                                      colors=[(150, 120, 90)], fill_mode="solid"), static=True)
 
     def path(self, name: str) -> str:
@@ -79,7 +78,7 @@ class EpisodeRecorder:
         rec.log(p("scene/gripper"), rr.Points3D([frame.grip], radii=0.012, colors=[GRIPPER_COLOR]))
         rec.log(p("scene/goal"), rr.Points3D([frame.goal], radii=0.015, colors=[GOAL_COLOR]))
         rec.log(p("scene/gripper_trail"), rr.LineStrips3D([np.stack(self.grip_trail)], colors=[GRIPPER_COLOR]))
-        rec.log(p("scene/action"), rr.Arrows3D(origins=[frame.grip], vectors=[np.asarray(frame.action[:3]) * ACTION_METRES],
+        rec.log(p("scene/action"), rr.Arrows3D(origins=[frame.grip], vectors=[np.asarray(frame.action[:3]) * self.action_metres],
                                                colors=[(255, 255, 255)]))
         if frame.object is not None:
             self.object_trail.append(np.asarray(frame.object, dtype=np.float32))

@@ -11,8 +11,9 @@ import torch
 
 from vins_lerobot.atomic import save_figure
 from vins_lerobot.data.demos import PROVENANCE_KEY
-from vins_lerobot.data.features import ACTION, OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS
-from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, FetchTask, get_task, make_env
+from vins_lerobot.data.features import ACTION, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS, observation_features
+from vins_lerobot.data.features import observation_frames as env_frames
+from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.replay.recording import EpisodeRecorder, Frame, recording_file
 from vins_lerobot.replay.value_map import (
     ValueMap,
@@ -32,11 +33,11 @@ class ValueMapRequest:
     size: int = 48  # grid points per axis
     png_prefix: Path | None = None  # PNGs go to <prefix>_<entity>_t<step>.png
     policies: list = field(default_factory=list)  # (title, policy, preprocessor): one panel each, side by side
-    demo_states: np.ndarray | None = None  # raw demonstration states, drawn where they lie near the slice
+    demo_frames: dict | None = None  # raw demonstration observation features, drawn where they lie near the slice
 
 
 def open_dataset(root: Path):
-    """A LeRobot dataset made by make_demos, and its Fetch task; a clear error otherwise."""
+    """A LeRobot dataset made by make_demos, and its task; a clear error otherwise."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id, require_complete_dataset
@@ -48,7 +49,7 @@ def open_dataset(root: Path):
         raise ReplayError(str(e)) from None
     if env_id is None:
         raise ReplayError(f"{root} was not made by pipelines/make_demos.py (no {PROVENANCE_KEY!r} record in"
-                          " meta/info.json): its Fetch task is unknown")
+                          " meta/info.json): its task is unknown")
     return LeRobotDataset(f"local/{root.name}", root=root), get_task(env_id)
 
 
@@ -69,11 +70,17 @@ def parse_episodes(spec: list[str], n_episodes: int) -> list[int]:
     return episodes
 
 
-def dataset_states(dataset) -> np.ndarray:
-    return dataset.hf_dataset.with_format("numpy")[:][OBS_STATE]
+def dataset_observations(dataset, task) -> dict[str, np.ndarray]:
+    """Every frame's observation features (the task's own), as arrays."""
+    table = dataset.hf_dataset.with_format("numpy")[:]
+    return {k: np.asarray(table[k]) for k in observation_features(task)}
 
 
-def episode_frames(dataset, task: FetchTask, episode: int) -> list[Frame]:
+def frame_at(observations: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
+    return {k: v[i] for k, v in observations.items()}
+
+
+def episode_frames(dataset, task, episode: int) -> list[Frame]:
     """The frames of one dataset episode, camera included when the dataset has one."""
     ep = dataset.meta.episodes[episode]
     lo, hi = int(ep["dataset_from_index"]), int(ep["dataset_to_index"])
@@ -81,23 +88,24 @@ def episode_frames(dataset, task: FetchTask, episode: int) -> list[Frame]:
     has_video = OBS_IMAGE in dataset.meta.video_keys
     frames = []
     for i in range(hi - lo):
-        state = table[OBS_STATE][i]
+        scene = task.scene({k: np.asarray(table[k][i]) for k in observation_features(task)})
         image = None
         if has_video:  # decoded frame: (3, H, W) floats in [0, 1]
             chw = dataset[lo + i][OBS_IMAGE]
             image = (chw.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
-        frames.append(Frame(grip=state[GRIP_POS], goal=table[OBS_GOAL][i], achieved=table[OBS_ACHIEVED_GOAL][i],
+        frames.append(Frame(grip=scene["grip"], goal=scene["goal"], achieved=scene["achieved"],
                             action=table[ACTION][i], reward=float(np.asarray(table[REWARD][i]).reshape(-1)[0]),
                             success=bool(np.asarray(table[SUCCESS][i]).reshape(-1)[0]),
-                            object=state[OBJECT_POS] if task.has_object else None, image=image))
+                            object=scene["object"], image=image))
     return frames
 
 
-def log_value_maps(recorder: EpisodeRecorder, t: int, task: FetchTask, state: np.ndarray, goal: np.ndarray,
-                   request: ValueMapRequest, written: list[Path]) -> list[ValueMap]:
-    maps = [value_map(policy, pre, task, state, goal, request.size, request.demo_states, title)
+def log_value_maps(recorder: EpisodeRecorder, t: int, task, frames: dict, request: ValueMapRequest,
+                   written: list[Path]) -> list[ValueMap]:
+    maps = [value_map(policy, pre, task, frames, request.size, request.demo_frames, title)
             for title, policy, pre in request.policies]
-    fig = render(maps, suptitle=f"{recorder.prefix}, step {t}: V over gripper x-y at z = {state[GRIP_POS][2]:.3f} m")
+    z = float(task.scene(frames)["grip"][2])
+    fig = render(maps, suptitle=f"{recorder.prefix}, step {t}: V over gripper x-y at z = {z:.3f} m")
     recorder.log_image(t, "value_map", figure_rgb(fig))
     if request.png_prefix is None:
         import matplotlib.pyplot as plt
@@ -125,20 +133,20 @@ def replay_dataset(root: Path, episodes: list[str], out: Path, value_maps: Value
     """Record the given episodes of a dataset; with `value_maps`, V maps over its own states."""
     dataset, task = open_dataset(root)
     indices = parse_episodes(episodes, dataset.meta.total_episodes)
-    all_states = dataset_states(dataset)
-    if value_maps is not None and value_maps.demo_states is None:
-        value_maps.demo_states = all_states
+    observations = dataset_observations(dataset, task)
+    if value_maps is not None and value_maps.demo_frames is None:
+        value_maps.demo_frames = observations
     written: list[Path] = []
     frames_per_episode = {}
     with recording_file(out) as rec, pngs_removed_on_failure(written):
         for episode in indices:
-            recorder = EpisodeRecorder(rec, f"episode_{episode}")
+            recorder = EpisodeRecorder(rec, f"episode_{episode}", task)
             frames = episode_frames(dataset, task, episode)
-            states = all_states[int(dataset.meta.episodes[episode]["dataset_from_index"]):]
+            start = int(dataset.meta.episodes[episode]["dataset_from_index"])
             for t, frame in enumerate(frames):
                 recorder.log_frame(t, frame)
                 if value_maps is not None and t % value_maps.every == 0:
-                    log_value_maps(recorder, t, task, states[t], frame.goal, value_maps, written)
+                    log_value_maps(recorder, t, task, frame_at(observations, start + t), value_maps, written)
             frames_per_episode[recorder.prefix] = len(frames)
     return {"out": Path(out), "frames": frames_per_episode, "pngs": written, "task": task.name}
 
@@ -166,7 +174,7 @@ def state_unnormaliser(preprocessor):
     return lambda x: mean + std * x
 
 
-def replay_rollouts(policy, preprocessor, postprocessor, task: FetchTask, seeds: list[int], out: Path,
+def replay_rollouts(policy, preprocessor, postprocessor, task, seeds: list[int], out: Path,
                     value_maps: ValueMapRequest | None = None) -> dict:
     """Roll the policy out once per seed and record it; for vins also V(s) and its candidates."""
     from vins_lerobot.eval.rollout import observation_batch
@@ -179,7 +187,7 @@ def replay_rollouts(policy, preprocessor, postprocessor, task: FetchTask, seeds:
     try:
         with recording_file(out) as rec, pngs_removed_on_failure(written):
             for seed in seeds:
-                recorder = EpisodeRecorder(rec, f"rollout_seed_{seed}")
+                recorder = EpisodeRecorder(rec, f"rollout_seed_{seed}", task)
                 obs, _ = env.reset(seed=seed)
                 policy.reset()
                 t, done, first_success = 0, False, None
@@ -190,18 +198,20 @@ def replay_rollouts(policy, preprocessor, postprocessor, task: FetchTask, seeds:
                     else:
                         action_norm = policy.select_action(batch)
                     action = postprocessor(action_norm).cpu().numpy()[0]
-                    state = obs["observation"]
+                    frames = env_frames(task, obs)
                     if value_maps is not None and t % value_maps.every == 0:
-                        log_value_maps(recorder, t, task, state, obs["desired_goal"], value_maps, written)
+                        log_value_maps(recorder, t, task, frames, value_maps, written)
                     next_obs, reward, terminated, truncated, info = env.step(action)
-                    recorder.log_frame(t, Frame(grip=state[GRIP_POS], goal=obs["desired_goal"],
-                                                achieved=obs["achieved_goal"], action=action, reward=float(reward),
-                                                success=bool(info["is_success"]),
-                                                object=state[OBJECT_POS] if task.has_object else None))
-                    if is_vins:
-                        grip = unnormalise(search["predicted"])[:, GRIP_POS].numpy()
+                    scene = task.scene(frames)
+                    success = task.success(info)
+                    recorder.log_frame(t, Frame(grip=scene["grip"], goal=scene["goal"], achieved=scene["achieved"],
+                                                action=action, reward=float(reward), success=success,
+                                                object=scene["object"]))
+                    if is_vins:  # observation.state comes first in the policy's state; the gripper is its first 3
+                        n = frames[OBS_STATE].shape[-1]
+                        grip = unnormalise(search["predicted"][:, :n])[:, :3].numpy()
                         recorder.log_search(t, search["value_s"], grip, search["values"], search["chosen"])
-                    if info["is_success"] and first_success is None:
+                    if success and first_success is None:
                         first_success = t + 1
                     obs, done, t = next_obs, terminated or truncated, t + 1
                 results[recorder.prefix] = {"frames": t, "success": first_success is not None,

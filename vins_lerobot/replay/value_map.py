@@ -1,4 +1,4 @@
-"""Value maps: V over a grid of gripper x-y positions, the rest of the state held at the current one.
+"""Value maps: V over a grid of gripper (hand) x-y positions, the rest of the state held at the current one.
 
 The paper's Figure 1 in our terms: with negative sampling V falls off away from the demonstrations;
 without it, V extrapolates arbitrarily there.
@@ -11,13 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from vins_lerobot.data.features import OBS_GOAL, OBS_STATE
-from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, OBJECT_REL_POS, FetchTask
-from vins_lerobot.replay.recording import TABLE_CENTER, TABLE_HALF_SIZES
-
-# The table top, where every Fetch goal and demonstration lies.
-TABLE_X = (TABLE_CENTER[0] - TABLE_HALF_SIZES[0], TABLE_CENTER[0] + TABLE_HALF_SIZES[0])
-TABLE_Y = (TABLE_CENTER[1] - TABLE_HALF_SIZES[1], TABLE_CENTER[1] + TABLE_HALF_SIZES[1])
 NEAR_SLICE_Z = 0.02  # m: demonstration states this close to the slice's height are drawn on it
 
 
@@ -33,39 +26,36 @@ class ValueMap:
     title: str
 
 
-def grid_states(task: FetchTask, state: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """Copies of `state` with the gripper moved to every (x, y) of the grid, row-major over ys then xs."""
+def grid_states(task, frames: dict, xs: np.ndarray, ys: np.ndarray) -> dict:
+    """Copies of one frame's observation features with the gripper moved to every (x, y) of the grid, row-major
+    over ys then xs."""
     gx, gy = np.meshgrid(xs, ys)
-    states = np.repeat(np.asarray(state, dtype=np.float32)[None], gx.size, axis=0)
-    states[:, GRIP_POS.start] = gx.ravel()
-    states[:, GRIP_POS.start + 1] = gy.ravel()
-    if task.has_object:  # keep the relative position consistent with the moved gripper
-        states[:, OBJECT_REL_POS] = states[:, OBJECT_POS] - states[:, GRIP_POS]
-    return states
+    return task.move_gripper(frames, gx.ravel(), gy.ravel())
 
 
 @torch.no_grad()
-def values_of(policy, preprocessor, states: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """V(s, g) of raw (unnormalised) states through the policy's own preprocessor: (N,)."""
-    goals = np.repeat(np.asarray(goal, dtype=np.float32)[None], len(states), axis=0)
-    batch = preprocessor({OBS_STATE: torch.as_tensor(states), OBS_GOAL: torch.as_tensor(goals)})
+def values_of(policy, preprocessor, frames: dict) -> np.ndarray:
+    """V(s, g) of raw (unnormalised) observation features through the policy's own preprocessor: (N,)."""
     c = policy.config
+    batch = preprocessor({k: torch.as_tensor(v) for k, v in frames.items() if k in c.input_features})
     return policy.value(c.state(batch), c.goal(batch)).cpu().numpy()
 
 
-def value_map(policy, preprocessor, task: FetchTask, state: np.ndarray, goal: np.ndarray, size: int = 48,
-              demo_states: np.ndarray | None = None, title: str = "V") -> ValueMap:
-    """V on a size x size grid over the table top at the gripper's current height."""
-    xs = np.linspace(*TABLE_X, size, dtype=np.float32)
-    ys = np.linspace(*TABLE_Y, size, dtype=np.float32)
-    values = values_of(policy, preprocessor, grid_states(task, state, xs, ys), goal).reshape(len(ys), len(xs))
-    grip = np.asarray(state[GRIP_POS])
+def value_map(policy, preprocessor, task, frames: dict, size: int = 48, demo_frames: dict | None = None,
+              title: str = "V") -> ValueMap:
+    """V on a size x size grid over the task's workspace at the gripper's current height."""
+    (x0, x1), (y0, y1) = task.workspace_xy
+    xs = np.linspace(x0, x1, size, dtype=np.float32)
+    ys = np.linspace(y0, y1, size, dtype=np.float32)
+    values = values_of(policy, preprocessor, grid_states(task, frames, xs, ys)).reshape(len(ys), len(xs))
+    scene = task.scene(frames)
+    grip = np.asarray(scene["grip"])
     demo_xy = np.zeros((0, 2))
-    if demo_states is not None and len(demo_states):
-        near = np.abs(demo_states[:, GRIP_POS.start + 2] - grip[2]) < NEAR_SLICE_Z
-        demo_xy = demo_states[near][:, GRIP_POS.start:GRIP_POS.start + 2]
-    obj = np.asarray(state[OBJECT_POS]) if task.has_object else None
-    return ValueMap(xs, ys, values, grip, np.asarray(goal), obj, demo_xy, title)
+    if demo_frames is not None:
+        demo_grip = np.asarray(task.scene(demo_frames)["grip"])
+        demo_xy = demo_grip[np.abs(demo_grip[:, 2] - grip[2]) < NEAR_SLICE_Z][:, :2]
+    obj = np.asarray(scene["object"]) if scene["object"] is not None else None
+    return ValueMap(xs, ys, values, grip, np.asarray(scene["goal"]), obj, demo_xy, title)
 
 
 def render(maps: list[ValueMap], suptitle: str = ""):
