@@ -137,8 +137,13 @@ def test_replay_records_metaworld_rollouts_and_episodes_with_value_maps_over_the
     import rerun.dataframe as rdf
 
     from vins_lerobot.checkpoints import load_policy
-    from vins_lerobot.replay.replay import ValueMapRequest, dataset_observations, open_dataset, replay_dataset
-    from vins_lerobot.replay.replay import replay_rollouts
+    from vins_lerobot.replay.replay import (
+        ValueMapRequest,
+        dataset_observations,
+        open_dataset,
+        replay_dataset,
+        replay_rollouts,
+    )
     from vins_lerobot.training.in_memory import train
 
     result = train(train_config("vins", reach_demos.out, tmp_path / "vins", steps=10), progress=False)

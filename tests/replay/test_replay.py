@@ -10,8 +10,8 @@ import rerun.dataframe as rdf
 
 from tests.conftest import small_train_config
 from vins_lerobot.checkpoints import load_policy
-from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, OBJECT_REL_POS, get_task, make_env
 from vins_lerobot.data.features import OBS_GOAL, OBS_STATE, observation_frames
+from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, OBJECT_REL_POS, get_task, make_env
 from vins_lerobot.replay.replay import ReplayError, parse_episodes
 from vins_lerobot.replay.value_map import grid_states, value_map, values_of
 from vins_lerobot.training.in_memory import train
