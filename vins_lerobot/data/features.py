@@ -11,7 +11,6 @@ OBS_STATE = "observation.state"  # the env's `observation` vector
 # desired_goal, under LeRobot's key for what the robot's state does not hold: stock policies (Diffusion) read it
 # as their environment input, and lerobot-eval hands an env's `environment_state` over under it.
 OBS_GOAL = "observation.environment_state"  # Meta-World: everything but the hand, the goal last
-LEGACY_OBS_GOAL = "observation.goal"  # the goal's key in datasets and checkpoints made before
 OBS_ACHIEVED_GOAL = "observation.achieved_goal"
 OBS_IMAGE = "observation.images.front"
 ACTION = "action"  # the clean expert action: the label

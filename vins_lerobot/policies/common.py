@@ -30,16 +30,12 @@ from lerobot.processor.converters import (
 )
 from lerobot.utils.constants import (
     ACTION,
-    OBS_ENV_STATE,
     POLICY_POSTPROCESSOR_DEFAULT_NAME,
     POLICY_PREPROCESSOR_DEFAULT_NAME,
 )
 from torch import Tensor, nn
 
 from vins_lerobot.policies.transitions import DatasetTransitions
-
-LEGACY_OBS_GOAL = "observation.goal"  # the goal's key in checkpoints whose datasets an older make_demos.py wrote
-
 
 GOAL_NAMES = ("goal", "desired_goal")  # a feature observation.<one of these> is recognised as the goal
 # Both keep the policy's action box [-1, 1] (BC's tanh, the search's clamp): min-max maps the data's range onto it.
@@ -338,30 +334,6 @@ def floor_std(stats: dict | None, min_std: float) -> dict | None:
             feature_stats["std"] = torch.clamp(std, min=min_std)
         floored[key] = feature_stats
     return floored
-
-
-@dataclass
-@ProcessorStepRegistry.register(name="vins_goal_from_environment_state")
-class GoalFromEnvironmentStateStep(ObservationProcessorStep):
-    """Checkpoints whose datasets named the goal observation.goal (LEGACY_OBS_GOAL) file observation.environment_state,
-    where the evaluators hand the goal over, under it; new pipelines have no need of it (kept to load those).
-
-    Its own step (not the rename step's map) because lerobot-eval overrides the rename map from its CLI.
-    """
-
-    goal_key: str = LEGACY_OBS_GOAL
-
-    def observation(self, observation):
-        if OBS_ENV_STATE in observation and self.goal_key not in observation:
-            observation = dict(observation)
-            observation[self.goal_key] = observation.pop(OBS_ENV_STATE)
-        return observation
-
-    def get_config(self) -> dict[str, Any]:
-        return {"goal_key": self.goal_key}
-
-    def transform_features(self, features):
-        return features
 
 
 @dataclass
