@@ -1,16 +1,19 @@
-"""The whole study: datasets, training, evaluation, tables and charts, resumable.
+"""The whole study, one subcommand a part: datasets, training, evaluation, tables and charts, resumable.
 
-    python pipelines/reproduce.py                     # the standard profile: stopping rule, 5 seeds x 500 episodes,
-                                                      # demo-count curves, perturbations (results/)
-    python pipelines/reproduce.py --quick             # smoke test: 3 seeds x 100 episodes, 3000 steps
-    python pipelines/reproduce.py --full              # the paper's protocol: 10 seeds x 2000 episodes
-    python pipelines/reproduce.py --ray_address auto  # spread the jobs over a Ray cluster
-    python pipelines/reproduce.py --rl                # VINS+RL against SAC + HER baselines (results/rl_*)
-    python pipelines/reproduce.py --curves            # learning curves, Push 100 and Pick 100 (results/curves/)
-    python pipelines/reproduce.py --peers             # Diffusion Policy and IQL against VINS (results/peers.md)
-    python pipelines/reproduce.py --metaworld         # BC, VINS, VINS w/o NS on 14 Meta-World tasks (results/metaworld.md)
+    python pipelines/reproduce.py tables                     # Tables 1-2, demo-count curves, perturbations: the
+                                                             # standard profile, 5 seeds x 500 episodes (results/)
+    python pipelines/reproduce.py tables --quick             # smoke test: 3 seeds x 100 episodes, 3000 steps
+    python pipelines/reproduce.py tables --full              # the paper's protocol: 10 seeds x 2000 episodes
+    python pipelines/reproduce.py tables --ray_address auto  # spread the jobs over a Ray cluster
+    python pipelines/reproduce.py peers                      # Diffusion Policy and IQL against VINS (results/peers.md)
+    python pipelines/reproduce.py curves                     # learning curves, Push 100 and Pick 100 (results/curves/)
+    python pipelines/reproduce.py rl                         # VINS+RL against SAC + HER baselines (results/rl_*)
+    python pipelines/reproduce.py metaworld                  # 14 Meta-World tasks (results/metaworld.md)
+    python pipelines/reproduce.py all                        # every part in turn
 
-Finished (dataset, variant, seed) jobs are not redone; a crashed job is reported and the run exits 1.
+`reproduce.py PART --help` lists a part's flags. With no part, `reproduce.py` runs `tables`; the older part flags
+(`--rl`, `--curves`, `--peers`, `--metaworld`) still work, with a deprecation line. Finished (dataset, variant,
+seed) jobs are not redone; a crashed job is reported and the run exits 1; bad input exits 2 with one line.
 """
 
 import argparse
@@ -197,94 +200,161 @@ PROFILE_FLAGS = ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "eval_
                  "perturb_trials", "demo_seeds", "demo_trials")
 
 
-SHARED_FLAGS = {"out", "work_dir", "workers", "ray_address"}
-MODE_FLAGS = {  # what each part of the study reads; any other flag given would be silently ignored
-    "study": SHARED_FLAGS | {"quick", "full", "datasets", "regimes", "demo_counts", "tables_only", *PROFILE_FLAGS},
-    "rl": SHARED_FLAGS | {"rl", "seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
-                          "rl_baseline_seeds", "rl_extra"},
-    "curves": SHARED_FLAGS | {"curves", "seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes",
-                              "curve_methods"},
-    "peers": SHARED_FLAGS | {"peers", "peer_methods", "quick", "full", "datasets", "regimes", "tables_only",
-                             *PROFILE_FLAGS},
-    "metaworld": SHARED_FLAGS | {"metaworld", "metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps",
-                                 "eval_freq", "eval_episodes"},
+def flag_specs() -> dict[str, tuple[tuple, dict]]:
+    """Every flag of every part, defined once: name -> (argparse names, argparse options)."""
+    from vins_lerobot.study.offline import REGIMES
+
+    specs = {
+        "out": (("--out",), dict(type=Path, default=None,
+                                 help="tables, charts, raw results (default: results; with --quick, results/quick)")),
+        "work_dir": (("--work_dir",), dict(type=Path, default=None,
+                                           help="datasets, checkpoints, per-job results (default: --out)")),
+        "workers": (("--workers",), dict(type=int, default=None, help="local processes (default: every core)")),
+        "ray_address": (("--ray_address",), dict(default=None,
+                                                 help="run the jobs on this Ray cluster ('auto', or host:port)")),
+        "quick": (("--quick",), dict(action="store_true",
+                                     help="smoke test: 3 seeds x 100 episodes, 3000 steps, last checkpoint")),
+        "full": (("--full",), dict(action="store_true", help="10 seeds x 2000 episodes")),
+        "datasets": (("--datasets",), dict(type=dataset_spec, nargs="+", default=None, metavar="TASK:N",
+                                           help="Fetch datasets (default: the part's)")),
+        "regimes": (("--regimes",), dict(nargs="+", choices=sorted(REGIMES), default=["clean", "noisy"])),
+        "demo_counts": (("--demo_counts",), dict(type=int, nargs="*", default=None, metavar="N",
+                                                 help="the demo-count curves' extra points (default 10 25 50; none:"
+                                                      " no curves)")),
+        "tables_only": (("--tables_only",), dict(action="store_true",
+                                                 help="rewrite the tables and figures from the finished jobs, running"
+                                                      " none")),
+        "rl_demos": (("--rl_demos",), dict(type=int, default=100, help="demonstrations per task the agents start from")),
+        "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=100_000)),
+        "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=5000)),
+        "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=50)),
+        "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
+                                               help="a subset of vins_rl vins_rl_self_imitation sac_her sac_her_demos"
+                                                    " (default: all four)")),
+        "rl_baseline_seeds": (("--rl_baseline_seeds",), dict(type=int, default=None,
+                                                             help="seeds of the SAC baselines (default: --seeds)")),
+        "rl_extra": (("--rl_set",), dict(dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
+                                         help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps,"
+                                              " learning_starts, offline_steps")),
+        "curve_methods": (("--curve_methods",), dict(nargs="+", default=None, metavar="METHOD",
+                                                     help="default: bc vins (vins_lerobot/study/curves.py lists the"
+                                                          " others)")),
+        "peer_methods": (("--peer_methods",), dict(nargs="+", default=None, metavar="PEER",
+                                                   help="default: diffusion iql")),
+        "metaworld_tasks": (("--metaworld_tasks",), dict(nargs="+", default=None, metavar="TASK",
+                                                         help="default: MT10's ten and assembly-v3 hand-insert-v3"
+                                                              " pick-out-of-hole-v3 push-back-v3")),
+    }
+    for name in PROFILE_FLAGS:
+        specs[name] = ((f"--{name}",), dict(type=int, default=None, help="override the part's profile"))
+    return specs
+
+
+SHARED_FLAGS = ("out", "work_dir", "workers", "ray_address")
+PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared ones)
+    "tables": ("Tables 1-2, the demo-count curves and the perturbations (the standard profile: 5 seeds x 500"
+               " episodes; results/table1.md ...)",
+               ("quick", "full", "datasets", "regimes", "demo_counts", "tables_only", *PROFILE_FLAGS)),
+    "peers": ("LeRobot's Diffusion Policy and IQL (torchrl) against VINS and BC on Push 100, Pick 100 and Pick 25"
+              " (--seeds default 3; results/peers.md)",
+              ("peer_methods", "quick", "full", "datasets", "regimes", "tables_only", *PROFILE_FLAGS)),
+    "curves": ("learning curves (validation success, V's bias), Push 100 and Pick 100 (--seeds 2, --steps 50000;"
+               " results/curves/)",
+               ("seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes", "curve_methods")),
+    "rl": ("VINS+RL against SAC + HER baselines, Push and Pick, clean demonstrations (--seeds 3; results/rl_*)",
+           ("seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
+            "rl_baseline_seeds", "rl_extra")),
+    "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"
+                  " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",
+                  ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps", "eval_freq",
+                   "eval_episodes")),
+    "all": ("every part above in turn, each with its defaults", ()),
 }
-MODE_NAMES = {"study": "the offline study (no --rl, --curves, --peers or --metaworld)", "rl": "--rl",
-              "curves": "--curves", "peers": "--peers", "metaworld": "--metaworld"}
+LEGACY_FLAGS = {"--rl": "rl", "--curves": "curves", "--peers": "peers", "--metaworld": "metaworld"}
 
 
-def refuse_ignored_flags(a, p, mode: str) -> None:
-    """A flag the chosen part does not read is an error, not a silent no-op."""
-    for action in p._actions:
-        if action.dest in MODE_FLAGS[mode] or action.dest == "help":
-            continue
-        if getattr(a, action.dest) != action.default:
-            p.error(f"{action.option_strings[0]} has no effect with {MODE_NAMES[mode]}; drop it")
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    p = ArgumentParser(description=__doc__, prog="reproduce.py")
+    sub = p.add_subparsers(dest="part", metavar="{" + ",".join(PARTS) + "}")
+    specs = flag_specs()
+    parts = {}
+    for part, (summary, flags) in PARTS.items():
+        sp = sub.add_parser(part, help=summary, description=summary, prog=f"reproduce.py {part}")
+        group = sp.add_mutually_exclusive_group() if "quick" in flags else None
+        for name in (*SHARED_FLAGS, *flags):
+            names, options = specs[name]
+            (group if name in ("quick", "full") else sp).add_argument(*names, **options)
+        parts[part] = sp
+    return p, parts
+
+
+def with_subcommand(argv: list[str]) -> list[str]:
+    """The subcommand form of an argument list; the older part flags (`--rl`, `--curves`, `--peers`, `--metaworld`)
+    still work, with a deprecation line, and no part at all is `tables` (the standard study)."""
+    if argv and (argv[0] in PARTS or argv[0] in ("-h", "--help")):
+        return argv
+    named = [i for i, token in enumerate(argv) if token in PARTS]
+    if named:  # the part after a shared flag (`--out results rl`): the subcommand comes first
+        return [argv[named[0]], *argv[:named[0]], *argv[named[0] + 1:]]
+    legacy = [a for a in argv if a in LEGACY_FLAGS]
+    if not legacy:
+        return ["tables", *argv]
+    part = LEGACY_FLAGS[legacy[0]]
+    print(f"reproduce.py: {legacy[0]} is deprecated and will be removed; run `reproduce.py {part}`", file=sys.stderr)
+    rest = list(argv)
+    rest.remove(legacy[0])
+    return [part, *rest]
+
+
+def refuse_unknown(parser: argparse.ArgumentParser, part: str, unknown: list[str]) -> None:
+    """A flag of another part is an error naming the part it belongs to, never silently ignored."""
+    specs = flag_specs()
+    readers: dict[str, list[str]] = {}
+    for name, (_, flags) in PARTS.items():
+        for flag in flags:
+            readers.setdefault(specs[flag][0][0], []).append(name)
+    for token in unknown:
+        flag = token.split("=", 1)[0]
+        if flag in LEGACY_FLAGS:
+            parser.error(f"{flag} has no effect with `reproduce.py {part}`: run one part at a time")
+        if flag in readers:
+            parser.error(f"{flag} has no effect with `reproduce.py {part}` (only {', '.join(readers[flag])} read it);"
+                         " drop it")
+    parser.error(f"unrecognized arguments: {' '.join(unknown)}")
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.study.offline import PAPER_DATASETS, PROFILES, REGIMES
-
-    p = ArgumentParser(description=__doc__)
-    which = p.add_mutually_exclusive_group()
-    which.add_argument("--quick", action="store_true", help="smoke test: 3 seeds x 100 episodes, 3000 steps, last checkpoint")
-    which.add_argument("--full", action="store_true", help="10 seeds x 2000 episodes")
-    p.add_argument("--out", type=Path, default=None,
-                   help="tables, charts, raw results (default: results; with --quick, results/quick)")
-    p.add_argument("--work_dir", type=Path, default=None, help="datasets, checkpoints, per-job results (default: --out)")
-    p.add_argument("--datasets", type=dataset_spec, nargs="+", default=None, metavar="TASK:N",
-                   help="default: reach:10 pick:100 pick:200 push:100 push:200")
-    p.add_argument("--regimes", nargs="+", choices=sorted(REGIMES), default=["clean", "noisy"])
-    for name in PROFILE_FLAGS:
-        p.add_argument(f"--{name}", type=int, default=None, help="override the profile")
-    p.add_argument("--demo_counts", type=int, nargs="*", default=None, metavar="N",
-                   help="the demo-count curves' extra points (default 10 25 50; none: no curves)")
-    p.add_argument("--tables_only", action="store_true",
-                   help="rewrite the tables and figures from the finished jobs, running none")
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: every core)")
-    p.add_argument("--ray_address", default=None, help="run the jobs on this Ray cluster ('auto', or host:port)")
-    p.add_argument("--rl", action="store_true", help="the RL comparison instead (Push and Pick, clean demos)")
-    p.add_argument("--rl_demos", type=int, default=100, help="demonstrations per task the agents start from")
-    p.add_argument("--rl_env_steps", type=int, default=100_000)
-    p.add_argument("--rl_eval_freq", type=int, default=5000)
-    p.add_argument("--rl_eval_episodes", type=int, default=50)
-    p.add_argument("--rl_methods", nargs="+", default=None, metavar="METHOD",
-                   help="a subset of vins_rl vins_rl_self_imitation sac_her sac_her_demos (default: all four)")
-    p.add_argument("--rl_baseline_seeds", type=int, default=None, help="seeds of the SAC baselines (default: --seeds)")
-    p.add_argument("--rl_set", dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
-                   help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps, learning_starts,"
-                        " offline_steps")
-    p.add_argument("--curves", action="store_true", help="learning curves (validation success, V's bias) instead")
-    p.add_argument("--curve_methods", nargs="+", default=None, metavar="METHOD",
-                   help="default: bc vins (vins_lerobot/study/curves.py lists the others)")
-    p.add_argument("--peers", action="store_true",
-                   help="LeRobot's Diffusion Policy and IQL (torchrl) against VINS and BC on Push 100 and Pick 100"
-                        " (--seeds default 3)")
-    p.add_argument("--peer_methods", nargs="+", default=None, metavar="PEER", help="default: diffusion iql")
-    p.add_argument("--metaworld", action="store_true",
-                   help="BC, VINS and VINS w/o NS on Meta-World from 10 demonstrations a task (--seeds default 3,"
-                        " --trials 50, --steps 5000, --eval_freq 2500, --eval_episodes 10)")
-    p.add_argument("--metaworld_tasks", nargs="+", default=None, metavar="TASK",
-                   help="default: MT10's ten and assembly-v3 hand-insert-v3 pick-out-of-hole-v3 push-back-v3")
-    a = p.parse_args(argv)
-    refuse_ignored_flags(a, p, next((part for part in ("curves", "rl", "peers", "metaworld") if getattr(a, part)),
-                                    "study"))
+    p, parts = build_parser()
+    argv = with_subcommand(list(sys.argv[1:] if argv is None else argv))
+    a, unknown = p.parse_known_args(argv)
+    part = a.part
+    sub = parts[part]
+    if unknown:
+        refuse_unknown(sub, part, unknown)
+    if part == "all":
+        return max(main([name, *argv[1:]]) for name in PARTS if name != "all")
     if a.out is None:
-        a.out = Path("results") / "quick" if a.quick else Path("results")
-    if a.curves:
-        return run_curves(a, p)
-    if a.rl:
-        return run_rl(a, p)
-    if a.metaworld:
-        return run_metaworld(a, p)
+        a.out = Path("results") / "quick" if getattr(a, "quick", False) else Path("results")
+    if part == "curves":
+        return run_curves(a, sub)
+    if part == "rl":
+        return run_rl(a, sub)
+    if part == "metaworld":
+        return run_metaworld(a, sub)
+    return run_tables_or_peers(a, sub, part)
+
+
+def run_tables_or_peers(a, p, part: str) -> int:
+    from vins_lerobot.study.offline import PAPER_DATASETS, PROFILES
+
     profile = PROFILES["full" if a.full else "quick" if a.quick else "standard"]
     peer_seeds = None
-    if a.peers:  # the peers' own seed count: the profile, shared with the study's BC and VINS jobs, keeps its own
+    if part == "peers":  # the peers' own seed count: the profile, shared with the study's BC and VINS jobs, keeps its own
         from vins_lerobot.study.offline import PEER_SEEDS
 
         peer_seeds, a.seeds = (PEER_SEEDS if a.seeds is None else a.seeds), None
     overrides = {k: getattr(a, k) for k in PROFILE_FLAGS if getattr(a, k) is not None}
-    if a.demo_counts is not None:
+    if getattr(a, "demo_counts", None) is not None:
         overrides["demo_counts"] = tuple(a.demo_counts)
     profile = replace(profile, **overrides)
     if "perturb_seeds" not in overrides:  # the first seeds are the perturbed ones: never more than there are
@@ -293,12 +363,12 @@ def main(argv=None) -> int:
         profile.check()
     except ValueError as e:
         p.error(str(e))
-    if a.peers:
+    if part == "peers":
         return run_peers(a, p, profile, peer_seeds)
-    return run_study(a, profile, a.datasets or PAPER_DATASETS)
+    return run_study(a, p, profile, a.datasets or PAPER_DATASETS)
 
 
-def run_study(a, profile, datasets) -> int:
+def run_study(a, p, profile, datasets) -> int:
     from vins_lerobot.study.offline import (
         demo_curve_datasets,
         git_commit,
@@ -315,9 +385,8 @@ def run_study(a, profile, datasets) -> int:
     stale = stale_results(jobs + (plan(a.out, datasets, a.regimes, profile) if work != a.out else []))
     if stale:
         more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
-        print(f"reproduce.py: error: {stale[0]}{more} holds results of another profile than {asdict(profile)};"
-              " move them away or pick another --out / --work_dir", file=sys.stderr)
-        return 2
+        p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
+                " another --out / --work_dir")
     work.mkdir(parents=True, exist_ok=True)
     a.out.mkdir(parents=True, exist_ok=True)
     start = time.time()

@@ -178,10 +178,7 @@ CASES = [
     ("train-no-dataset", "train", ["--policy.type=bc", "--output_dir={root}/o11"], 2, "`dataset`", []),
     ("train-resume-no-checkpoint", "train", ["--resume=true", "--output_dir={root}/never_trained"], 2,
      "--resume: no checkpoint", []),
-    ("reproduce-rl-0-seeds", "reproduce", ["--rl", "--seeds", "0", "--out", "{root}/rl"], 2, "must be positive", []),
-    ("reproduce-1-seed", "reproduce", ["--seeds", "1", "--out", "{root}/s"], 2, "needs at least 2", []),
-    ("reproduce-rl-0-baseline-seeds", "reproduce", ["--rl", "--rl_baseline_seeds", "0", "--out", "{root}/rl"], 2,
-     "must be positive", []),
+    # reproduce.py's bad input, every part at once: tests/study/test_offline.py
     # Damaged files, named.
     ("evaluate-bad-info", "evaluate", ["--policy.path={C}", "--dataset.root={root}/bad_info", "--output_dir",
                                        "{root}/e8"], 2, "meta/info.json is not readable JSON", []),

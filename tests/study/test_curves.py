@@ -38,7 +38,7 @@ def test_the_curves_table_averages_seeds_and_checks_flatness_from_the_rule_s_len
 
 @pytest.mark.slow
 def test_curves_run_end_to_end_and_refuse_an_unknown_method(tmp_path):
-    cli = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "--curves", "--out", str(tmp_path)]
+    cli = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "curves", "--out", str(tmp_path)]
     bad = subprocess.run(cli + ["--curve_methods", "dqn"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "unknown --curve_methods ['dqn']" in bad.stderr
     assert not (tmp_path / "curves").exists()

@@ -182,21 +182,24 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--steps", "12000", "--eval_freq", "5000"], "not a multiple of --eval_freq"),
     (["--trials", "0"], "--trials must be >= 1"),
     (["--demo_counts", "0"], "must be positive"),
-    (["--rl", "--seeds", "0"], "must be positive"),  # an explicit 0 never falls back to the default
-    (["--rl", "--rl_baseline_seeds", "0"], "must be positive"),
-    (["--curves", "--seeds", "0"], "must be positive"),
+    (["rl", "--seeds", "0"], "must be positive"),  # an explicit 0 never falls back to the default
+    (["rl", "--rl_baseline_seeds", "0"], "must be positive"),
+    (["curves", "--seeds", "0"], "must be positive"),
     # A flag the chosen part does not read is refused, never silently ignored.
-    (["--rl", "--trials", "50"], "--trials has no effect with --rl"),
-    (["--rl", "--tables_only"], "--tables_only has no effect with --rl"),
-    (["--curves", "--rl"], "--rl has no effect with --curves"),
-    (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with the offline study"),
-    (["--peers", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
-    (["--peers", "--peer_methods", "sac"], "unknown --peer_methods ['sac']; choose from ['diffusion', 'iql']"),
-    (["--peers", "--demo_counts", "5"], "--demo_counts has no effect with --peers"),
-    (["--peers", "--curves"], "--peers has no effect with --curves"),
-    (["--metaworld", "--metaworld_tasks", "pushh-v3"], "unknown --metaworld_tasks ['pushh-v3']"),
-    (["--metaworld", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
-    (["--metaworld", "--datasets", "push:100"], "--datasets has no effect with --metaworld"),
+    (["rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl` (only tables, peers, metaworld read it)"),
+    (["rl", "--tables_only"], "--tables_only has no effect with `reproduce.py rl`"),
+    (["curves", "--rl"], "--rl has no effect with `reproduce.py curves`: run one part at a time"),
+    (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with `reproduce.py tables`"),
+    (["tables", "--bogus", "3"], "unrecognized arguments: --bogus 3"),
+    (["peers", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
+    (["peers", "--peer_methods", "sac"], "unknown --peer_methods ['sac']; choose from ['diffusion', 'iql']"),
+    (["peers", "--demo_counts", "5"], "--demo_counts has no effect with `reproduce.py peers`"),
+    (["metaworld", "--metaworld_tasks", "pushh-v3"], "unknown --metaworld_tasks ['pushh-v3']"),
+    (["metaworld", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
+    (["metaworld", "--datasets", "push:100"], "--datasets has no effect with `reproduce.py metaworld`"),
+    # The older part flags are aliases of the subcommands, with a deprecation line.
+    (["--peers", "--curves"], "--curves has no effect with `reproduce.py peers`: run one part at a time"),
+    (["--rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl`"),
 ])
 def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(tmp_path, args, words):
     proc = subprocess.run([sys.executable, str(ROOT / "pipelines/reproduce.py"), "--out", str(tmp_path / "out"), *args],

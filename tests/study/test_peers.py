@@ -51,7 +51,7 @@ def test_stock_lerobot_train_diffusion_on_our_dataset_then_both_evaluators(push_
     assert json.loads((tmp_path / "le/eval_info.json").read_text())["overall"]["n_episodes"] == 2
 
 
-PEERS_ARGS = ["--peers", "--quick", "--datasets", "push:3", "--regimes", "clean", "--seeds", "2", "--trials", "3",
+PEERS_ARGS = ["peers", "--quick", "--datasets", "push:3", "--regimes", "clean", "--seeds", "2", "--trials", "3",
               "--oracle_trials", "1", "--k_oracle", "2", "--steps", "10", "--eval_freq", "5", "--eval_episodes", "2",
               "--perturb_demos", "3", "--perturb_trials", "2", "--workers", "2"]
 
@@ -95,7 +95,7 @@ def test_peers_with_a_peer_that_is_not_installed_exit_2_naming_it_and_the_instal
     out = tmp_path / "out"
     code = ("import runpy, sys; import vins_lerobot.study.offline as o;"
             " o.PEER_PACKAGES['diffusion'] = ('no_such_package_xyz', 'pip install no-such-package-xyz');"
-            f" sys.argv = ['reproduce.py', '--peers', '--out', {str(out)!r}];"
+            f" sys.argv = ['reproduce.py', 'peers', '--out', {str(out)!r}];"
             f" runpy.run_path({str(ROOT / 'pipelines/reproduce.py')!r}, run_name='__main__')")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=ENV)
     assert proc.returncode == 2

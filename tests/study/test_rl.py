@@ -38,7 +38,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    args = [sys.executable, str(root / "pipelines/reproduce.py"), "--rl", "--out", str(tmp_path), "--seeds", "1", "--rl_demos", "3",
+    args = [sys.executable, str(root / "pipelines/reproduce.py"), "rl", "--out", str(tmp_path), "--seeds", "1", "--rl_demos", "3",
             "--rl_env_steps", "100", "--rl_eval_freq", "100", "--rl_eval_episodes", "2", "--workers", "1",
             "--rl_set", "n_collect=100", "--rl_set", "n_inner=5", "--rl_set", "n_envs=2", "--rl_set", "bc_steps=5",
             "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
@@ -87,7 +87,7 @@ def test_reproduce_rl_rejects_an_unknown_method_before_any_work(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    result = subprocess.run([sys.executable, str(root / "pipelines/reproduce.py"), "--rl", "--out", str(tmp_path / "o"),
+    result = subprocess.run([sys.executable, str(root / "pipelines/reproduce.py"), "rl", "--out", str(tmp_path / "o"),
                              "--rl_methods", "ppo"], capture_output=True, text=True, timeout=300)
     assert result.returncode == 2 and "unknown --rl_methods ['ppo']" in result.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "o").exists()
