@@ -63,7 +63,7 @@ CURVE_METHODS = ["BC", "VINS", "VINS w/o negative sampling"]
 DEMO_CURVE_METHODS = [*CURVE_METHODS, MARGIN_METHOD]
 EXPERT = "Scripted expert"
 
-# Peers (`pipelines/reproduce.py --peers`): stock LeRobot policies trained on the same datasets by the same stopping
+# Peers (`pipelines/reproduce.py peers`): stock LeRobot policies trained on the same datasets by the same stopping
 # rule, evaluated on the same seeds and perturbations as BC and VINS (whose study jobs they share); Pick 25 is the
 # demo-count curves' point where BC has room (its jobs, and the peers' there, evaluate the curves' demo_trials).
 PEER_DATASETS = [("push", 100), ("pick", 100), ("pick", 25)]

@@ -1,4 +1,4 @@
-"""The RL comparison behind `pipelines/reproduce.py --rl`: VINS+RL against SAC + HER baselines on Push and
+"""The RL comparison behind `pipelines/reproduce.py rl`: VINS+RL against SAC + HER baselines on Push and
 PickAndPlace, the same evaluation seeds for every method, several seeds, through the study's executor."""
 
 from __future__ import annotations
