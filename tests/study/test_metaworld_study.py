@@ -16,11 +16,14 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
     jobs = plan_metaworld(tmp_path, ["reach-v3", "push-v3"], ["clean", "noisy"], METAWORLD_PROFILE)
     assert len(jobs) == 2 * 2 * 3 * METAWORLD_PROFILE.seeds
-    first = jobs[:6]
+    first = jobs[:4]
     assert {j.task for j in first} == {"metaworld/reach-v3", "metaworld/push-v3"} and {j.seed for j in first} == {0}
-    assert [j.variant for j in first] == ["bc", "vins", "bc", "vins", "vins_no_ns", "vins_no_ns"]  # BC vs VINS first
+    assert [j.variant for j in first] == ["bc", "vins", "bc", "vins"]
+    # BC vs VINS at every seed before the ablation
+    assert {j.variant for j in jobs[:4 * METAWORLD_PROFILE.seeds]} == {"bc", "vins"}
+    assert jobs[4 * METAWORLD_PROFILE.seeds].variant == "vins_no_ns"
     assert all(j.regime == "clean" for j in jobs[:len(jobs) // 2])  # the clean table fills first
-    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS"] and jobs[4].methods() == [
+    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS"] and jobs[-1].methods() == [
         "VINS w/o negative sampling"]
     assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
 

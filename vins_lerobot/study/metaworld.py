@@ -30,12 +30,12 @@ METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval
 
 def plan_metaworld(root: Path, tasks: list[str], regimes: list[str], profile: Profile,
                    n_demos: int = METAWORLD_DEMOS) -> list[Job]:
-    """Regime by regime (clean first), seed by seed, BC and VINS on every task before the ablation: a partial run
-    covers every task's headline comparison before it adds the ablation or seeds."""
+    """Regime by regime (clean first), BC and VINS before the ablation, seed by seed, every task: a partial run
+    covers every task's headline comparison, then its intervals, before it adds the ablation."""
     p = asdict(profile)
     groups = [("bc", "vins"), ("vins_no_ns",)]
     return [Job(f"metaworld/{task}", n_demos, regime, variant, seed, str(root), p, part="metaworld")
-            for regime in regimes for seed in range(profile.seeds) for group in groups for task in tasks
+            for regime in regimes for group in groups for seed in range(profile.seeds) for task in tasks
             for variant in group]
 
 
