@@ -64,6 +64,17 @@ def world(tmp_path_factory, push_demos, trained_checkpoints):
     (root / "bad_config/config.json").write_text("{not json")
     shutil.copytree(d, root / "bad_info")
     (root / "bad_info/meta/info.json").write_text("{not json")
+    info = json.loads((d / "meta/info.json").read_text())
+    for name, edit in (("bad_rows", {"total_frames": info["total_frames"] + 100}),
+                       ("bad_shape", {"features": {**info["features"], "observation.state": {
+                           **info["features"]["observation.state"], "shape": [26]}}})):
+        shutil.copytree(d, root / name)  # data that disagrees with its meta/info.json
+        (root / name / "meta/info.json").write_text(json.dumps({**info, **edit}))
+    shutil.copytree(d, root / "damaged_body")  # the footer intact, a data page garbled
+    data = root / "damaged_body/data/chunk-000/file-000.parquet"
+    body = bytearray(data.read_bytes())
+    body[len(body) // 4:len(body) // 2] = bytes((7 * x + 13) % 256 for x in body[len(body) // 4:len(body) // 2])
+    data.write_bytes(bytes(body))
     shutil.copytree(c, root / "garbage_model")
     (root / "garbage_model/model.safetensors").write_bytes(b"garbage!!")
     shutil.copytree(run, root / "run_garbage_rng", symlinks=True)
@@ -153,6 +164,13 @@ CASES = [
      "unknown perturbation kind", []),
     ("train-truncated-parquet", "train", ["--policy.type=bc", "--dataset.root={root}/truncated_data",
                                           "--output_dir={root}/o7"], 2, "file-000.parquet is not a readable parquet", []),
+    ("train-frames-against-info", "train", ["--policy.type=bc", "--dataset.root={root}/bad_rows",
+                                            "--output_dir={root}/o7b"], 2, "but meta/info.json says total_frames", []),
+    ("train-shape-against-info", "train", ["--policy.type=vins", "--dataset.root={root}/bad_shape",
+                                           "--output_dir={root}/o7c"], 2,
+     "observation.state has 25 values a frame", []),
+    ("train-damaged-parquet-body", "train", ["--policy.type=vins", "--dataset.root={root}/damaged_body",
+                                             "--output_dir={root}/o7d"], 2, "file-000.parquet cannot be read", []),
     ("train-absent-episodes", "train", ["--policy.type=bc", "--dataset.root={D}", "--output_dir={root}/o8",
                                         "--dataset.episodes=[99]"], 2, "has episodes 0..5, not [99]", ["D"]),
     ("train-resume-no-training-state", "train", ["--resume=true", "--output_dir={root}/run_no_state"], 2,

@@ -83,4 +83,33 @@ def require_complete_dataset(root: Path | None, flag: str = "--dataset.root") ->
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
         raise IncompleteDatasetError(f"{flag}={root} is not a complete LeRobot dataset ({missing[0]} is missing{more});"
                                      " remake it with pipelines/make_demos.py")
+    check_data_files(root)
     return root
+
+
+def check_data_files(root: Path) -> None:
+    """The data parquet files agree with meta/info.json: every file reads, the frames add up to total_frames, and
+    each vector feature has the shape info.json gives it (read by pyarrow, before LeRobot's `datasets` cache)."""
+    import pyarrow.parquet as pq
+
+    info = dataset_info(root)
+    vectors = {k: ft["shape"][0] for k, ft in info.get("features", {}).items()
+               if ft.get("dtype") in ("float32", "float64") and len(ft.get("shape", ())) == 1}
+    fix = "remake the dataset with pipelines/make_demos.py (or restore the file)"
+    rows = 0
+    for path in sorted((Path(root) / "data").glob("*/*.parquet")):
+        try:
+            table = pq.read_table(path)
+        except Exception as e:  # a damaged body behind an intact footer, or a damaged footer
+            reason = " ".join(str(e).split())[:200]
+            raise IncompleteDatasetError(f"{path} cannot be read ({e.__class__.__name__}: {reason}); {fix}") from None
+        rows += table.num_rows
+        for key in [k for k in table.column_names if k in vectors]:
+            column = table.column(key).combine_chunks()
+            lengths = set(column.value_lengths().to_pylist()) if hasattr(column, "value_lengths") else {1}
+            if table.num_rows and lengths != {vectors[key]}:
+                raise IncompleteDatasetError(f"{key} has {'/'.join(map(str, sorted(lengths)))} values a frame in {path}"
+                                             f" but meta/info.json gives it shape [{vectors[key]}]; {fix}")
+    if "total_frames" in info and rows != info["total_frames"]:
+        raise IncompleteDatasetError(f"the data files of {root} hold {rows} frames but meta/info.json says"
+                                     f" total_frames {info['total_frames']}; {fix}")
