@@ -23,7 +23,7 @@ def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
     assert {j.variant for j in jobs[:4 * METAWORLD_PROFILE.seeds]} == {"bc", "vins"}
     assert jobs[4 * METAWORLD_PROFILE.seeds].variant == "vins_no_ns"
     assert all(j.regime == "clean" for j in jobs[:len(jobs) // 2])  # the clean table fills first
-    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS"] and jobs[-1].methods() == [
+    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS", "VINS, search radius 0.03"] and jobs[-1].methods() == [
         "VINS w/o negative sampling"]
     assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
 

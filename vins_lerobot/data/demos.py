@@ -82,7 +82,7 @@ def validate(cfg: DemoConfig) -> None:
     try:
         get_task(cfg.task)
     except ValueError as e:
-        raise DemoError(str(e)) from None
+        raise DemoError(f"--env: {e}") from None
     if cfg.n <= 0:
         raise DemoError(f"--n must be a positive number of episodes, got {cfg.n}")
     if not np.isfinite(cfg.noise) or cfg.noise < 0:

@@ -15,13 +15,14 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.envs.metaworld import HARD, MT10
-from vins_lerobot.study.offline import CURVE_METHODS, Job, Profile
+from vins_lerobot.study.offline import CURVE_METHODS, METAWORLD_EXTRA_METHODS, Job, Profile
 from vins_lerobot.study.stats import difference, mean_of_differences
 
 METAWORLD_TASKS = MT10 + HARD
 METAWORLD_DEMOS = 10
 METAWORLD_VARIANTS = ("bc", "vins", "vins_no_ns")
-METAWORLD_METHODS = CURVE_METHODS  # BC, VINS, VINS w/o negative sampling
+METAWORLD_METHODS = [*CURVE_METHODS, *METAWORLD_EXTRA_METHODS]  # BC, VINS, VINS w/o NS, VINS with a smaller radius
+COMPARED = ["VINS", *METAWORLD_EXTRA_METHODS]  # each - BC, paired
 # Meta-World's protocol: 50 evaluation episodes a task and seed. 5,000 steps are 256 passes over the 5,000 frames
 # of 10 demonstrations; the stopping rule validates twice on 10 episodes of 500 steps.
 METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval_episodes=10, perturb_seeds=0,
@@ -76,25 +77,35 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
         return [f"No finished {regime} jobs yet."]
     lines = []
     for measure, label in MEASURES.items():
-        lines += [f"**Success {label}** (%, mean over training seeds; VINS - BC paired, 95% interval)", "",
-                  "| task | seeds x episodes | " + " | ".join(methods) + " | VINS - BC | verdict |",
-                  "|---|---|" + "---|" * len(methods) + "---|---|"]
-        diffs = []
+        lines += [f"**Success {label}** (%, mean over training seeds; each - BC paired, 95% interval)", "",
+                  "| task | seeds x episodes | " + " | ".join(methods) + " | "
+                  + " | ".join(f"{m} - BC | verdict" for m in COMPARED) + " |",
+                  "|---|---|" + "---|" * len(methods) + "---|---|" * len(COMPARED)]
+        diffs: dict[str, dict[str, np.ndarray]] = {m: {} for m in COMPARED}  # method -> task -> (seeds, episodes)
         for task in rows:
-            bc, vins = table[(regime, task, methods[0])], table[(regime, task, methods[1])]
-            d = difference(vins[measure], bc[measure])
-            if d is not None:
-                diffs.append(np.stack([vins[measure][s][:d.n_episodes] - bc[measure][s][:d.n_episodes]
-                                       for s in sorted(set(vins[measure]) & set(bc[measure]))]))
-            cells = [_rate(table.get((regime, task, m)), measure) for m in methods]
-            lines.append(f"| {task} | {d.n_seeds} x {d.n_episodes} | " + " | ".join(cells)
-                         + f" | {d.cell()} | {d.verdict} |")
-        if len(diffs) > 1:
-            mean = mean_of_differences(diffs)
-            avg = [np.mean([rate(table[(regime, t, m)], measure) for t in rows if (regime, t, m) in table])
+            bc = table[(regime, task, methods[0])]
+            cells, size = [], ""
+            for m in COMPARED:
+                other = table.get((regime, task, m))
+                d = difference(other[measure], bc[measure]) if other else None
+                if d is None:
+                    cells += ["", ""]
+                    continue
+                size = size or f"{d.n_seeds} x {d.n_episodes}"
+                common = sorted(set(other[measure]) & set(bc[measure]))
+                diffs[m][task] = np.stack([other[measure][s][:d.n_episodes] - bc[measure][s][:d.n_episodes]
+                                           for s in common])
+                cells += [d.cell(), d.verdict]
+            rates = [_rate(table.get((regime, task, m)), measure) for m in methods]
+            lines.append(f"| {task} | {size} | " + " | ".join(rates) + " | " + " | ".join(cells) + " |")
+        complete = [t for t in rows if all(t in diffs[m] for m in COMPARED)]  # the mean compares like with like
+        if len(complete) > 1:
+            avg = [np.mean([rate(table[(regime, t, m)], measure) for t in complete if (regime, t, m) in table])
                    for m in methods]
-            lines.append(f"| **mean over {len(rows)} tasks** | | " + " | ".join(f"{a:.0f}" for a in avg)
-                         + f" | {mean.cell()} | {mean.verdict} |")
+            means = [mean_of_differences([diffs[m][t] for t in complete]) for m in COMPARED]
+            cells = [x for d in means for x in (d.cell(), d.verdict)]
+            lines.append(f"| **mean over {len(complete)} tasks** | | " + " | ".join(f"{a:.0f}" for a in avg) + " | "
+                         + " | ".join(cells) + " |")
         lines.append("")
     return lines
 

@@ -40,6 +40,9 @@ METHODS = {
     # docs/evaluation-and-study.md: the plain argmax leaves the goal once reached where BC is near perfect).
     "VINS, search margin 0.1": ("vins", {"search_margin": 0.1}, False),
 }
+# Meta-World only (study/metaworld.py): VINS searching a smaller radius around BC's action, chosen on validation
+# seeds of push-v3 and pick-place-v3, where the default radius's search followed V's noise (docs/evaluation-and-study.md).
+METAWORLD_EXTRA_METHODS = {"VINS, search radius 0.03": ("vins", {"alpha": 0.03}, False)}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"
 PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)
@@ -180,7 +183,8 @@ class Job(TrainingJob):
             return [m for m, (v, _, _) in PEER_METHODS.items() if v == self.variant]
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
         if self.part == "metaworld":
-            return [m for m in names if m in CURVE_METHODS]
+            return [m for m in names if m in CURVE_METHODS] + [m for m, (v, _, _) in METAWORLD_EXTRA_METHODS.items()
+                                                               if v == self.variant]
         if self.part == "demos":
             return [m for m in names if m in DEMO_CURVE_METHODS]
         return [m for m in names if m in TABLE1_METHODS + [MARGIN_METHOD]] if self.task == "reach" else names
@@ -403,7 +407,7 @@ def evaluate_methods(job: Job, profile: Profile, checkpoint: Path | None, data: 
     methods, perturbed = {}, {}
     seconds = {"evaluation": 0.0, "perturbation": 0.0}
     for method in names:
-        _, overrides, oracle = {**METHODS, **PEER_METHODS}.get(method, (None, {}, False))
+        _, overrides, oracle = {**METHODS, **PEER_METHODS, **METAWORLD_EXTRA_METHODS}.get(method, (None, {}, False))
         overrides = {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in overrides.items()}
         points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT, *PEER_METHODS] else [])
         for point in points:
