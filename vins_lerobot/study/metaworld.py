@@ -100,11 +100,11 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
             lines.append(f"| {task} | {size} | " + " | ".join(rates) + " | " + " | ".join(cells) + " |")
         complete = [t for t in rows if all(t in diffs[m] for m in COMPARED)]  # the mean compares like with like
         if len(complete) > 1:
-            avg = [np.mean([rate(table[(regime, t, m)], measure) for t in complete if (regime, t, m) in table])
-                   for m in methods]
+            avg = [f"{np.mean([rate(table[(regime, t, m)], measure) for t in complete]):.0f}"
+                   if all((regime, t, m) in table for t in complete) else "" for m in methods]  # like with like
             means = [mean_of_differences([diffs[m][t] for t in complete]) for m in COMPARED]
             cells = [x for d in means for x in (d.cell(), d.verdict)]
-            lines.append(f"| **mean over {len(complete)} tasks** | | " + " | ".join(f"{a:.0f}" for a in avg) + " | "
+            lines.append(f"| **mean over {len(complete)} tasks** | | " + " | ".join(avg) + " | "
                          + " | ".join(cells) + " |")
         lines.append("")
     return lines
