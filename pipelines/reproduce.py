@@ -448,11 +448,13 @@ def run_metaworld(a, p) -> int:
         p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
                 " another --out / --work_dir")
     start = time.time()
-    todo = [] if a.tables_only else [j for j in jobs if missing_methods(j)]
+    unfinished = [j for j in jobs if missing_methods(j)]
+    todo = [] if a.tables_only else unfinished
     if todo:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
-    print(f"{len(jobs)} Meta-World jobs, {len(jobs) - len(todo)} already done; profile {asdict(profile)}", flush=True)
+    print(f"{len(jobs)} Meta-World jobs, {len(jobs) - len(unfinished)} already done; profile {asdict(profile)}"
+          + ("; writing the table only" if a.tables_only else ""), flush=True)
     failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
                      lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
     finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
@@ -464,7 +466,8 @@ def run_metaworld(a, p) -> int:
               f" {profile.trials} evaluation episodes of 500 steps (each episode one of the task's goals, drawn by its"
               f" seed; disjoint from the demonstrations'), {profile.steps} training steps with the stopping rule"
               f" validating every {profile.eval_freq} steps on {profile.eval_episodes} episodes. Scripted"
-              " demonstrations act for all 500 steps (past success); a failed one is dropped and counted.")
+              " demonstrations act for all 500 steps (past success); one that never reaches the goal is dropped and"
+              " counted.")
     out = a.out / "metaworld"
     if work != out:
         import shutil

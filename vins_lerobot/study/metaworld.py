@@ -130,7 +130,8 @@ def chart(table: dict, tasks: list[str], regimes: tuple[str, ...], path: Path) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(regimes), 1, figsize=(13, 3.6 * len(regimes)), squeeze=False)
+    regimes = tuple(r for r in regimes if any(k[0] == r for k in table)) or regimes[:1]  # no empty panels
+    fig, axes = plt.subplots(len(regimes), 1, figsize=(13, 4.2 * len(regimes)), squeeze=False)
     width = 0.8 / len(METAWORLD_METHODS)
     for ax, regime in zip(axes[:, 0], regimes, strict=True):
         shown = [t for t in tasks if (regime, t, METAWORLD_METHODS[0]) in table]
@@ -147,6 +148,6 @@ def chart(table: dict, tasks: list[str], regimes: tuple[str, ...], path: Path) -
         ax.set_xticks(x, [t.removesuffix("-v3") for t in shown], rotation=30, ha="right", fontsize=8)
         ax.set(ylabel="success %", ylim=(0, 100), title=f"Meta-World, 10 {regime} demonstrations")
         ax.grid(axis="y", alpha=0.3)
-    axes[0, 0].legend(fontsize=7, ncol=4, loc="upper right")
+    axes[0, 0].legend(fontsize=7, ncol=5, loc="lower center", bbox_to_anchor=(0.5, 1.1))
     fig.tight_layout()
     save_figure(fig, path)
