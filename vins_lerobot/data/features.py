@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from vins_lerobot.envs import metaworld
-from vins_lerobot.envs.fetch import ACHIEVED_GOAL_NAMES, ACTION_NAMES, GOAL_NAMES
+from vins_lerobot.envs.fetch import ACHIEVED_GOAL_NAMES, ACTION_NAMES, GOAL_NAMES, OBS_ACHIEVED_GOAL
 
 OBS_STATE = "observation.state"  # the env's `observation` vector
 # desired_goal, under LeRobot's key for what the robot's state does not hold: stock policies (Diffusion) read it
 # as their environment input, and lerobot-eval hands an env's `environment_state` over under it.
 OBS_GOAL = "observation.environment_state"  # Meta-World: everything but the hand, the goal last
-OBS_ACHIEVED_GOAL = "observation.achieved_goal"
 OBS_IMAGE = "observation.images.front"
 ACTION = "action"  # the clean expert action: the label
 # What the env actually executed (label + injected noise, clipped); the dynamics model needs it. Not

@@ -8,6 +8,9 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
+
+OBS_ACHIEVED_GOAL = "observation.achieved_goal"  # the datasets' key for achieved_goal (data/features.py imports it)
 
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
 FPS = 25
@@ -73,31 +76,28 @@ class FetchTask:
     def object_pos(obs: dict) -> np.ndarray:
         return obs["observation"][OBJECT_POS]
 
-    @staticmethod
-    def gripper_pos(obs: dict) -> np.ndarray:
-        return obs["observation"][GRIP_POS]
-
     # The replay's scene: the table (centre, half sizes; table0 of the Fetch scenes, its top at z = 0.4), the x-y box
     # value maps cover (the table top, where every goal and demonstration lies), and a unit action's reach in metres.
     table = ((1.3, 0.75, 0.2), (0.25, 0.35, 0.2))
+    off_table_z = 0.3  # m: an object below this has fallen off the table
     workspace_xy = ((1.05, 1.55), (0.40, 1.10))
     action_metres = ACTION_SCALE
 
     def scene(self, frames: dict) -> dict:
         """Gripper, goal, achieved goal and object positions of (a batch of) dataset frames."""
-        state = frames["observation.state"]
-        return {"grip": state[..., GRIP_POS], "goal": frames["observation.environment_state"],
-                "achieved": frames.get("observation.achieved_goal", state[..., OBJECT_POS if self.has_object else GRIP_POS]),
+        state = frames[OBS_STATE]
+        return {"grip": state[..., GRIP_POS], "goal": frames[OBS_ENV_STATE],
+                "achieved": frames.get(OBS_ACHIEVED_GOAL, state[..., OBJECT_POS if self.has_object else GRIP_POS]),
                 "object": state[..., OBJECT_POS] if self.has_object else None}
 
     def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
         """Copies of one frame's observation features with the gripper at each (x, y): a value map's states."""
-        state = np.repeat(np.asarray(frames["observation.state"], dtype=np.float32)[None], len(x), axis=0)
+        state = np.repeat(np.asarray(frames[OBS_STATE], dtype=np.float32)[None], len(x), axis=0)
         state[:, GRIP_POS.start], state[:, GRIP_POS.start + 1] = x, y
         if self.has_object:  # keep the relative position consistent with the moved gripper
             state[:, OBJECT_REL_POS] = state[:, OBJECT_POS] - state[:, GRIP_POS]
-        goal = np.repeat(np.asarray(frames["observation.environment_state"], dtype=np.float32)[None], len(x), axis=0)
-        return {"observation.state": state, "observation.environment_state": goal}
+        goal = np.repeat(np.asarray(frames[OBS_ENV_STATE], dtype=np.float32)[None], len(x), axis=0)
+        return {OBS_STATE: state, OBS_ENV_STATE: goal}
 
 
 TASKS: dict[str, FetchTask] = {

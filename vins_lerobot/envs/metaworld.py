@@ -17,6 +17,7 @@ from importlib import resources
 
 import gymnasium as gym
 import numpy as np
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
 FAMILY = "metaworld"
 FPS = 80  # 0.0025 s timestep x frame_skip 5
@@ -97,28 +98,25 @@ class MetaWorldTask:
     def object_pos(obs: np.ndarray) -> np.ndarray:
         return np.asarray(obs[OBJECT_POS])
 
-    @staticmethod
-    def gripper_pos(obs: np.ndarray) -> np.ndarray:
-        return np.asarray(obs[HAND])
-
     # The replay's scene: the table top at z = 0 under Meta-World's hand space, which value maps cover.
     table = ((0.0, 0.7, -0.02), (0.55, 0.35, 0.02))
+    off_table_z = -0.1  # m: an object below this has fallen off the table
     workspace_xy = ((-0.5, 0.5), (0.35, 1.0))
     action_metres = 0.01  # Meta-World's action_scale: a unit moves the mocap 1 cm
 
     def scene(self, frames: dict) -> dict:
         """Hand, goal and first object's positions of (a batch of) dataset frames."""
-        hand, rest = frames["observation.state"], frames["observation.environment_state"]
+        hand, rest = frames[OBS_STATE], frames[OBS_ENV_STATE]
         obj = rest[..., OBJECT_POS.start - STATE_DIMS:OBJECT_POS.stop - STATE_DIMS]
         return {"grip": hand[..., HAND], "goal": rest[..., GOAL.start - STATE_DIMS:],
                 "achieved": obj if self.has_object else hand[..., HAND], "object": obj if self.has_object else None}
 
     def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
         """Copies of one frame's observation features with the hand at each (x, y): a value map's states."""
-        hand = np.repeat(np.asarray(frames["observation.state"], dtype=np.float32)[None], len(x), axis=0)
+        hand = np.repeat(np.asarray(frames[OBS_STATE], dtype=np.float32)[None], len(x), axis=0)
         hand[:, 0], hand[:, 1] = x, y
-        rest = np.repeat(np.asarray(frames["observation.environment_state"], dtype=np.float32)[None], len(x), axis=0)
-        return {"observation.state": hand, "observation.environment_state": rest}
+        rest = np.repeat(np.asarray(frames[OBS_ENV_STATE], dtype=np.float32)[None], len(x), axis=0)
+        return {OBS_STATE: hand, OBS_ENV_STATE: rest}
 
 
 def get_task(name_or_env_id: str) -> MetaWorldTask:

@@ -10,8 +10,6 @@ import torch
 from vins_lerobot.data.features import observation_frames
 from vins_lerobot.envs.tasks import make_env
 
-# Below this height the block has fallen off the table (Fetch's table top is at z ~0.4 m, Meta-World's at 0).
-OFF_TABLE_Z = {"fetch": 0.3, "metaworld": -0.1}
 MOVED_DISTANCE = 0.01  # m: less than this, the object was never moved
 OUTCOMES = ("success", "reached_goal_then_left", "moved_not_to_goal", "never_moved_object", "knocked_off_table")
 
@@ -30,14 +28,14 @@ class EpisodeRecord:
 
 
 def classify(first_success: int | None, final_success: bool, object_path: np.ndarray | None,
-             family: str = "fetch") -> str:
+             off_table_z: float = 0.3) -> str:
     """Where an episode ended up; for Reach (no object) only the success classes and 'moved_not_to_goal'."""
     if final_success:
         return "success"
     if first_success is not None:
         return "reached_goal_then_left"
     if object_path is not None:
-        if object_path[:, 2].min() < OFF_TABLE_Z[family]:
+        if object_path[:, 2].min() < off_table_z:  # the task's table height (Fetch's default)
             return "knocked_off_table"
         if np.linalg.norm(object_path - object_path[0], axis=1).max() < MOVED_DISTANCE:
             return "never_moved_object"
@@ -103,7 +101,7 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
                 done = terminated or truncated
         return [
             EpisodeRecord(seeds[i], first_success[i] is not None, final[i], first_success[i], float(returns[i]),
-                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None, task.family))
+                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None, task.off_table_z))
             for i in range(n)
         ]
     finally:

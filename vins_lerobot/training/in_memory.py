@@ -168,40 +168,35 @@ def _value_mean_out_of_bounds(policy_cfg, logs: dict, slack: float = 1.0) -> boo
 
 
 def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, optimizer, scheduler, preprocessor,
-                               postprocessor) -> None:
+                               postprocessor, demonstrations: dict | None = None) -> None:
     """LeRobot's save_checkpoint into a hidden sibling, renamed into place when every file is written: a kill
     mid-save leaves no half checkpoint (the hidden one is replaced by the next save)."""
     from vins_lerobot.atomic import writing
 
     with writing(checkpoint_dir) as partial:
         save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
-        if cfg.env is not None:
-            record_demonstration_seeds(partial / PRETRAINED_MODEL_DIR, Path(cfg.dataset.root))
+        if demonstrations is not None:  # beside the weights: evaluation leaves these seeds out, dataset or none
+            import json
+
+            from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS
+
+            (partial / PRETRAINED_MODEL_DIR / DEMONSTRATION_SEEDS).write_text(json.dumps(demonstrations))
 
 
-def record_demonstration_seeds(pretrained_dir: Path, root: Path) -> None:
-    """The env and the reset seeds of the training dataset, beside the weights: evaluation leaves them out, and can
-    do so with the dataset gone."""
-    import json
-
-    from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS
+def demonstration_record(root: Path) -> dict | None:
+    """The env and the reset seeds of a dataset make_demos wrote (None for a dataset of unknown origin)."""
     from vins_lerobot.data.check import dataset_env_id
     from vins_lerobot.data.demos import dataset_seeds
 
-    if (env_id := dataset_env_id(root)) is not None:
-        (pretrained_dir / DEMONSTRATION_SEEDS).write_text(json.dumps({"env_id": env_id,
-                                                                      "seeds": sorted(dataset_seeds(root))}))
+    env_id = dataset_env_id(root)
+    return None if env_id is None else {"env_id": env_id, "seeds": sorted(dataset_seeds(root))}
 
 
-def env_config(root: Path):
-    """The LeRobot env config of a dataset make_demos wrote (None for a dataset of unknown origin)."""
-    from vins_lerobot.data.check import dataset_env_id
+def env_config(env_id: str):
+    """The LeRobot env config of a task (a dataset's provenance env id)."""
     from vins_lerobot.envs.lerobot_env import FetchEnvConfig, MetaWorldStateEnvConfig
     from vins_lerobot.envs.tasks import get_task
 
-    env_id = dataset_env_id(root)
-    if env_id is None:
-        return None
     task = get_task(env_id)
     return MetaWorldStateEnvConfig(task=task.name) if task.family == "metaworld" else FetchEnvConfig(task=task.env_id)
 
@@ -285,8 +280,9 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     check_training_flags(cfg)
     check_learning_curve_flags(cfg)
     check_output_dir_writable(Path(cfg.output_dir))
-    if cfg.env is None:  # recorded in train_config.json, so the checkpoint names its env as LeRobot's do
-        cfg.env = env_config(root)
+    demonstrations = demonstration_record(root)  # read once: every checkpoint keeps a copy
+    if cfg.env is None and demonstrations is not None:  # in train_config.json: the checkpoint names its env
+        cfg.env = env_config(demonstrations["env_id"])
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
@@ -364,7 +360,7 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
             if cfg.save_checkpoint and (step % cfg.save_freq == 0 or step == cfg.steps or evaluated):
                 checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
                 save_checkpoint_atomically(checkpoint_dir, step, cfg, policy, optimizer, scheduler, preprocessor,
-                                           postprocessor)
+                                           postprocessor, demonstrations)
                 update_last_link(checkpoint_dir)
                 last_saved = checkpoint_dir
                 if evaluated and best_curve_step(curve.rows) == step:
