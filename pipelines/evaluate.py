@@ -8,6 +8,7 @@
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -51,6 +52,7 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
 
 
 def main(argv=None) -> int:
+    from vins_lerobot.atomic import Busy, exclusive, name_too_long, recover
     from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate
     from vins_lerobot.eval.perturb import (
         DEFAULT_DURATION,
@@ -102,9 +104,14 @@ def main(argv=None) -> int:
                 name += f"_{perturbation.kind}_{perturbation.magnitude:g}m_step{perturbation.step}"
             base = Path("outputs") / "expert" if a.expert else a.policy_path.parent
             request.out_dir = base / name
-        check_out_dir(request.out_dir, a.overwrite)
-        summary = evaluate(request, progress=not a.no_progress)
-    except (EvalError, ValueError) as e:
+        if os.path.islink(request.out_dir):  # the folder it points to is the one written, and locked
+            request.out_dir = request.out_dir.resolve()
+        with exclusive(request.out_dir, "--output_dir"):  # one evaluation a folder, held until its result is in
+            if not name_too_long(request.out_dir) and (note := recover(request.out_dir)):
+                print(note, file=sys.stderr)
+            check_out_dir(request.out_dir, a.overwrite)
+            summary = evaluate(request, progress=not a.no_progress)
+    except (EvalError, ValueError, Busy) as e:
         p.error(str(e))
     if perturbation is not None:
         print(f"perturbation: {perturbation.label()}")

@@ -4,12 +4,10 @@
 from __future__ import annotations
 
 import argparse
-import os
-import signal
 import sys
 from pathlib import Path
 
-from vins_lerobot.cli import ArgumentParser, Interrupted, raise_interrupted
+from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.data.demos import (
     PROVENANCE_KEY,
     DemoConfig,
@@ -101,10 +99,6 @@ def print_report(report) -> None:
 
 def main(argv=None) -> int:
     parser, cfg = parse_args(argv)
-    # A kill becomes an exception, so the half-written dataset is removed on the way out; Ctrl-C too,
-    # even when started from a background job (which inherits SIGINT ignored).
-    signal.signal(signal.SIGTERM, raise_interrupted)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if cfg.defaults:
             return make_default_set(cfg.progress)
@@ -114,14 +108,12 @@ def main(argv=None) -> int:
     except (ExpertFailedError, FileExistsError) as e:  # FileExistsError: another run wrote --out meanwhile
         print(f"error: {e}", file=sys.stderr)
         return 1
-    except (KeyboardInterrupt, Interrupted) as e:
-        # The partial dataset is already removed; exit now rather than wait on library threads at shutdown.
-        print("interrupted: nothing was written at the output path", file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(e.code if isinstance(e, Interrupted) else 130)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from vins_lerobot.cli import run_cli
+
+    # A kill becomes an exception, so the half-written dataset is removed on the way out (and one a SIGKILL left
+    # is removed by the next run on the same --out).
+    sys.exit(run_cli(main, "nothing was written at the output path"))

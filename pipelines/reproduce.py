@@ -335,6 +335,16 @@ def main(argv=None) -> int:
         return max(main([name, *argv[1:]]) for name in PARTS if name != "all")
     if a.out is None:
         a.out = Path("results") / "quick" if getattr(a, "quick", False) else Path("results")
+    from vins_lerobot.atomic import Busy, exclusive
+
+    try:  # one run a part and --out at a time (each job also locks its own folder)
+        with exclusive(a.out / part, "--out", what=f"`reproduce.py {part}`'s results under {a.out}"):
+            return run_part(a, sub, part)
+    except Busy as e:
+        sub.error(str(e))
+
+
+def run_part(a, sub, part: str) -> int:
     if part == "curves":
         return run_curves(a, sub)
     if part == "rl":

@@ -21,9 +21,6 @@ import logging
 import sys
 from pathlib import Path
 
-import vins_lerobot.envs.lerobot_env  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
-import vins_lerobot.policies  # noqa: F401  (registers bc and vins before the parser runs)
-
 DEFAULTS = {
     "batch_size": "256",
     "steps": "20000",
@@ -75,9 +72,23 @@ def with_defaults(argv: list[str]) -> list[str]:
         from vins_lerobot.checkpoints import check_resumable
 
         last = Path(out) / "checkpoints" / "last"
+        relink_last(last)
         check_resumable(last)  # a CheckpointError naming what is missing or damaged
         extra.append(f"--config_path={last / 'pretrained_model' / 'train_config.json'}")
     return extra + argv
+
+
+def relink_last(last: Path) -> None:
+    """A run killed inside LeRobot's update of checkpoints/last (unlink, then link) leaves no `last`: point it
+    at the newest complete checkpoint, and say so."""
+    from vins_lerobot.atomic import point_symlink
+    from vins_lerobot.checkpoints import newest_resumable
+
+    if last.exists() or not last.parent.is_dir() or (newest := newest_resumable(last.parent)) is None:
+        return
+    point_symlink(last, newest.name)
+    print(f"{last} was missing or broken (a save was cut short); resuming from {newest.name}, the newest complete"
+          " checkpoint", file=sys.stderr)
 
 
 @contextlib.contextmanager
@@ -111,9 +122,25 @@ def innermost_message(e: BaseException) -> str:
 
 
 def main() -> int:
+    """One run an --output_dir at a time: the lock is taken before anything is read or written there."""
+    from vins_lerobot.atomic import Busy, exclusive
+
+    out = _value(undashed(sys.argv[1:]), "output_dir")
+    try:
+        with exclusive(Path(out), "--output_dir") if out else contextlib.nullcontext():
+            return _main()
+    except Busy as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _main() -> int:
+    # The heavy imports run under run_cli's signal handlers: a Ctrl-C during them ends in one line too.
     from lerobot.configs import parser
     from lerobot.configs.train import TrainPipelineConfig
 
+    import vins_lerobot.envs.lerobot_env  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
+    import vins_lerobot.policies  # noqa: F401  (registers bc and vins before the parser runs)
     from vins_lerobot.checkpoints import CheckpointError
     from vins_lerobot.training.in_memory import TrainingError, train
 

@@ -10,10 +10,10 @@ from pathlib import Path
 
 from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import TASKS
-from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 
 
 def main(argv=None) -> int:
+    from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS  # torch: under run_cli's signal handlers
     from vins_lerobot.rl.vins_rl import RLConfig, RLError, train_rl, validate
 
     p = ArgumentParser(description=__doc__)
@@ -51,11 +51,14 @@ def main(argv=None) -> int:
                    batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
                    gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu, ns_anchor=a.ns_anchor,
                    clip_targets=a.clip_targets, bc_on_successes=a.bc_on_successes, seed=a.seed, dataset_root=a.dataset_root)
+    from vins_lerobot.atomic import Busy, exclusive
+
     try:
-        validate(cfg)
-    except RLError as e:
+        with exclusive(cfg.output_dir, "--output_dir"):  # one run a folder; a second is refused, naming the first
+            validate(cfg)
+            result = train_rl(cfg, progress=not a.no_progress)
+    except (RLError, Busy) as e:
         p.error(str(e))
-    result = train_rl(cfg, progress=not a.no_progress)
     curve = result["curve"]
     print(f"success {curve[0]['success_rate']:.1%} at 0 env steps -> {curve[-1]['success_rate']:.1%} at"
           f" {curve[-1]['env_steps']}; this run: {result['env_steps_this_run'] / max(result['collect_seconds'], 1e-9):.0f}"

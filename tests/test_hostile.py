@@ -420,3 +420,162 @@ def test_stock_lerobot_train_refuses_a_dataset_without_stats_instead_of_training
     assert run.returncode != 0
     assert "has no statistics for observation.state" in run.stderr.strip().splitlines()[-1], run.stderr[-2000:]
     assert not (out / "checkpoints").exists()
+
+
+# Two runs into one output, and kills inside a commit: every writing stage holds a lock on its output for the whole
+# run, and commits a multi-file result in renames that the next start-up completes or undoes.
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["train", "evaluate"])
+def test_a_second_run_into_the_same_output_is_refused_while_the_first_writes(world, tmp_path, name):
+    import signal
+
+    out = tmp_path / "o"
+    if name == "train":
+        first = ["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={out}", "--steps=100000",
+                 "--save_freq=50", "--eval_freq=0"]
+        second = ["--policy.type=bc", f"--dataset.root={world['D']}", f"--output_dir={out}", "--steps=20",
+                  "--eval_freq=0"]
+    else:
+        first = [f"--policy.path={world['C']}", "--eval.n_episodes", "5000", "--workers", "1", "--output_dir", str(out),
+                 "--no_progress"]
+        second = [f"--policy.path={world['C']}", "--eval.n_episodes", "1", "--output_dir", str(out), "--no_progress"]
+    proc = subprocess.Popen(cli(name) + first, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    try:
+        _wait_for(tmp_path / ".o.lock")
+        result = subprocess.run(cli(name) + second, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+        assert proc.poll() is None, "the first run ended before the second started; the test proves nothing"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert f"another run (pid {proc.pid}) is writing" in result.stderr.strip().splitlines()[-1], result.stderr[-2000:]
+    assert proc.returncode == 143 and err.strip().splitlines()[-1].startswith("interrupted: ")
+    if name == "train":  # every checkpoint there is the first run's
+        configs = [json.loads(p.read_text())["type"] for p in out.glob("checkpoints/*/pretrained_model/config.json")]
+        assert set(configs) <= {"vins"}
+    else:
+        assert not (out / "summary.json").exists()
+    assert not (tmp_path / ".o.lock").exists()
+
+
+def _killed_at(commit_step: int, module: str, run) -> None:
+    """Run `run()` in a forked child that dies (os._exit, no cleanup: as SIGKILL) just before the commit_step-th
+    step of `replace_folder` in `module` (1: old folder aside, 2: new folder in, 3: old copy deleted)."""
+    import importlib
+
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        try:
+            target = importlib.import_module(module)
+            real_replace, real_rename, real_rmtree, steps = target.replace_folder, os.rename, shutil.rmtree, [0]
+
+            def step(real):
+                def wrapped(*args, **kwargs):
+                    steps[0] += 1
+                    if steps[0] == commit_step:
+                        os._exit(137)
+                    return real(*args, **kwargs)
+                return wrapped
+
+            def replace_folder(new, dest):
+                os.rename, shutil.rmtree = step(real_rename), step(real_rmtree)
+                real_replace(new, dest)
+
+            target.replace_folder = replace_folder
+            run()
+        finally:
+            os._exit(1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 137, "the commit finished before the kill point"
+
+
+@pytest.mark.parametrize("commit_step", [1, 2, 3])
+def test_an_evaluation_killed_inside_its_commit_leaves_the_old_result_or_the_new_never_a_mix(
+        world, tmp_path, monkeypatch, capsys, commit_step):
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate
+
+    out = tmp_path / "e"
+    evaluate(EvalRequest(policy_path=world["C"], n_episodes=2, workers=1, out_dir=out), progress=False)
+    _killed_at(commit_step, "vins_lerobot.eval.evaluate", lambda: evaluate(
+        EvalRequest(policy_path=world["C"], n_episodes=1, workers=1, out_dir=out), progress=False))
+    # The next run on that folder puts it right first (here one that is then refused: no --overwrite).
+    code, err = run_in_process("evaluate", [f"--policy.path={world['C']}", "--eval.n_episodes", "1",
+                                            "--output_dir", str(out)], monkeypatch, capsys)
+    assert code == 2 and "holds an earlier result" in err.strip().splitlines()[-1]
+    expected = {1: 2, 2: 2, 3: 1}[commit_step]  # the old result until the new one is in place
+    summary = json.loads((out / "summary.json").read_text())
+    records = (out / "records.jsonl").read_text().splitlines()
+    assert summary["n_episodes"] == len(records) == expected
+    assert ("restored" in err) == (commit_step == 2) and (commit_step == 2 or "removed" in err)  # and says which
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e"]
+
+
+@pytest.mark.parametrize("commit_step", [1, 2, 3])
+def test_make_demos_killed_inside_its_commit_leaves_the_old_dataset_or_the_new(tmp_path, monkeypatch, capsys,
+                                                                                 commit_step):
+    from vins_lerobot.data.check import require_complete_dataset
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    out = tmp_path / "d"
+    make_demos(DemoConfig(task="reach", n=1, out=out), progress=False)
+    _killed_at(commit_step, "vins_lerobot.data.writer",
+               lambda: make_demos(DemoConfig(task="reach", n=2, out=out, overwrite=True), progress=False))
+    code, err = run_in_process("make_demos", ["--env", "reach", "--n", "2", "--out", str(out)], monkeypatch, capsys)
+    assert code == 2 and "already exists" in err.strip().splitlines()[-1], err
+    expected = {1: 1, 2: 1, 3: 2}[commit_step]
+    assert json.loads((require_complete_dataset(out) / "meta/info.json").read_text())["total_episodes"] == expected
+    assert ("restored" in err) == (commit_step == 2) and (commit_step == 2 or "removed" in err)  # and says which
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,delay", [("train", 0.5), ("train", 2.0), ("make_demos", 0.5), ("make_demos", 2.0)])
+def test_sigterm_during_start_up_ends_in_one_line(world, tmp_path, name, delay):
+    import signal
+    import time
+
+    args = (["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={tmp_path / 'o'}",
+             "--steps=100000", "--eval_freq=0"] if name == "train"
+            else ["--env", "push", "--n", "100", "--out", str(tmp_path / "o"), "--no_progress"])
+    proc = subprocess.Popen(cli(name) + args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    time.sleep(delay)  # inside the imports of torch, LeRobot or MuJoCo (several seconds on one core)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err[-2000:]
+    assert err.strip().splitlines()[-1].startswith("interrupted: ") and "Traceback" not in err, err[-2000:]
+    assert not list(tmp_path.iterdir()), "a run interrupted before it wrote anything left files"
+
+
+def test_resume_after_a_kill_inside_lerobots_update_of_last_starts_from_the_newest_complete_checkpoint(
+        world, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "o"
+    first = ["--policy.type=bc", f"--dataset.root={world['D']}", f"--output_dir={out}", "--steps=6", "--save_freq=2",
+             "--eval_freq=0", "--batch_size=16"]
+    code, err = run_in_process("train", first, monkeypatch, capsys)
+    assert code == 0, err[-2000:]
+    (out / "checkpoints/last").unlink()  # LeRobot's update: unlink, then link; the kill landed between the two
+    (out / "checkpoints/000006/training_state/rng_state.safetensors").unlink()  # and the newest save was cut short
+    code, err = run_in_process("train", first, monkeypatch, capsys)  # the original command: pointed to --resume
+    assert code == 2 and "pass --resume=true" in err.strip().splitlines()[-1]
+    code, err = run_in_process("train", ["--resume=true", f"--output_dir={out}", "--steps=8"], monkeypatch, capsys)
+    assert code == 0, err[-2000:]
+    assert "resuming from 000004, the newest complete checkpoint" in err
+    assert os.readlink(out / "checkpoints/last") == "000008"
+    assert json.loads((out / "checkpoints/last/training_state/training_step.json").read_text())["step"] == 8
+
+
+def test_make_demos_overwrite_through_a_link_replaces_the_folder_it_points_to_and_keeps_the_link(
+        tmp_path, monkeypatch, capsys):
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    real = make_demos(DemoConfig(task="reach", n=1, out=tmp_path / "real"), progress=False).out
+    (tmp_path / "link").symlink_to("real")
+    code, err = run_in_process("make_demos", ["--env", "reach", "--n", "2", "--out", str(tmp_path / "link"),
+                                              "--overwrite", "--no_progress"], monkeypatch, capsys)
+    assert code == 0, err[-2000:]
+    assert os.readlink(tmp_path / "link") == "real"
+    assert json.loads((real / "meta/info.json").read_text())["total_episodes"] == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]

@@ -1,12 +1,16 @@
 """Write to a hidden sibling, then rename into place: a reader never sees a half-written file, and an
-interrupted write leaves the previous file as it was. Every file the project writes goes through here."""
+interrupted write leaves the previous file as it was. Every file the project writes goes through here, and every
+stage holds `exclusive(output)` while it writes one."""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import glob
 import json
 import os
 import shutil
+import signal
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -48,10 +52,144 @@ def writing(path: Path) -> Iterator[Path]:
     try:
         yield partial
         if path.is_dir() and not path.is_symlink():  # a folder is replaced whole
-            shutil.rmtree(path)
-        os.replace(partial, path)
+            replace_folder(partial, path)
+        else:
+            os.replace(partial, path)
     finally:
         _remove(partial)  # nothing is left after the rename
+
+
+TAG_ROOM = 24  # the longest tag after a hidden sibling's name: ".replaced-" and a pid
+
+
+def sibling(path: Path, tag: str) -> Path:
+    """`dir/.<name><tag>`, hidden beside `path`; a long name is shortened the same way whatever the tag, so one
+    glob finds every sibling of a kind."""
+    path = Path(path)
+    return path.with_name(f".{fitting(path.name, 1 + TAG_ROOM)}{tag}")
+
+
+REPLACED_TAG = ".replaced-"
+PARTIAL_TAG = ".partial-"
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Ctrl-C and SIGTERM wait until the block ends: a commit of several renames is never cut short by them (a
+    SIGKILL can be, and `recover` puts that right)."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def replace_folder(new: Path, target: Path) -> None:
+    """Move the folder `new` to `target`, replacing the folder there: the old one is renamed aside first and
+    deleted after, so a kill between the renames leaves it whole beside `target`, for `recover` to put back."""
+    backup = sibling(target, f"{REPLACED_TAG}{os.getpid()}")
+    with signals_held():
+        if target.exists():
+            os.rename(target, backup)
+        os.rename(new, target)
+    shutil.rmtree(backup, ignore_errors=True)
+
+
+def recover(path: Path) -> str | None:
+    """Put right what a killed `replace_folder(..., path)` left (call it holding `exclusive(path)`): the previous
+    folder back where nothing took its place, else its copy removed. What was done, in a line, or None."""
+    path = Path(os.path.abspath(path))
+    if not path.parent.is_dir():
+        return None
+    notes = []
+    partials = sorted(path.parent.glob(glob.escape(sibling(path, PARTIAL_TAG).name) + "*"))
+    for partial in partials:
+        _remove(partial)
+    if partials:
+        notes.append(f"removed {partials[0].name}, the unfinished output of a run that was killed")
+    backups = sorted(path.parent.glob(glob.escape(sibling(path, REPLACED_TAG).name) + "*"))
+    if backups and not os.path.lexists(path):
+        os.rename(backups[-1], path)
+        notes.append(f"restored {path} from {backups[-1].name}, where a run killed while replacing it had left it")
+        backups = backups[:-1]
+    for backup in backups:
+        _remove(backup)
+    if backups:
+        notes.append(f"removed {backups[0].name}, the previous {path.name} that a run killed after replacing it left")
+    return "; ".join(notes) or None
+
+
+class Busy(FileExistsError):
+    """Another live process holds the output; the message names it."""
+
+
+_held: dict[str, int] = {}  # lock file -> depth: a process may take its own lock again (a stage inside a stage)
+_taken_by: dict[str, int] = {}  # lock file -> the pid that took it (a forked worker inherits the parent's)
+
+
+def drop_locks() -> None:
+    """Remove the lock files this process took, for an exit that skips `finally` blocks (os._exit)."""
+    for lock, pid in list(_taken_by.items()):
+        if pid == os.getpid():
+            with contextlib.suppress(OSError):
+                os.unlink(lock)
+
+
+@contextlib.contextmanager
+def exclusive(path: Path, flag: str, what: str | None = None) -> Iterator[None]:
+    """One run writes `path` at a time: a lock on a hidden `.<name>.lock` beside it, holding the holder's pid. A
+    second run is refused with a `Busy` naming it; the kernel drops a killed holder's lock, so none goes stale.
+    Where no file can be made beside `path` there is no lock (nor anything to protect: the stage's own check that
+    it can write refuses it)."""
+    lock = sibling(Path(os.path.abspath(path)), ".lock")  # abspath: "." has a name
+    key = os.path.abspath(lock)
+    if key in _held:
+        _held[key] += 1
+        try:
+            yield
+        finally:
+            _held[key] -= 1
+        return
+    fd = _lock(lock, what or str(path), flag)
+    if fd is None:
+        yield
+        return
+    _held[key], _taken_by[key] = 1, os.getpid()
+    try:
+        yield
+    finally:
+        del _held[key], _taken_by[key]
+        with contextlib.suppress(OSError):
+            os.unlink(lock)  # while still locked: a waiting run finds the file gone and makes its own
+        os.close(fd)
+
+
+def _lock(lock: Path, what: str, flag: str) -> int | None:
+    for _ in range(10):
+        try:
+            lock.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode(errors="replace").strip()
+            os.close(fd)
+            pid = f" (pid {holder})" if holder.isdigit() else ""
+            raise Busy(f"another run{pid} is writing {what}; wait for it to finish or choose another {flag}") from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:  # its holder unlinked it as we opened it: lock the file that is there now
+            os.close(fd)
+            continue
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        return fd
+    return None
 
 
 def name_too_long(path: Path) -> str | None:

@@ -97,6 +97,19 @@ def check_resumable(last: Path) -> None:
         check_safetensors(state / name, "the training state")
 
 
+def newest_resumable(checkpoints: Path) -> Path | None:
+    """The newest numbered checkpoint under `checkpoints` that --resume can use (a kill may have cut the newest
+    save short, or LeRobot's non-atomic update of `last` may have left no link)."""
+    steps = sorted((p for p in Path(checkpoints).glob("[0-9]*") if p.name.isdigit() and p.is_dir()), reverse=True)
+    for step in steps:
+        try:
+            check_resumable(step)
+        except CheckpointError:
+            continue
+        return step
+    return None
+
+
 def check_checkpoint(path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict:
     """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
     file on the Hugging Face Hub instead)."""

@@ -19,23 +19,57 @@ class Interrupted(BaseException):
         self.code = code
 
 
+_received: list[int] = []  # the signals run_cli's handlers were given
+_kept: list[str] = []  # run_cli's line of what is on disk
+
+
 def raise_interrupted(signum, frame):
+    _received.append(signum)
+    if _kept and _in_import(frame):  # an import may swallow the exception (a bare except); it writes nothing
+        _exit_interrupted(128 + signum)
     raise Interrupted(128 + signum)
+
+
+def raise_keyboard_interrupt(signum, frame):
+    _received.append(signum)
+    if _kept and _in_import(frame):
+        _exit_interrupted(128 + signum)
+    raise KeyboardInterrupt
+
+
+def _in_import(frame) -> bool:
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _exit_interrupted(code: int):
+    print(f"\ninterrupted: {_kept[-1]}", file=sys.stderr)  # a progress bar may hold the line
+    sys.stdout.flush()
+    sys.stderr.flush()
+    release_named_semaphores()
+    from vins_lerobot.atomic import drop_locks
+
+    drop_locks()
+    os._exit(code)
 
 
 def run_cli(main: Callable[[], int], kept: str) -> int:
     """Run a CLI's `main`; on Ctrl-C (also from a background job, which inherits SIGINT ignored) or SIGTERM,
-    print `interrupted: <kept>` (what is on disk now) and exit 130 / 143 without waiting on library threads."""
+    print `interrupted: <kept>` (what is on disk now) and exit 130 / 143 without waiting on library threads.
+    A signal inside an import ends the run at once (a library's import may catch any exception, or turn it into
+    an ImportError); elsewhere it is raised, so that `finally` blocks clean up on the way out."""
+    _kept.append(kept)
     signal.signal(signal.SIGTERM, raise_interrupted)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, raise_keyboard_interrupt)
     try:
         return main()
-    except (KeyboardInterrupt, Interrupted) as e:
-        print(f"\ninterrupted: {kept}", file=sys.stderr)  # a progress bar may hold the line
-        sys.stdout.flush()
-        sys.stderr.flush()
-        release_named_semaphores()
-        os._exit(e.code if isinstance(e, Interrupted) else 130)
+    except BaseException as e:
+        if not isinstance(e, KeyboardInterrupt | Interrupted) and not _received:
+            raise
+        _exit_interrupted(e.code if isinstance(e, Interrupted) else 128 + _received[-1] if _received else 130)
 
 
 def release_named_semaphores() -> None:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import name_too_long, unwritable
+from vins_lerobot.atomic import Busy, exclusive, name_too_long, recover, unwritable
 from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
@@ -44,8 +45,8 @@ class DemoConfig:
     max_attempts: int | None = None  # default: 2 n + 20
 
     def resolved_out(self) -> Path:
-        if self.out is not None:
-            return Path(self.out)
+        if self.out is not None:  # through a link: the folder it points to is replaced, the link kept
+            return Path(self.out).resolve() if os.path.islink(self.out) else Path(self.out)
         task = get_task(self.task)
         name = f"{task.family}_{task.name}_{self.n}"
         if self.noise > 0:
@@ -119,7 +120,19 @@ def package_versions() -> dict[str, str]:
 
 
 def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
-    """Roll the scripted expert out until `cfg.n` episodes are kept, and write them as a dataset."""
+    """Roll the scripted expert out until `cfg.n` episodes are kept, and write them as a dataset: one run a
+    dataset at a time, and what a killed run left there put right first."""
+    out = cfg.resolved_out()
+    try:
+        with exclusive(out, "--out"):
+            if not name_too_long(out) and (note := recover(out)):
+                print(note, file=sys.stderr)
+            return _make_demos(cfg, progress)
+    except Busy as e:
+        raise DemoError(str(e)) from None
+
+
+def _make_demos(cfg: DemoConfig, progress: bool) -> DemoReport:
     from tqdm import tqdm
 
     validate(cfg)
@@ -139,7 +152,7 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
     try:
         writer = EpisodeWriter(out, f"local/{out.name}", features, task.fps, task.instruction, overwrite=cfg.overwrite,
                                robot_type=task.robot_type)
-    except FileExistsError as e:  # another run holds the lock
+    except FileExistsError as e:  # written meanwhile by a run that did not take the lock (an older version)
         raise DemoError(str(e)) from None
     bar = tqdm(total=cfg.n, desc=f"{task.env_id} demos", unit="ep", disable=not progress, dynamic_ncols=True)
     try:

@@ -18,62 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import fitting
+from vins_lerobot.atomic import PARTIAL_TAG, replace_folder, sibling
 from vins_lerobot.data.rollout import Episode
-
-PARTIAL_TAG = ".partial-"
-
-
-def hidden_prefix(root: Path) -> str:
-    """`.<name>`, shortened where a tag after it would pass the file-name limit."""
-    return "." + fitting(root.name, 1 + len(PARTIAL_TAG) + 10)
-
-
-def partial_path(root: Path) -> Path:
-    return root.parent / f"{hidden_prefix(root)}{PARTIAL_TAG}{os.getpid()}"
-
-
-def lock_path(root: Path) -> Path:
-    return root.parent / f"{hidden_prefix(root)}.lock"
-
-
-def acquire_lock(root: Path) -> Path:
-    """One writer per dataset: a lock file beside `root` holding the writer's pid (a dead writer's is taken over)."""
-    lock = lock_path(root)
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            holder = lock.read_text().strip() if lock.exists() else ""
-            if holder.isdigit() and _pid_alive(int(holder)):
-                raise FileExistsError(f"another run (pid {holder}) is writing {root}; wait for it to finish or choose"
-                                      " another --out") from None
-            lock.unlink(missing_ok=True)  # left by a run that was killed
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        return lock
-    raise FileExistsError(f"cannot take the lock {lock}; remove it if no run is writing {root}")
-
-
-def remove_stale_partials(root: Path) -> None:
-    """Delete temporary folders left beside `root` by runs that were killed."""
-    for path in root.parent.glob(f"{hidden_prefix(root)}{PARTIAL_TAG}*"):
-        pid = path.name.rsplit(PARTIAL_TAG, 1)[-1]
-        if pid.isdigit() and not _pid_alive(int(pid)):
-            shutil.rmtree(path, ignore_errors=True)
-
-
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 @contextlib.contextmanager
@@ -102,7 +48,8 @@ class EpisodeWriter:
     """Collects episodes and writes them as a LeRobot dataset at `root` on `commit()`.
 
     Until `commit()`, nothing exists at `root`; `abort()` (or an exception inside `with`) removes the
-    temporary folder. `overwrite=False` refuses an existing `root` before anything is written.
+    temporary folder. `overwrite=False` refuses an existing `root` before anything is written. The caller holds
+    `atomic.exclusive(root)`: one writer a dataset.
     """
 
     def __init__(
@@ -122,9 +69,7 @@ class EpisodeWriter:
         if self.root.exists() and not overwrite:
             raise FileExistsError(f"{self.root} already exists; pass --overwrite to replace it")
         self.root.parent.mkdir(parents=True, exist_ok=True)
-        self.lock = acquire_lock(self.root)
-        remove_stale_partials(self.root)
-        self.tmp = partial_path(self.root)
+        self.tmp = sibling(self.root, f"{PARTIAL_TAG}{os.getpid()}")
         self.overwrite = overwrite
         self.task_text = task_text
         self.flush_every = flush_every
@@ -135,7 +80,6 @@ class EpisodeWriter:
             )
         except BaseException:  # interrupted before the `with` block that would clean up
             shutil.rmtree(self.tmp, ignore_errors=True)
-            self.lock.unlink(missing_ok=True)
             raise
         self._pending: list[Episode] = []
         self._parquet_writer = None
@@ -178,12 +122,7 @@ class EpisodeWriter:
         if self.root.exists() and not self.overwrite:
             raise FileExistsError(f"{self.root} appeared while this run wrote; it is kept, and this run's dataset"
                                   " discarded")
-        backup = self.root.parent / f"{hidden_prefix(self.root)}.replaced-{os.getpid()}"
-        if self.root.exists():
-            os.rename(self.root, backup)
-        os.rename(self.tmp, self.root)
-        shutil.rmtree(backup, ignore_errors=True)
-        self.lock.unlink(missing_ok=True)
+        replace_folder(self.tmp, self.root)
         return self.root
 
     def abort(self) -> None:
@@ -191,7 +130,6 @@ class EpisodeWriter:
             if self._parquet_writer is not None:
                 self._parquet_writer.close()
         shutil.rmtree(self.tmp, ignore_errors=True)
-        self.lock.unlink(missing_ok=True)
 
     # The stock path: one `add_frame` per step, one `save_episode` per episode.
     def _save_stock(self, episode: Episode) -> None:

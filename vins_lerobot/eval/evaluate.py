@@ -6,13 +6,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vins_lerobot.atomic import write_json, write_text
+from vins_lerobot.atomic import PARTIAL_TAG, replace_folder, sibling
 from vins_lerobot.checkpoints import (
     PEER_POLICY_TYPES,
     POLICY_TYPES,
@@ -210,6 +211,17 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
 
 
 def write_results(out_dir: Path, records: list[EpisodeRecord], summary: dict) -> None:
-    """records.jsonl and summary.json, each written to a temporary file and renamed into place."""
-    write_text(out_dir / "records.jsonl", "".join(json.dumps(r.to_dict()) + "\n" for r in records))
-    write_json(out_dir / "summary.json", summary, indent=2)
+    """records.jsonl and summary.json, committed together: written into a hidden copy of out_dir (with whatever
+    else it holds), which then replaces it, so a reader or a kill finds the earlier pair or this one, never a mix."""
+    out_dir = Path(out_dir).resolve() if os.path.islink(out_dir) else Path(out_dir)
+    staged = sibling(out_dir, f"{PARTIAL_TAG}{os.getpid()}")
+    shutil.rmtree(staged, ignore_errors=True)
+    try:
+        if out_dir.is_dir():
+            shutil.copytree(out_dir, staged, symlinks=True)
+        staged.mkdir(parents=True, exist_ok=True)
+        (staged / "records.jsonl").write_text("".join(json.dumps(r.to_dict()) + "\n" for r in records))
+        (staged / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        replace_folder(staged, out_dir)
+    finally:
+        shutil.rmtree(staged, ignore_errors=True)

@@ -239,13 +239,18 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
           validation: Callable | None = None) -> TrainResult:
     """`train_in_memory`, and a run that fails or is interrupted before it writes any file leaves no output folder
     behind (one would block both --resume and a fresh run)."""
-    existed = cfg.output_dir is not None and os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
-    try:
+    from vins_lerobot.atomic import exclusive
+
+    if cfg.output_dir is None:
         return train_in_memory(cfg, progress, stop_at_ceiling, validation)
-    except BaseException:
-        if not existed and cfg.output_dir is not None:
-            remove_if_empty(Path(cfg.output_dir))
-        raise
+    with exclusive(Path(cfg.output_dir), "--output_dir"):  # one run a folder (a second is refused, naming the first)
+        existed = os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
+        try:
+            return train_in_memory(cfg, progress, stop_at_ceiling, validation)
+        except BaseException:
+            if not existed:
+                remove_if_empty(Path(cfg.output_dir))
+            raise
 
 
 def remove_if_empty(folder: Path) -> None:
@@ -273,6 +278,9 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
 
     if cfg.output_dir is not None and (reason := name_too_long(Path(cfg.output_dir))):  # LeRobot's validate stats it
         raise TrainingError(f"--output_dir={cfg.output_dir} cannot be written ({reason}); choose another --output_dir")
+    if cfg.output_dir is not None and not cfg.resume and (Path(cfg.output_dir) / "checkpoints").is_dir():
+        raise TrainingError(f"--output_dir={cfg.output_dir} holds an earlier run's checkpoints; pass --resume=true to"
+                            " continue it, or choose another --output_dir")
     cfg.validate()
     torch.set_num_threads(1)  # small MLPs: more threads contend and run 10-30x slower here
     root = check_dataset_root(cfg)
