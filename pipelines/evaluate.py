@@ -106,6 +106,7 @@ def main(argv=None) -> int:
             request.out_dir = base / name
         if os.path.islink(request.out_dir):  # the folder it points to is the one written, and locked
             request.out_dir = request.out_dir.resolve()
+        _committed.append(request.out_dir / "summary.json")
         with exclusive(request.out_dir, "--output_dir"):  # one evaluation a folder, held until its result is in
             if not name_too_long(request.out_dir) and (note := recover(request.out_dir)):
                 print(note, file=sys.stderr)
@@ -125,7 +126,10 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    from vins_lerobot.cli import run_cli
+_committed: list[Path] = []  # the file a commit writes last, once main knows it
 
-    sys.exit(run_cli(main, "no result was written"))
+
+if __name__ == "__main__":
+    from vins_lerobot.cli import committed_or, run_cli
+
+    sys.exit(run_cli(main, committed_or("no result was written", _committed)))

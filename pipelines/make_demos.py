@@ -97,9 +97,14 @@ def print_report(report) -> None:
     print(f"dataset: {report.out.resolve()}")
 
 
+_committed: list[Path] = []  # the file a commit writes last, once main knows it
+
+
 def main(argv=None) -> int:
     parser, cfg = parse_args(argv)
     try:
+        if not cfg.defaults:
+            _committed.append(cfg.resolved_out() / "meta" / "info.json")
         if cfg.defaults:
             return make_default_set(cfg.progress)
         print_report(make_demos(cfg, progress=cfg.progress))
@@ -112,8 +117,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from vins_lerobot.cli import run_cli
+    from vins_lerobot.cli import committed_or, run_cli
 
     # A kill becomes an exception, so the half-written dataset is removed on the way out (and one a SIGKILL left
     # is removed by the next run on the same --out).
-    sys.exit(run_cli(main, "nothing was written at the output path"))
+    sys.exit(run_cli(main, committed_or("nothing was written at the output path", _committed)))

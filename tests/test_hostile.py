@@ -512,6 +512,57 @@ def test_an_evaluation_killed_inside_its_commit_leaves_the_old_result_or_the_new
     assert sorted(p.name for p in tmp_path.iterdir()) == ["e"]
 
 
+def test_a_sigterm_inside_a_commit_waits_for_it_and_says_the_result_is_in(world, tmp_path):
+    import signal
+
+    out, err_file = tmp_path / "e", tmp_path / "stderr"
+    args = [f"--policy.path={world['C']}", "--eval.n_episodes", "1", "--workers", "1", "--output_dir", str(out),
+            "--no_progress", "--overwrite"]
+    code = _run_cli_in_child("evaluate", args, err_file, ("vins_lerobot.eval.evaluate", signal.SIGTERM))
+    assert code == 143 and err_file.read_text().strip().splitlines()[-1].startswith(
+        "interrupted: the result was committed first")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_episodes"] == len((out / "records.jsonl").read_text().splitlines()) == 1
+
+
+def _run_cli_in_child(name: str, args: list[str], err_file: Path, signal_in_commit: tuple[str, int]):
+    """A pipeline under run_cli in a forked child whose stderr goes to `err_file`, sending itself a signal between
+    the two renames of `replace_folder` in the given module; its exit code."""
+    import importlib
+    import importlib.util
+
+    pid = os.fork()
+    if pid == 0:
+        try:
+            sys.stderr = open(err_file, "w", buffering=1)  # noqa: SIM115  (the child ends in os._exit)
+            module, signum = signal_in_commit
+            target = importlib.import_module(module)
+            real_replace, real_rename, renames = target.replace_folder, os.rename, [0]
+
+            def rename(*a):
+                renames[0] += 1
+                real_rename(*a)
+                if renames[0] == 1:
+                    os.kill(os.getpid(), signum)  # held until the commit is done
+
+            def replace_folder(new, dest):
+                os.rename = rename
+                real_replace(new, dest)
+
+            target.replace_folder = replace_folder
+            spec = importlib.util.spec_from_file_location(f"child_{name}", ROOT / "pipelines" / f"{name}.py")
+            pipeline = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(pipeline)
+            from vins_lerobot.cli import committed_or, run_cli
+
+            sys.argv = [name, *args]
+            run_cli(lambda: pipeline.main(args), committed_or("no result was written", pipeline._committed))
+        finally:
+            os._exit(1)
+    _, status = os.waitpid(pid, 0)
+    return os.waitstatus_to_exitcode(status)
+
+
 @pytest.mark.parametrize("commit_step", [1, 2, 3])
 def test_make_demos_killed_inside_its_commit_leaves_the_old_dataset_or_the_new(tmp_path, monkeypatch, capsys,
                                                                                  commit_step):
@@ -527,6 +578,19 @@ def test_make_demos_killed_inside_its_commit_leaves_the_old_dataset_or_the_new(t
     expected = {1: 1, 2: 1, 3: 2}[commit_step]
     assert json.loads((require_complete_dataset(out) / "meta/info.json").read_text())["total_episodes"] == expected
     assert ("restored" in err) == (commit_step == 2) and (commit_step == 2 or "removed" in err)  # and says which
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+
+
+def test_a_stage_reading_a_dataset_a_killed_overwrite_left_aside_puts_it_back_first(tmp_path):
+    from vins_lerobot.data.check import require_complete_dataset
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    out = tmp_path / "d"
+    make_demos(DemoConfig(task="reach", n=1, out=out), progress=False)
+    _killed_at(2, "vins_lerobot.data.writer",
+               lambda: make_demos(DemoConfig(task="reach", n=2, out=out, overwrite=True), progress=False))
+    assert not out.exists()
+    assert json.loads((require_complete_dataset(out) / "meta/info.json").read_text())["total_episodes"] == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
 
 

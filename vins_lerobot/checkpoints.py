@@ -76,10 +76,16 @@ def read_json(path: Path) -> dict:
         raise CheckpointError(f"{path} is not valid JSON ({e}); the checkpoint is damaged") from None
 
 
+NON_FINITE_MARK = "non_finite_loss.txt"  # beside pretrained_model: weights whose next loss was NaN or inf
+
+
 def check_resumable(last: Path) -> None:
     """checkpoints/last is complete enough for --resume: its configs, weights, optimizer and RNG state are all
-    there and readable (LeRobot would otherwise fail midway with a traceback)."""
+    there and readable (LeRobot would otherwise fail midway with a traceback), and its weights were good."""
     pretrained, state = last / "pretrained_model", last / "training_state"
+    if (last / NON_FINITE_MARK).exists():
+        raise CheckpointError(f"--resume: {last}'s weights gave a non-finite loss ({last / NON_FINITE_MARK}); resume"
+                              " from an earlier checkpoint (--config_path) or train again with lower learning rates")
     if not (pretrained / "train_config.json").is_file():
         raise CheckpointError(f"--resume: no checkpoint at {pretrained / 'train_config.json'}; train into this"
                               " --output_dir first")

@@ -9,6 +9,7 @@ import signal
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, wait
+from pathlib import Path
 
 
 class Interrupted(BaseException):
@@ -20,7 +21,7 @@ class Interrupted(BaseException):
 
 
 _received: list[int] = []  # the signals run_cli's handlers were given
-_kept: list[str] = []  # run_cli's line of what is on disk
+_kept: list[str | Callable[[], str]] = []  # run_cli's line of what is on disk (or what finds it out)
 
 
 def raise_interrupted(signum, frame):
@@ -46,7 +47,8 @@ def _in_import(frame) -> bool:
 
 
 def _exit_interrupted(code: int):
-    print(f"\ninterrupted: {_kept[-1]}", file=sys.stderr)  # a progress bar may hold the line
+    kept = _kept[-1]() if callable(_kept[-1]) else _kept[-1]
+    print(f"\ninterrupted: {kept}", file=sys.stderr)  # a progress bar may hold the line
     sys.stdout.flush()
     sys.stderr.flush()
     release_named_semaphores()
@@ -56,9 +58,10 @@ def _exit_interrupted(code: int):
     os._exit(code)
 
 
-def run_cli(main: Callable[[], int], kept: str) -> int:
+def run_cli(main: Callable[[], int], kept: str | Callable[[], str]) -> int:
     """Run a CLI's `main`; on Ctrl-C (also from a background job, which inherits SIGINT ignored) or SIGTERM,
-    print `interrupted: <kept>` (what is on disk now) and exit 130 / 143 without waiting on library threads.
+    print `interrupted: <kept>` (what is on disk now; a function where that depends on how far the run got) and
+    exit 130 / 143 without waiting on library threads.
     A signal inside an import ends the run at once (a library's import may catch any exception, or turn it into
     an ImportError); elsewhere it is raised, so that `finally` blocks clean up on the way out."""
     _kept.append(kept)
@@ -70,6 +73,21 @@ def run_cli(main: Callable[[], int], kept: str) -> int:
         if not isinstance(e, KeyboardInterrupt | Interrupted) and not _received:
             raise
         _exit_interrupted(e.code if isinstance(e, Interrupted) else 128 + _received[-1] if _received else 130)
+
+
+def committed_or(nothing: str, marker: list) -> Callable[[], str]:
+    """run_cli's line for a stage that commits its result in one step, which holds a signal back until it is done:
+    the result's path if `marker`'s file (appended once main knows it) was written since now, else `nothing`."""
+    import time
+
+    started = time.time()
+
+    def line() -> str:
+        if marker and Path(marker[0]).exists() and Path(marker[0]).stat().st_mtime >= started:
+            return f"the result was committed first: {Path(marker[0]).parent}"
+        return nothing
+
+    return line
 
 
 def release_named_semaphores() -> None:

@@ -120,11 +120,14 @@ def test_overwrite_replaces_only_a_lerobot_dataset(tmp_path):
 
 
 def test_a_second_writer_to_the_same_out_is_refused_while_the_first_runs(tmp_path):
+    from vins_lerobot.atomic import exclusive
+
     out = tmp_path / "d"
-    (tmp_path / ".d.lock").write_text(str(os.getpid()))  # a live writer holds the lock: this test process
-    second = run_cli("--env", "reach", "--n", "2", "--out", str(out), "--overwrite")
+    with exclusive(out, "--out"):  # a live writer holds the lock: this test process
+        second = run_cli("--env", "reach", "--n", "2", "--out", str(out), "--overwrite")
+        assert (tmp_path / ".d.lock").read_text() == str(os.getpid())
     assert second.returncode == 2 and f"another run (pid {os.getpid()})" in second.stderr.strip().splitlines()[-1]
-    assert not out.exists() and (tmp_path / ".d.lock").read_text() == str(os.getpid())
+    assert not out.exists() and not (tmp_path / ".d.lock").exists()
 
 
 def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):

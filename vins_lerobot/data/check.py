@@ -4,7 +4,10 @@ stage checks first and names the missing file instead (a local path never reache
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
+
+from vins_lerobot.atomic import Busy, exclusive, name_too_long, recover
 
 REQUIRED_META = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
 
@@ -72,6 +75,13 @@ def require_complete_dataset(root: Path | None, flag: str = "--dataset.root") ->
     if root is None:
         raise IncompleteDatasetError(f"{flag} is required: the path of a dataset made by pipelines/make_demos.py")
     root = Path(root)
+    if not root.exists() and not name_too_long(root) and root.parent.is_dir():  # make_demos killed mid-commit?
+        try:
+            with exclusive(root, flag):
+                if note := recover(root):
+                    print(note, file=sys.stderr)
+        except Busy as e:
+            raise IncompleteDatasetError(f"{flag}={root}: {e}") from None
     if not root.exists():
         raise IncompleteDatasetError(f"{flag}={root} is not a LeRobot dataset (it does not exist); make one with"
                                      " pipelines/make_demos.py")

@@ -30,7 +30,8 @@ from lerobot.utils.train_utils import (
     save_checkpoint,
 )
 
-from vins_lerobot.atomic import name_too_long
+from vins_lerobot.atomic import name_too_long, write_text
+from vins_lerobot.checkpoints import NON_FINITE_MARK
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
 OBS_PREFIX = "observation."
@@ -333,6 +334,8 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
             loss, logs = policy.forward(batch)
             logs = logs or {}  # stock policies (Diffusion) return None
             if not math.isfinite(loss.item()):
+                if last_saved is not None and last_saved != last_good:  # never resumed from, nor re-linked as last
+                    write_text(last_saved / NON_FINITE_MARK, f"the loss after these weights is non-finite: {logs}\n")
                 if last_good is not None and last_good != last_saved:  # --resume continues from good weights
                     update_last_link(last_good)
                 elif last_good is None and last_saved is not None:  # every checkpoint of this run is bad
