@@ -16,22 +16,16 @@ class CheckpointError(ValueError):
     """A checkpoint that is incomplete, damaged or made for another task; the message names the file or the fix."""
 
 
-def check_safetensors(path: Path, what: str) -> dict:
-    """A safetensors file's header, checked: it parses and the file's size is what it says (a truncated or
-    damaged file is named here, not deep inside torch)."""
-    header = None
+def check_safetensors(path: Path, what: str) -> dict[str, list[int]]:
+    """A safetensors file's tensor shapes, checked by the library's own reader (its header parses and covers the
+    whole file): a truncated or damaged file is named here, not deep inside torch."""
+    from safetensors import SafetensorError, safe_open
+
     try:
-        with open(path, "rb") as f:
-            n = int.from_bytes(f.read(8), "little")
-            if n <= path.stat().st_size - 8:  # garbage would ask for a header of petabytes
-                header = json.loads(f.read(n))
-        end = max((v["data_offsets"][1] for k, v in header.items() if k != "__metadata__"), default=0)
-        complete = path.stat().st_size == 8 + n + end
-    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
-        complete = False
-    if not complete:
-        raise CheckpointError(f"{path} is truncated or damaged ({what}); use another checkpoint or train again")
-    return header
+        with safe_open(path, framework="pt") as f:
+            return {key: list(f.get_slice(key).get_shape()) for key in f.keys()}
+    except (OSError, SafetensorError):
+        raise CheckpointError(f"{path} is truncated or damaged ({what}); use another checkpoint or train again") from None
 
 
 def check_weights_fit(path: Path) -> None:
@@ -39,19 +33,19 @@ def check_weights_fit(path: Path) -> None:
     copied in (another task's state size) is named here, not in a size-mismatch traceback at load time."""
     from lerobot.policies.factory import get_policy_class
 
-    header = check_safetensors(path / "model.safetensors", "the weights")
+    shapes = check_safetensors(path / "model.safetensors", "the weights")
     config = policy_config(path)
     with contextlib.redirect_stdout(io.StringIO()):
         expected = {k: list(v.shape) for k, v in get_policy_class(config.type)(config).state_dict().items()}
-    held = set(header) - {"__metadata__"}
+    held = set(shapes)
     missing = sorted(set(expected) - held)
     if missing:
         raise CheckpointError(f"{path / 'model.safetensors'} holds the weights of {weights_owner(held)}, not of the"
                               f" {config.type} policy its config.json names ({len(missing)} of its parameters are"
                               f" absent, e.g. {missing[0]}); use the checkpoint they were saved with")
-    for key, spec in header.items():
-        if key in expected and spec.get("shape") != expected[key]:
-            raise CheckpointError(f"{path / 'model.safetensors'} holds {key} of shape {spec.get('shape')} where its"
+    for key, shape in shapes.items():
+        if key in expected and shape != expected[key]:
+            raise CheckpointError(f"{path / 'model.safetensors'} holds {key} of shape {shape} where its"
                                   f" config.json builds {expected[key]}: the weights belong to another checkpoint"
                                   " (another task?); use the checkpoint they were saved with")
 

@@ -58,10 +58,32 @@ def test_oracle_candidates_match_env_step_and_leave_the_state_alone():
     np.testing.assert_allclose(predicted[1], real, atol=1e-9)
 
 
-def test_oracle_evaluation_runs(trained_checkpoints, tmp_path):
-    summary = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=2, oracle=True, workers=1,
-                                   overrides={"n_candidates": 4}), progress=False)
-    assert summary["n_episodes"] == 2 and summary["oracle_model"]
+def test_the_oracle_takes_the_candidate_whose_simulated_next_state_v_ranks_highest(trained_checkpoints):
+    import torch
+
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.envs.tasks import get_task
+    from vins_lerobot.eval.oracle import oracle_induced_action
+    from vins_lerobot.eval.rollout import observation_batch
+
+    policy, preprocessor, _ = load_policy(trained_checkpoints["vins"], {"n_candidates": 8, "search_margin": 0.0})
+    task, envs, observations = get_task("push"), [make_env("push") for _ in range(3)], []
+    for seed, env in enumerate(envs):
+        env.reset(seed=seed)
+        observations.append(env.step(np.array([0.3, -0.2, 0.1, 0.0]))[0])
+    drawn = []
+    candidates = policy.candidates
+    policy.candidates = lambda s, g: drawn.append(candidates(s, g)) or drawn[-1]
+    chosen = oracle_induced_action(policy, preprocessor, envs, preprocessor(observation_batch(task, observations)))
+    firsts = []
+    for i, (env, observation) in enumerate(zip(envs, observations, strict=True)):
+        nexts = [{**observation, "observation": o} for o in simulate_candidates(env, drawn[0][i].numpy())]
+        batch = preprocessor(observation_batch(task, nexts))  # V of each simulated next state, scored one by one
+        values = torch.stack([policy.value(policy.config.state(batch)[j:j + 1], policy.config.goal(batch)[j:j + 1])[0]
+                              for j in range(len(nexts))])
+        torch.testing.assert_close(chosen[i], drawn[0][i][values.argmax()])
+        firsts.append(int(values.argmax()) == 0)
+    assert not all(firsts), "every argmax is the BC action itself: the test cannot tell argmax from a0"
 
 
 def test_outcome_classes():

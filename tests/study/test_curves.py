@@ -52,14 +52,19 @@ def test_curves_run_end_to_end_and_refuse_an_unknown_method(tmp_path):
     assert "## Push 2, clean" in (tmp_path / "curves/learning_curves.md").read_text()
 
 
+@pytest.mark.slow
 def test_a_diffusion_curve_trains_the_peers_configuration_at_its_own_batch(tmp_path):
-    from lerobot.configs.types import NormalizationMode
+    from vins_lerobot.study.curves import plan_curves, run_curve_job
+    from vins_lerobot.study.offline import make_study_datasets
 
-    from vins_lerobot.study.curves import CURVE_METHODS, plan_curves
-    from vins_lerobot.study.offline import policy_config
-
-    jobs = plan_curves(tmp_path, ["diffusion", "vins"], 1, [("push", 100)], ["clean"], steps=40_000)
-    assert [(j.method, j.batch_size, j.steps) for j in jobs] == [("diffusion", 64, 40_000), ("vins", 256, 40_000)]
-    config = policy_config(*CURVE_METHODS["diffusion"])
-    assert config.type == "diffusion" and config.down_dims == (64, 128) and config.num_inference_steps == 10
-    assert config.normalization_mapping["ENV"] is NormalizationMode.MIN_MAX
+    make_study_datasets(tmp_path, [("push", 2)], ["clean"])
+    jobs = plan_curves(tmp_path, ["diffusion", "vins"], 1, [("push", 2)], ["clean"], steps=2, eval_freq=2, episodes=1)
+    assert [(j.method, j.batch_size) for j in jobs] == [("diffusion", 64), ("vins", 256)]
+    result = run_curve_job(jobs[0])
+    assert [r["step"] for r in result["curve"]] == [2.0]
+    checkpoint = jobs[0].run_dir / "checkpoints/last/pretrained_model"
+    trained = json.loads((checkpoint / "train_config.json").read_text())
+    config = json.loads((checkpoint / "config.json").read_text())
+    assert trained["batch_size"] == 64 and config["type"] == "diffusion"
+    assert config["down_dims"] == [64, 128] and config["num_inference_steps"] == 10
+    assert config["normalization_mapping"]["ENV"] == "MIN_MAX"

@@ -63,6 +63,13 @@ def test_difference_of_drops_counts_what_each_method_loses():
     assert difference_of_drops(a, a0, b, b0).mean == pytest.approx(50.0)
 
 
-def test_bootstrap_is_deterministic():
-    d = np.random.default_rng(0).random((3, 40)) < 0.5
-    assert bootstrap_mean(d) == bootstrap_mean(d)
+def test_the_bootstrap_interval_covers_a_known_mean_at_its_nominal_rate_and_is_seeded():
+    # The study's shape: 5 training seeds x 100 episodes, success ~ 60% with a small spread between seeds.
+    rng, hits, replications = np.random.default_rng(0), 0, 300
+    for r in range(replications):
+        p = np.clip(0.6 + 0.05 * rng.standard_normal(5), 0, 1)
+        d = rng.random((5, 100)) < p[:, None]
+        interval = bootstrap_mean(d, n_boot=1000, seed=r)
+        hits += interval.low <= 60.0 <= interval.high
+    assert 0.93 <= hits / replications <= 0.995  # 95% nominal; ~0.96 measured, +-3 binomial sds around it
+    assert bootstrap_mean(d) == bootstrap_mean(d) != bootstrap_mean(d, seed=1)  # reruns give the same interval
