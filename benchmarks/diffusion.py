@@ -21,7 +21,8 @@ from vins_lerobot.cli import ArgumentParser
 
 
 def train_rate(policy_type: str, fields: dict, data: Path, out: Path, steps: int, batch_size: int):
-    from vins_lerobot.study.offline import STANDARD, train_policy
+    from vins_lerobot.study.jobs import train_policy
+    from vins_lerobot.study.settings import STANDARD
 
     profile = replace(STANDARD, steps=steps, eval_freq=0, batch_size=batch_size)
     result = train_policy(data, out, policy_type, fields, profile, seed=0)
@@ -41,7 +42,7 @@ def main() -> None:
         sys.exit("error: --steps, --calls and --episodes must be >= 1")
     from vins_lerobot.envs.fetch import get_task, make_env
     from vins_lerobot.eval.rollout import observation_batch, run_episodes
-    from vins_lerobot.study.offline import DIFFUSION_FIELDS, PEER_BATCH_SIZES, STANDARD
+    from vins_lerobot.study.settings import DIFFUSION_FIELDS, PEER_BATCH_SIZES, STANDARD
 
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:

@@ -31,7 +31,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors  # no
 from vins_lerobot.cli import ArgumentParser  # noqa: E402
 from vins_lerobot.policies.bc.configuration_bc import BcConfig  # noqa: E402
 from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E402
-from vins_lerobot.study.offline import STANDARD  # noqa: E402
+from vins_lerobot.study.settings import STANDARD  # noqa: E402
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors  # noqa: E402
 
 TARGET_HOURS = 4.0

@@ -13,7 +13,7 @@ from vins_lerobot.cli import ArgumentParser
 def main(argv=None) -> int:
     from vins_lerobot.study.executor import run_and_report
     from vins_lerobot.study.investigate import plan_probes, run_probe, write_report
-    from vins_lerobot.study.offline import QUICK
+    from vins_lerobot.study.settings import QUICK
 
     p = ArgumentParser(description=__doc__)
     p.add_argument("--work_dir", type=Path, default=Path("results"), help="the study's folder (its datasets and runs)")

@@ -21,8 +21,10 @@ import json
 import shlex
 import sys
 import time
-from dataclasses import asdict, replace
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import TASKS
@@ -42,15 +44,66 @@ def parse_set(text: str) -> tuple[str, int]:
     return key, int(value)
 
 
-def run_all(fn, todo: list, a, name, summary) -> int:
-    """The study's jobs on --workers local processes or the --ray_address cluster; returns how many failed."""
+@dataclass
+class Part:
+    """What one part of the study runs and writes; `run_part` does the rest, the same for every part."""
+    label: str  # "RL " in "8 RL jobs, 0 already done" ("" for the tables)
+    jobs: list
+    run_job: Callable[[Any], dict]
+    unfinished: Callable[[Any], bool]  # a job still to run
+    make_datasets: Callable[[], None]
+    write: Callable[[float], list[Path]]  # the tables and charts, from every finished job (the run's start time)
+    raw: tuple[Path, Path]  # the work folder's raw results and --out's: copied over when they differ
+    stale: Callable[[], str | None] = lambda: None  # why results already there cannot be mixed with this run's
+    about: str = ""  # more on the "N jobs, M already done" line
+    noun: str = "jobs"  # what the line counts
+    tables_only: bool = False
+    describe: Callable[[Any], str] = lambda j: f"{j.dataset} {j.variant} seed {j.seed}"
+    report: Callable[[dict], str] = lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items())
+
+
+def run_part(a, p, part: Part) -> int:
+    """Refuse stale results, make the datasets, run the unfinished jobs (local pool or Ray), write the results,
+    report failures: exit 0, 1 when a job failed (rerunning retries it), 2 with one line for bad input."""
+    import shutil
+
     from vins_lerobot.study.executor import run_and_report
 
-    return run_and_report(fn, todo, a.workers, a.ray_address, name, summary)
+    if stale := part.stale():  # read under the part's lock
+        p.error(stale)
+    start = time.time()
+    unfinished = [j for j in part.jobs if part.unfinished(j)]
+    todo = [] if part.tables_only else unfinished
+    if todo:
+        part.make_datasets()
+    print(f"{len(part.jobs)} {part.label}{part.noun}, {len(part.jobs) - len(unfinished)} already done{part.about}"
+          + ("; writing the tables only" if part.tables_only else ""), flush=True)
+    failed = run_and_report(part.run_job, todo, a.workers, a.ray_address, part.describe, part.report)
+    src, dst = part.raw
+    if src.resolve() != dst.resolve() and src.is_dir():  # the tables are computed from the per-job results
+        shutil.copytree(src, dst, dirs_exist_ok=True)
+    for path in part.write(start):
+        print(f"wrote {path}")
+    if failed:
+        print(f"{failed} {part.label}job(s) failed; rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0
 
 
-def run_rl(a, p) -> int:
-    from vins_lerobot.study.offline import git_commit, make_study_datasets
+def stale_line(stale: list, what: str) -> str | None:
+    """The refusal for results made otherwise (`what` they are) already in the way, or None."""
+    if not stale:
+        return None
+    more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
+    return f"{stale[0]}{more} holds {what}; move them away or pick another --out / --work_dir"
+
+
+def command_line() -> str:
+    return "python pipelines/reproduce.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+
+
+def rl_part(a, p) -> Part:
+    from vins_lerobot.study.jobs import git_commit, make_study_datasets
     from vins_lerobot.study.rl import (
         RL_METHODS,
         RL_REGIME,
@@ -73,34 +126,20 @@ def run_rl(a, p) -> int:
     work = a.work_dir or a.out
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
                    a.rl_methods, baseline_seeds)
-    stale = stale_results(jobs)
-    if stale:
-        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
-        p.error(f"{stale[0]}{more} holds VINS+RL results made with other options than {VINS_RL_VARIANTS};"
-                " move them away or pick another --work_dir")
-    make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME])
-    todo = [j for j in jobs if not j.result_path.exists()]
-    print(f"{len(jobs)} RL jobs, {len(jobs) - len(todo)} already done", flush=True)
-    failed = run_all(run_rl_job, todo, a, lambda j: f"{j.task} {j.method} seed {j.seed}",
-                     lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
-                               f" {r['curve'][-1]['env_steps']} env steps")
-    meta = (f"written at git commit {git_commit()} by `python pipelines/reproduce.py"
-            f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` from every result in {a.out / 'rl' / 'raw'} (the"
-            f" seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
-            f" episodes per point")
-    if work != a.out:
-        import shutil
-
-        shutil.copytree(work / "rl" / "raw", a.out / "rl" / "raw", dirs_exist_ok=True)
-    for path in write_rl_results(a.out, a.out, meta):
-        print(f"wrote {path}")
-    if failed:
-        print(f"{failed} RL job(s) failed; rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    meta = (f"written at git commit {git_commit()} by `{command_line()}` from every result in {a.out / 'rl' / 'raw'}"
+            f" (the seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
+            " episodes per point")
+    return Part("RL ", jobs, run_rl_job, lambda j: not j.result_path.exists(),
+                lambda: make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME]),
+                lambda start: write_rl_results(a.out, a.out, meta), (work / "rl" / "raw", a.out / "rl" / "raw"),
+                stale=lambda: stale_line(stale_results(jobs), f"VINS+RL results made with other options than"
+                                                            f" {VINS_RL_VARIANTS}"),
+                describe=lambda j: f"{j.task} {j.method} seed {j.seed}",
+                report=lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
+                                 f" {r['curve'][-1]['env_steps']} env steps")
 
 
-def run_curves(a, p) -> int:
+def curves_part(a, p) -> Part:
     from vins_lerobot.study.curves import (
         CURVE_DATASETS,
         CURVE_METHODS,
@@ -109,7 +148,7 @@ def run_curves(a, p) -> int:
         run_curve_job,
         write_curves,
     )
-    from vins_lerobot.study.offline import git_commit, make_study_datasets
+    from vins_lerobot.study.jobs import git_commit, make_study_datasets
 
     methods = a.curve_methods or DEFAULT_CURVE_METHODS
     unknown = sorted(set(methods) - set(CURVE_METHODS))
@@ -120,33 +159,18 @@ def run_curves(a, p) -> int:
     if min(seeds, steps, freq, episodes) <= 0:
         p.error("--seeds, --steps, --eval_freq and --eval_episodes must be positive")
     datasets = a.datasets or CURVE_DATASETS
-    work = (a.work_dir or a.out) / "curves"
-    make_study_datasets(work, datasets, a.regimes)
+    work, out = (a.work_dir or a.out) / "curves", a.out / "curves"
     jobs = plan_curves(work, methods, seeds, datasets, a.regimes, steps=steps, eval_freq=freq, episodes=episodes)
-    todo = [j for j in jobs if not j.result_path.exists()]
-    print(f"{len(jobs)} learning-curve jobs, {len(jobs) - len(todo)} already done", flush=True)
-    failed = run_all(run_curve_job, todo, a, lambda j: f"{j.dataset} {j.method} seed {j.seed}",
-                     lambda r: "validation success " + ", ".join(f"{row['success_rate']:.0%}" for row in r["curve"]))
-    header = (f"# Learning curves\n\nWritten by `python pipelines/reproduce.py"
-              f" {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()} from every result"
+    header = (f"# Learning curves\n\nWritten by `{command_line()}` at git commit {git_commit()} from every result"
               f" under {work / 'raw'}.")
-    out = a.out / "curves"
-    if work != out:
-        import shutil
-
-        shutil.copytree(work / "raw", out / "raw", dirs_exist_ok=True)
-    for path in write_curves(out, out, header):
-        print(f"wrote {path}")
-    if failed:
-        print(f"{failed} learning-curve job(s) failed; rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    return Part("learning-curve ", jobs, run_curve_job, lambda j: not j.result_path.exists(),
+                lambda: make_study_datasets(work, datasets, a.regimes), lambda start: write_curves(out, out, header),
+                (work / "raw", out / "raw"), describe=lambda j: f"{j.dataset} {j.method} seed {j.seed}",
+                report=lambda r: "validation success " + ", ".join(f"{row['success_rate']:.0%}" for row in r["curve"]))
 
 
-def run_peers(a, p, profile, seeds: int) -> int:
-    from vins_lerobot.study.offline import (
-        PEER_DATASETS,
-        PEER_VARIANTS,
+def peers_part(a, p, profile, seeds: int) -> Part:
+    from vins_lerobot.study.jobs import (
         git_commit,
         make_study_datasets,
         missing_methods,
@@ -155,6 +179,7 @@ def run_peers(a, p, profile, seeds: int) -> int:
         run_job,
         stale_results,
     )
+    from vins_lerobot.study.settings import PEER_DATASETS, PEER_VARIANTS
     from vins_lerobot.study.tables import write_peers
 
     peers = a.peer_methods or list(PEER_VARIANTS)
@@ -169,31 +194,12 @@ def run_peers(a, p, profile, seeds: int) -> int:
     work = a.work_dir or a.out
     datasets = a.datasets or PEER_DATASETS
     jobs = plan_peers(work, datasets, a.regimes, profile, seeds, peers)
-    stale = stale_results(jobs)
-    if stale:
-        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
-        p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
-                " another --out / --work_dir")
-    unfinished = [j for j in jobs if missing_methods(j)]
-    todo = [] if a.tables_only else unfinished
-    if todo:
-        make_study_datasets(work, datasets, a.regimes)
-    print(f"{len(jobs)} jobs (the peers' and the BC and VINS ones they are compared with), {len(jobs) - len(unfinished)}"
-          f" already done; profile {asdict(profile)}" + ("; writing the table only" if a.tables_only else ""), flush=True)
-    failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
-                     lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
-    meta = {"git_commit": git_commit(), "profile": asdict(profile), "peer_seeds": seeds,
-            "command": "python pipelines/reproduce.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])}
-    if work != a.out:
-        import shutil
-
-        shutil.copytree(work / "raw", a.out / "raw", dirs_exist_ok=True)
-    for path in write_peers(a.out, meta):
-        print(f"wrote {path}")
-    if failed:
-        print(f"{failed} job(s) failed; rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    meta = {"git_commit": git_commit(), "profile": asdict(profile), "peer_seeds": seeds, "command": command_line()}
+    return Part("", jobs, run_job, missing_methods, lambda: make_study_datasets(work, datasets, a.regimes),
+                lambda start: write_peers(a.out, meta), (work / "raw", a.out / "raw"),
+                stale=lambda: stale_line(stale_results(jobs), f"results of another profile than {asdict(profile)}"),
+                noun="jobs (the peers' and the BC and VINS ones they are compared with)",
+                about=f"; profile {asdict(profile)}", tables_only=a.tables_only)
 
 
 PROFILE_FLAGS = ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "eval_freq", "eval_episodes", "perturb_demos", "perturb_seeds",
@@ -202,7 +208,7 @@ PROFILE_FLAGS = ("seeds", "trials", "oracle_trials", "k_oracle", "steps", "eval_
 
 def flag_specs() -> dict[str, tuple[tuple, dict]]:
     """Every flag of every part, defined once: name -> (argparse names, argparse options)."""
-    from vins_lerobot.study.offline import REGIMES
+    from vins_lerobot.study.settings import REGIMES
 
     specs = {
         "out": (("--out",), dict(type=Path, default=None,
@@ -337,30 +343,31 @@ def main(argv=None) -> int:
         a.out = Path("results") / "quick" if getattr(a, "quick", False) else Path("results")
     from vins_lerobot.atomic import Busy, exclusive
 
+    planned = part_of(a, sub, part)  # bad input is refused before anything is written
     try:  # one run a part and --out at a time (each job also locks its own folder)
         with exclusive(a.out / part, "--out", what=f"`reproduce.py {part}`'s results under {a.out}"):
-            return run_part(a, sub, part)
+            return run_part(a, sub, planned)
     except Busy as e:
         sub.error(str(e))
 
 
-def run_part(a, sub, part: str) -> int:
+def part_of(a, sub, part: str) -> Part:
     if part == "curves":
-        return run_curves(a, sub)
+        return curves_part(a, sub)
     if part == "rl":
-        return run_rl(a, sub)
+        return rl_part(a, sub)
     if part == "metaworld":
-        return run_metaworld(a, sub)
-    return run_tables_or_peers(a, sub, part)
+        return metaworld_part(a, sub)
+    return tables_or_peers_part(a, sub, part)
 
 
-def run_tables_or_peers(a, p, part: str) -> int:
-    from vins_lerobot.study.offline import PAPER_DATASETS, PROFILES
+def tables_or_peers_part(a, p, part: str) -> Part:
+    from vins_lerobot.study.settings import PAPER_DATASETS, PROFILES
 
     profile = PROFILES["full" if a.full else "quick" if a.quick else "standard"]
     peer_seeds = None
     if part == "peers":  # the peers' own seed count: the profile, shared with the study's BC and VINS jobs, keeps its own
-        from vins_lerobot.study.offline import PEER_SEEDS
+        from vins_lerobot.study.settings import PEER_SEEDS
 
         peer_seeds, a.seeds = (PEER_SEEDS if a.seeds is None else a.seeds), None
     overrides = {k: getattr(a, k) for k in PROFILE_FLAGS if getattr(a, k) is not None}
@@ -374,12 +381,12 @@ def run_tables_or_peers(a, p, part: str) -> int:
     except ValueError as e:
         p.error(str(e))
     if part == "peers":
-        return run_peers(a, p, profile, peer_seeds)
-    return run_study(a, p, profile, a.datasets or PAPER_DATASETS)
+        return peers_part(a, p, profile, peer_seeds)
+    return tables_part(a, profile, a.datasets or PAPER_DATASETS)
 
 
-def run_study(a, p, profile, datasets) -> int:
-    from vins_lerobot.study.offline import (
+def tables_part(a, profile, datasets) -> Part:
+    from vins_lerobot.study.jobs import (
         demo_curve_datasets,
         git_commit,
         make_study_datasets,
@@ -392,42 +399,30 @@ def run_study(a, p, profile, datasets) -> int:
 
     work = a.work_dir or a.out
     jobs = plan(work, datasets, a.regimes, profile)
-    stale = stale_results(jobs + (plan(a.out, datasets, a.regimes, profile) if work != a.out else []))
-    if stale:
-        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
-        p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
-                " another --out / --work_dir")
-    work.mkdir(parents=True, exist_ok=True)
-    a.out.mkdir(parents=True, exist_ok=True)
-    start = time.time()
-    unfinished = [j for j in jobs if missing_methods(j)]
-    todo = [] if a.tables_only else unfinished
-    if todo:
+    everywhere = jobs + (plan(a.out, datasets, a.regimes, profile) if work != a.out else [])
+
+    def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
-    print(f"{len(jobs)} jobs, {len(jobs) - len(unfinished)} already done; profile {asdict(profile)}"
-          + ("; writing the tables only" if a.tables_only else ""), flush=True)
-    failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
-                     lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
-    meta = {"git_commit": git_commit(), "profile": asdict(profile),
-            "command": "python pipelines/reproduce.py " + " ".join(shlex.quote(x) for x in sys.argv[1:]),
-            "seconds": round(time.time() - start)}
-    if work != a.out:  # the tables are computed from the per-job results
-        import shutil
 
-        shutil.copytree(work / "raw", a.out / "raw", dirs_exist_ok=True)
-    for path in write_tables(a.out, meta):
-        print(f"wrote {path}")
-    print_time_shares(time_shares([json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]),
-                      time.time() - start)
-    if failed:
-        print(f"{failed} job(s) failed; rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    def write(start: float) -> list[Path]:
+        meta = {"git_commit": git_commit(), "profile": asdict(profile), "command": command_line(),
+                "seconds": round(time.time() - start)}
+        paths = write_tables(a.out, meta)
+        print_time_shares(time_shares([json.loads(j.result_path.read_text()) for j in jobs
+                                       if j.result_path.exists()]), time.time() - start)
+        return paths
+
+    return Part("", jobs, run_job, missing_methods, make_datasets, write, (work / "raw", a.out / "raw"),
+                stale=lambda: stale_line(stale_results(everywhere),
+                                         f"results of another profile than {asdict(profile)}"),
+                about=f"; profile {asdict(profile)}",
+                tables_only=a.tables_only)
 
 
-def run_metaworld(a, p) -> int:
+def metaworld_part(a, p) -> Part:
     from vins_lerobot.envs.metaworld import task_names
+    from vins_lerobot.study.jobs import git_commit, make_study_datasets, missing_methods, run_job, stale_results
     from vins_lerobot.study.metaworld import (
         METAWORLD_DEMOS,
         METAWORLD_PROFILE,
@@ -435,7 +430,6 @@ def run_metaworld(a, p) -> int:
         plan_metaworld,
         write_metaworld,
     )
-    from vins_lerobot.study.offline import git_commit, make_study_datasets, missing_methods, run_job, stale_results
     from vins_lerobot.study.tables import time_shares
 
     tasks = a.metaworld_tasks or METAWORLD_TASKS
@@ -450,46 +444,31 @@ def run_metaworld(a, p) -> int:
         profile.check()
     except ValueError as e:
         p.error(str(e))
-    work = (a.work_dir or a.out) / "metaworld"
+    work, out = (a.work_dir or a.out) / "metaworld", a.out / "metaworld"
     jobs = plan_metaworld(work, tasks, a.regimes, profile)
-    stale = stale_results(jobs)
-    if stale:
-        more = f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""
-        p.error(f"{stale[0]}{more} holds results of another profile than {asdict(profile)}; move them away or pick"
-                " another --out / --work_dir")
-    start = time.time()
-    unfinished = [j for j in jobs if missing_methods(j)]
-    todo = [] if a.tables_only else unfinished
-    if todo:
+
+    def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
-    print(f"{len(jobs)} Meta-World jobs, {len(jobs) - len(unfinished)} already done; profile {asdict(profile)}"
-          + ("; writing the table only" if a.tables_only else ""), flush=True)
-    failed = run_all(run_job, todo, a, lambda j: f"{j.dataset} {j.variant} seed {j.seed}",
-                     lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items()))
-    finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
-    core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
-    header = (f"# Meta-World: BC vs VINS from {METAWORLD_DEMOS} demonstrations a task\n\nWritten by `python"
-              f" pipelines/reproduce.py {' '.join(shlex.quote(x) for x in sys.argv[1:])}` at git commit {git_commit()}"
-              f" from the {len(finished)} of {len(jobs)} planned jobs finished under {work / 'raw'}"
-              f" ({core_hours:.1f} core-hours by the jobs' own timings). Profile: {profile.seeds} training seeds x"
-              f" {profile.trials} evaluation episodes of 500 steps (each episode one of the task's goals, drawn by its"
-              f" seed; disjoint from the demonstrations'), {profile.steps} training steps with the stopping rule"
-              f" validating every {profile.eval_freq} steps on {profile.eval_episodes} episodes. Scripted"
-              " demonstrations act for all 500 steps (past success); one that never reaches the goal is dropped and"
-              " counted.")
-    out = a.out / "metaworld"
-    if work != out:
-        import shutil
 
-        shutil.copytree(work / "raw", out / "raw", dirs_exist_ok=True)
-    for path in write_metaworld(out, a.out, header, tasks, tuple(a.regimes)):
-        print(f"wrote {path}")
-    print_time_shares(time_shares(finished), time.time() - start)
-    if failed:
-        print(f"{failed} Meta-World job(s) failed; rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    def write(start: float) -> list[Path]:
+        finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
+        core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
+        header = (f"# Meta-World: BC vs VINS from {METAWORLD_DEMOS} demonstrations a task\n\nWritten by"
+                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"
+                  f" jobs finished under {work / 'raw'} ({core_hours:.1f} core-hours by the jobs' own timings)."
+                  f" Profile: {profile.seeds} training seeds x {profile.trials} evaluation episodes of 500 steps (each"
+                  " episode one of the task's goals, drawn by its seed; disjoint from the demonstrations'),"
+                  f" {profile.steps} training steps with the stopping rule validating every {profile.eval_freq} steps"
+                  f" on {profile.eval_episodes} episodes. Scripted demonstrations act for all 500 steps (past"
+                  " success); one that never reaches the goal is dropped and counted.")
+        paths = write_metaworld(out, a.out, header, tasks, tuple(a.regimes))
+        print_time_shares(time_shares(finished), time.time() - start)
+        return paths
+
+    return Part("Meta-World ", jobs, run_job, missing_methods, make_datasets, write, (work / "raw", out / "raw"),
+                stale=lambda: stale_line(stale_results(jobs), f"results of another profile than {asdict(profile)}"),
+                about=f"; profile {asdict(profile)}", tables_only=a.tables_only)
 
 
 def print_time_shares(seconds: dict[str, float], wall: float) -> None:

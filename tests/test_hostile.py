@@ -196,7 +196,7 @@ CASES = [
     ("train-no-dataset", "train", ["--policy.type=bc", "--output_dir={root}/o11"], 2, "`dataset`", []),
     ("train-resume-no-checkpoint", "train", ["--resume=true", "--output_dir={root}/never_trained"], 2,
      "--resume: no checkpoint", []),
-    # reproduce.py's bad input, every part at once: tests/study/test_offline.py
+    # reproduce.py's bad input, every part at once: tests/study/test_jobs.py
     # Damaged files, named.
     ("evaluate-bad-info", "evaluate", ["--policy.path={C}", "--dataset.root={root}/bad_info", "--output_dir",
                                        "{root}/e8"], 2, "meta/info.json is not readable JSON", []),

@@ -151,8 +151,14 @@ def exclusive(path: Path, flag: str, what: str | None = None) -> Iterator[None]:
         finally:
             _held[key] -= 1
         return
-    fd = _lock(lock, what or str(path), flag)
+    made = _missing_folders(lock.parent)  # made for the lock: removed with it where the run wrote nothing there
+    try:
+        fd = _lock(lock, what or str(path), flag)
+    except Busy:
+        _remove_empty(made)
+        raise
     if fd is None:
+        _remove_empty(made)
         yield
         return
     _held[key], _taken_by[key] = 1, os.getpid()
@@ -163,6 +169,24 @@ def exclusive(path: Path, flag: str, what: str | None = None) -> Iterator[None]:
         with contextlib.suppress(OSError):
             os.unlink(lock)  # while still locked: a waiting run finds the file gone and makes its own
         os.close(fd)
+        _remove_empty(made)
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """`folder` and its ancestors that do not exist yet, deepest first."""
+    missing = []
+    while not os.path.lexists(folder) and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (the run wrote there), or gone
+            return
 
 
 def _lock(lock: Path, what: str, flag: str) -> int | None:

@@ -55,7 +55,7 @@ def test_curves_run_end_to_end_and_refuse_an_unknown_method(tmp_path):
 @pytest.mark.slow
 def test_a_diffusion_curve_trains_the_peers_configuration_at_its_own_batch(tmp_path):
     from vins_lerobot.study.curves import plan_curves, run_curve_job
-    from vins_lerobot.study.offline import make_study_datasets
+    from vins_lerobot.study.jobs import make_study_datasets
 
     make_study_datasets(tmp_path, [("push", 2)], ["clean"])
     jobs = plan_curves(tmp_path, ["diffusion", "vins"], 1, [("push", 2)], ["clean"], steps=2, eval_freq=2, episodes=1)

@@ -3,7 +3,8 @@
 import pytest
 
 from vins_lerobot.study.investigate import DEFAULTS, EVAL_VARIANTS, TRAIN_VARIANTS, plan_probes, run_probe, write_report
-from vins_lerobot.study.offline import Profile, make_study_datasets
+from vins_lerobot.study.jobs import make_study_datasets
+from vins_lerobot.study.settings import Profile
 
 TINY = Profile(seeds=1, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from vins_lerobot.study.offline import DIFFUSION_FIELDS
+from vins_lerobot.study.settings import DIFFUSION_FIELDS
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
@@ -93,7 +93,7 @@ def test_reproduce_peers_trains_by_the_stopping_rule_and_writes_the_paired_table
 def test_peers_with_a_peer_that_is_not_installed_exit_2_naming_it_and_the_install(tmp_path):
     # The CLI itself, with the diffusion peer's package pointed at one that no environment has.
     out = tmp_path / "out"
-    code = ("import runpy, sys; import vins_lerobot.study.offline as o;"
+    code = ("import runpy, sys; import vins_lerobot.study.settings as o;"
             " o.PEER_PACKAGES['diffusion'] = ('no_such_package_xyz', 'pip install no-such-package-xyz');"
             f" sys.argv = ['reproduce.py', 'peers', '--out', {str(out)!r}];"
             f" runpy.run_path({str(ROOT / 'pipelines/reproduce.py')!r}, run_name='__main__')")

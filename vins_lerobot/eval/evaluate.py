@@ -163,6 +163,11 @@ def summarise(records: list[EpisodeRecord], seconds: float) -> dict:
 
 def evaluate(request: EvalRequest, progress: bool = True) -> dict:
     """Run the evaluation; returns the summary (also written to out_dir with the per-episode records)."""
+    return evaluate_with_records(request, progress)[0]
+
+
+def evaluate_with_records(request: EvalRequest, progress: bool = True) -> tuple[dict, list[EpisodeRecord]]:
+    """`evaluate`, also returning every episode's record, in evaluation-seed order."""
     from tqdm import tqdm
 
     task, seeds, root = resolve(request)
@@ -207,7 +212,7 @@ def evaluate(request: EvalRequest, progress: bool = True) -> dict:
     }
     if request.out_dir is not None:
         write_results(Path(request.out_dir), records, summary)
-    return summary
+    return summary, records
 
 
 def write_results(out_dir: Path, records: list[EpisodeRecord], summary: dict) -> None:

@@ -17,16 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_json, write_text
-from vins_lerobot.study.offline import (
-    DIFFUSION_FIELDS,
-    PEER_BATCH_SIZES,
-    REGIMES,
-    TASK_TITLES,
-    TrainingJob,
-    dataset_path,
-    git_commit,
-    policy_config,
-)
+from vins_lerobot.study.jobs import TrainingJob, dataset_path, git_commit, policy_config
+from vins_lerobot.study.settings import DIFFUSION_FIELDS, PEER_BATCH_SIZES, REGIMES, TASK_TITLES
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
 # method -> (policy type, config fields). "vins" is the default; the others say what they change.

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.policies.presets import FETCH_VALUE_STATE_NAMES
-from vins_lerobot.study.offline import Profile, dataset_path, git_commit, train_policy
+from vins_lerobot.study.jobs import dataset_path, git_commit, train_policy
+from vins_lerobot.study.settings import Profile
 
 GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]
 DEFAULTS = "defaults (k 200, alpha 0.1)"

@@ -1,7 +1,7 @@
 """The Meta-World table: BC, VINS and VINS w/o negative sampling on MT10's ten tasks and four of the hard set,
 from 10 scripted demonstrations a task, clean and noisy, trained by the stopping rule.
 
-Jobs are the offline study's (`study/offline.py: Job`, part "metaworld"): one (task, regime, variant, training
+Jobs are the offline study's (`study/jobs.py: Job`, part "metaworld"): one (task, regime, variant, training
 seed) each, evaluated on the same evaluation seeds (each seed one of the task's goals), resumable.
 """
 
@@ -15,7 +15,8 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.envs.metaworld import HARD, MT10
-from vins_lerobot.study.offline import CURVE_METHODS, METAWORLD_EXTRA_METHODS, Job, Profile
+from vins_lerobot.study.jobs import Job
+from vins_lerobot.study.settings import CURVE_METHODS, METAWORLD_EXTRA_METHODS, Profile
 from vins_lerobot.study.stats import difference, mean_of_differences
 
 METAWORLD_TASKS = MT10 + HARD

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_json, write_text
-from vins_lerobot.study.offline import QUICK, dataset_path, train_policy
+from vins_lerobot.study.jobs import dataset_path, train_policy
+from vins_lerobot.study.settings import QUICK
 
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)

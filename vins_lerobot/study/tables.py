@@ -14,7 +14,7 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.eval.rollout import OUTCOMES
-from vins_lerobot.study.offline import (
+from vins_lerobot.study.settings import (
     CURVE_METHODS,
     DEMO_CURVE_METHODS,
     EXPERT,

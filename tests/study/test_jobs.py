@@ -9,15 +9,8 @@ from pathlib import Path
 import pytest
 
 from vins_lerobot.study.executor import run_jobs
-from vins_lerobot.study.offline import (
-    PAPER_DATASETS,
-    Profile,
-    make_study_datasets,
-    plan,
-    plan_peers,
-    run_job,
-    stale_results,
-)
+from vins_lerobot.study.jobs import make_study_datasets, plan, plan_peers, run_job, stale_results
+from vins_lerobot.study.settings import PAPER_DATASETS, Profile
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = Profile(seeds=2, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32, eval_freq=0, perturb_seeds=0,
@@ -167,7 +160,8 @@ def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
 
 
 def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_path):
-    from vins_lerobot.study.offline import QUICK, train_policy
+    from vins_lerobot.study.jobs import train_policy
+    from vins_lerobot.study.settings import QUICK
 
     run_dir = tmp_path / "runs" / "vins" / "seed0"
     with pytest.raises(FileNotFoundError, match="no LeRobot dataset at .*missing.*make_demos.py"):

@@ -1,0 +1,61 @@
+"""A job's evaluation records: every method built on its trained checkpoint, evaluated unperturbed and at its
+perturbation points, with every episode's outcome kept for paired differences (as '0'/'1' strings, one
+character an episode in evaluation-seed order)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from vins_lerobot.study.settings import (
+    CURVE_METHODS,
+    EXPERT,
+    METAWORLD_EXTRA_METHODS,
+    METHODS,
+    PEER_METHODS,
+    Profile,
+)
+
+
+def episode_outcomes(records: list) -> dict:
+    """Every episode's outcome, in evaluation-seed order, as '0'/'1' strings (for paired differences)."""
+    return {"first_seed": records[0].seed if records else None,
+            "success": "".join("01"[r.success] for r in records),
+            "final_success": "".join("01"[r.final_success] for r in records)}
+
+
+def method_dir(method: str) -> str:
+    return method.replace(" ", "_").replace("/", "")
+
+
+def evaluate_methods(job, profile: Profile, checkpoint: Path | None, data: Path, run_dir: Path,
+                     names: list[str]) -> tuple[dict, dict, dict]:
+    """Evaluate the named methods of a job (unperturbed, and at its perturbation points): the summaries with
+    every episode's outcome, the perturbed summaries, and the seconds spent on each."""
+    from vins_lerobot.eval.evaluate import EvalRequest, evaluate_with_records
+    from vins_lerobot.eval.perturb import Perturbation
+
+    methods, perturbed = {}, {}
+    seconds = {"evaluation": 0.0, "perturbation": 0.0}
+    for method in names:
+        _, overrides, oracle = {**METHODS, **PEER_METHODS, **METAWORLD_EXTRA_METHODS}.get(method, (None, {}, False))
+        overrides = {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in overrides.items()}
+        points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT, *PEER_METHODS] else [])
+        for point in points:
+            tic = time.perf_counter()
+            perturbation = Perturbation(*point) if point else None
+            out_dir = run_dir / "eval" / method_dir(method)
+            if perturbation is not None:
+                out_dir = out_dir.with_name(f"{out_dir.name}_{perturbation.kind}_{perturbation.magnitude:g}")
+            summary, records = evaluate_with_records(EvalRequest(checkpoint, task=job.task, oracle=oracle, overrides=overrides, workers=1,
+                                           n_episodes=(profile.oracle_trials if oracle else
+                                                       profile.perturb_trials if perturbation else job.trials),
+                                           dataset_root=data, out_dir=out_dir, perturbation=perturbation,
+                                           expert=job.variant == "expert"), progress=False)
+            summary["episodes"] = episode_outcomes(records)
+            if perturbation is None:
+                methods[method] = summary
+            else:
+                perturbed.setdefault(method, []).append(summary)
+            seconds["perturbation" if perturbation else "evaluation"] += time.perf_counter() - tic
+    return methods, perturbed, seconds
