@@ -82,10 +82,37 @@ def test_bc_and_vins_train_on_metaworld_and_evaluate_on_fresh_goals(reach_demos,
         assert summary["env_id"] == "metaworld/reach-v3" and summary["n_episodes"] == 2
         seeds = [json.loads(line)["seed"] for line in (tmp_path / f"eval_{policy_type}/records.jsonl").open()]
         assert not set(seeds) & dataset_seeds(reach_demos.out)
-    with pytest.raises(EvalError, match="Fetch tasks only"):
-        resolve(EvalRequest(checkpoint, perturbation=Perturbation("gripper", 0.1)))
+    with pytest.raises(EvalError, match="has no object to displace"):
+        resolve(EvalRequest(checkpoint, perturbation=Perturbation("object", 0.05)))
+    with pytest.raises(EvalError, match="outside the 500-step episode"):
+        resolve(EvalRequest(checkpoint, perturbation=Perturbation("gripper", 0.1, step=498)))
+    pushed = evaluate(EvalRequest(checkpoint, n_episodes=2, workers=1, perturbation=Perturbation("gripper", 0.1)),
+                      progress=False)
+    assert pushed["perturbation"]["kind"] == "gripper" and pushed["n_episodes"] == 2
     with pytest.raises(EvalError, match="another task"):
         resolve(EvalRequest(checkpoint, task="push"))  # a 4-dim Meta-World state against Fetch's 25
+
+
+@pytest.mark.parametrize("name", ["push-v3", "pick-place-v3", "peg-insert-side-v3"])
+def test_the_object_perturbation_moves_a_metaworld_object_the_distance_asked_and_stops_it(name):
+    from vins_lerobot.eval.perturb import Perturbation, directions, displace_objects
+
+    task, env = get_task(f"metaworld/{name}"), make_env(f"metaworld/{name}")
+    obs = env.reset(seed=3)[0]
+    dirs = directions([3])
+    moved = displace_objects(Perturbation("object", 0.05, step=0), 0, [env], [obs], dirs, task)[0]
+    np.testing.assert_allclose(moved[4:6] - obs[4:6], 0.05 * dirs[0], atol=1e-6)  # the observation shows it
+    after = env.step(np.zeros(4))[0]
+    assert np.linalg.norm(after[4:6] - moved[4:6]) < 0.005  # stopped where it was put
+    env.close()
+
+
+def test_a_metaworld_object_fixed_to_its_frame_cannot_be_displaced():
+    from vins_lerobot.eval.perturb import Perturbation
+
+    with pytest.raises(ValueError, match="has no object to displace"):
+        Perturbation("object", 0.05).check(get_task("metaworld/door-open-v3"))
+    Perturbation("object", 0.05).check(get_task("metaworld/push-v3"))
 
 
 def test_the_expert_reference_row_runs_on_metaworld():

@@ -46,14 +46,15 @@ def test_zero_magnitude_is_unperturbed_for_a_learned_policy_too(trained_checkpoi
 
 def _positions(task: str, seed: int, perturbation, steps: int):
     """Grip and object positions after `steps` steps of zero actions, with the perturbation applied."""
+    from vins_lerobot.envs.tasks import get_task
     from vins_lerobot.eval.perturb import displace_objects, push_actions
 
-    env = make_env(task)
+    env, record = make_env(task), get_task(task)
     obs = env.reset(seed=seed)[0]
     dirs = directions([seed])
     for t in range(steps):
-        obs = displace_objects(perturbation, t, [env], [obs], dirs)[0]
-        obs = env.step(push_actions(perturbation, t, np.zeros((1, 4)), dirs)[0])[0]
+        obs = displace_objects(perturbation, t, [env], [obs], dirs, record)[0]
+        obs = env.step(push_actions(perturbation, t, np.zeros((1, 4)), dirs, record)[0])[0]
     env.close()
     return obs["observation"][GRIP_POS], obs["observation"][OBJECT_POS], dirs[0]
 
@@ -100,9 +101,9 @@ def test_bad_perturbations_are_named(text, words):
 
 def test_a_perturbation_outside_the_episode_or_without_an_object_is_refused(trained_checkpoints):
     with pytest.raises(ValueError, match="outside the 50-step episode"):
-        Perturbation("gripper", 0.1, step=47).check()
+        Perturbation("gripper", 0.1, step=47).check(get_task("push"))
     with pytest.raises(ValueError, match="outside the 50-step episode"):
-        Perturbation("object", 0.1, step=50).check()
+        Perturbation("object", 0.1, step=50).check(get_task("push"))
     with pytest.raises(EvalError, match="FetchReach-v4 has no object"):
         resolve(EvalRequest(None, task="reach", expert=True, perturbation=Perturbation("object", 0.1)))
 

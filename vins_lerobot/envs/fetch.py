@@ -46,6 +46,7 @@ OBJECT_STATE_NAMES = (
 # Slices of the `observation` vector for the object tasks (gymnasium-robotics' order).
 GRIP_POS = slice(0, 3)
 OBJECT_POS = slice(3, 6)
+OBJECT_JOINT = "object0:joint"  # the block's free joint in the Fetch models
 OBJECT_REL_POS = slice(6, 9)
 GRIPPER_STATE = slice(9, 11)
 
@@ -89,6 +90,25 @@ class FetchTask:
         return {"grip": state[..., GRIP_POS], "goal": frames[OBS_ENV_STATE],
                 "achieved": frames.get(OBS_ACHIEVED_GOAL, state[..., OBJECT_POS if self.has_object else GRIP_POS]),
                 "object": state[..., OBJECT_POS] if self.has_object else None}
+
+    @property
+    def movable_object(self) -> bool:
+        return self.has_object
+
+    def displace_object(self, env, dxy: np.ndarray, margin: float) -> dict:
+        """Move the block `dxy` metres horizontally (kept `margin` inside the table) and stop it; the env's
+        observation after the move (a perturbation)."""
+        import mujoco
+
+        u = env.unwrapped
+        qpos = u._utils.get_joint_qpos(u.model, u.data, OBJECT_JOINT).copy()
+        (x0, x1), (y0, y1) = TABLE_X, TABLE_Y
+        qpos[0] = np.clip(qpos[0] + dxy[0], x0 + margin, x1 - margin)
+        qpos[1] = np.clip(qpos[1] + dxy[1], y0 + margin, y1 - margin)
+        u._utils.set_joint_qpos(u.model, u.data, OBJECT_JOINT, qpos)
+        u._utils.set_joint_qvel(u.model, u.data, OBJECT_JOINT, np.zeros(6))
+        mujoco.mj_forward(u.model, u.data)
+        return u._get_obs()
 
     def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
         """Copies of one frame's observation features with the gripper at each (x, y): a value map's states."""

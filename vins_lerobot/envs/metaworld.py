@@ -111,12 +111,51 @@ class MetaWorldTask:
         return {"grip": hand[..., HAND], "goal": rest[..., GOAL.start - STATE_DIMS:],
                 "achieved": obj if self.has_object else hand[..., HAND], "object": obj if self.has_object else None}
 
+    @property
+    def movable_object(self) -> bool:
+        """Whether the task's object sits on a free joint (a block, a peg, a nut) and can be displaced; a door,
+        drawer, window or button is fixed to its frame."""
+        return self.has_object and _free_object_joint(self.name) is not None
+
+    def displace_object(self, env: MetaWorldEnv, dxy: np.ndarray, margin: float) -> np.ndarray:
+        """Move the object `dxy` metres horizontally (kept `margin` inside the workspace) and stop it; the env's
+        observation after the move (a perturbation)."""
+        import mujoco
+
+        u = env.env
+        joint = _free_object_joint(self.name)
+        qpos, dof = u.model.jnt_qposadr[joint], u.model.jnt_dofadr[joint]
+        (x0, x1), (y0, y1) = self.workspace_xy
+        u.data.qpos[qpos] = np.clip(u.data.qpos[qpos] + dxy[0], x0 + margin, x1 - margin)
+        u.data.qpos[qpos + 1] = np.clip(u.data.qpos[qpos + 1] + dxy[1], y0 + margin, y1 - margin)
+        u.data.qvel[dof:dof + 6] = 0.0
+        mujoco.mj_forward(u.model, u.data)
+        return u._get_obs().astype(np.float32)
+
     def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
         """Copies of one frame's observation features with the hand at each (x, y): a value map's states."""
         hand = np.repeat(np.asarray(frames[OBS_STATE], dtype=np.float32)[None], len(x), axis=0)
         hand[:, 0], hand[:, 1] = x, y
         rest = np.repeat(np.asarray(frames[OBS_ENV_STATE], dtype=np.float32)[None], len(x), axis=0)
         return {OBS_STATE: hand, OBS_ENV_STATE: rest}
+
+
+@cache
+def _free_object_joint(name: str) -> int | None:
+    """The free joint whose body is the observation's first object at reset (None: the object is fixed)."""
+    import mujoco
+
+    env = MetaWorldEnv(name)
+    try:
+        obs, _ = env.reset(seed=0)
+        model, data = env.env.model, env.env.data
+        free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        distance = {j: np.linalg.norm(data.qpos[model.jnt_qposadr[j]:model.jnt_qposadr[j] + 3] - obs[OBJECT_POS])
+                    for j in free}
+        nearest = min(distance, key=distance.get, default=None)
+        return nearest if nearest is not None and distance[nearest] < 0.05 else None
+    finally:
+        env.close()
 
 
 def get_task(name_or_env_id: str) -> MetaWorldTask:

@@ -75,7 +75,7 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
         done, t = False, 0
         while not done:
             if perturbation is not None:
-                observations = displace_objects(perturbation, t, envs, observations, dirs)
+                observations = displace_objects(perturbation, t, envs, observations, dirs, task)
             if expert is not None:
                 action = np.stack([expert(o) for o in observations])
             else:
@@ -86,7 +86,7 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
                     action = policy.select_action(batch)
                 action = postprocessor(action).cpu().numpy()
             if perturbation is not None:
-                action = push_actions(perturbation, t, action, dirs)
+                action = push_actions(perturbation, t, action, dirs, task)
             observations = []
             t += 1
             for i, env in enumerate(envs):
