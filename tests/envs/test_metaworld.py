@@ -89,6 +89,9 @@ def test_bc_and_vins_train_on_metaworld_and_evaluate_on_fresh_goals(reach_demos,
     pushed = evaluate(EvalRequest(checkpoint, n_episodes=2, workers=1, perturbation=Perturbation("gripper", 0.1)),
                       progress=False)
     assert pushed["perturbation"]["kind"] == "gripper" and pushed["n_episodes"] == 2
+    oracle = evaluate(EvalRequest(checkpoint, n_episodes=1, workers=1, oracle=True, overrides={"n_candidates": 3}),
+                      progress=False)
+    assert oracle["oracle_model"] and oracle["n_episodes"] == 1
     with pytest.raises(EvalError, match="another task"):
         resolve(EvalRequest(checkpoint, task="push"))  # a 4-dim Meta-World state against Fetch's 25
 
@@ -104,6 +107,24 @@ def test_the_object_perturbation_moves_a_metaworld_object_the_distance_asked_and
     np.testing.assert_allclose(moved[4:6] - obs[4:6], 0.05 * dirs[0], atol=1e-6)  # the observation shows it
     after = env.step(np.zeros(4))[0]
     assert np.linalg.norm(after[4:6] - moved[4:6]) < 0.005  # stopped where it was put
+    env.close()
+
+
+def test_the_oracle_simulates_each_metaworld_candidate_as_env_step_does_and_leaves_the_env_as_it_was():
+    task, env, twin = get_task("metaworld/pick-place-v3"), make_env("metaworld/pick-place-v3"), None
+    env.reset(seed=5)
+    for _ in range(30):
+        env.step(np.array([0.4, 0.3, -0.5, -1.0]))
+    actions = np.array([[0.5, -0.5, 0.0, 1.0], [-0.2, 0.3, -0.2, -1.0], [0.0, 0.0, 0.0, 0.0]])
+    predicted = task.simulate(env, actions)
+    for a, p in zip(actions, predicted, strict=True):  # a twin replays the same steps, then takes the action
+        twin = make_env("metaworld/pick-place-v3")
+        twin.reset(seed=5)
+        for _ in range(30):
+            twin.step(np.array([0.4, 0.3, -0.5, -1.0]))
+        np.testing.assert_allclose(p, twin.step(a)[0], atol=1e-6)
+        twin.close()
+    np.testing.assert_allclose(env.step(actions[1])[0], predicted[1], atol=1e-6)  # the env itself was left alone
     env.close()
 
 

@@ -11,8 +11,8 @@ import pytest
 
 from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.fetch import make_env
+from vins_lerobot.envs.tasks import get_task
 from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, resolve, wilson_interval
-from vins_lerobot.eval.oracle import simulate_candidates
 from vins_lerobot.eval.rollout import classify
 from vins_lerobot.seeds import evaluation_seeds
 
@@ -53,16 +53,15 @@ def test_oracle_candidates_match_env_step_and_leave_the_state_alone():
     for _ in range(3):
         env.step(np.array([0.2, 0.1, 0.3, 0.0]))
     actions = np.array([[0.5, -0.5, 0.0, 0.0], [0.0, 0.3, -0.2, 1.0]])
-    predicted = simulate_candidates(env, actions)
+    predicted = get_task("push").simulate(env, actions)
     real = env.step(actions[1])[0]["observation"]
-    np.testing.assert_allclose(predicted[1], real, atol=1e-9)
+    np.testing.assert_allclose(predicted[1]["observation"], real, atol=1e-9)
 
 
 def test_the_oracle_takes_the_candidate_whose_simulated_next_state_v_ranks_highest(trained_checkpoints):
     import torch
 
     from vins_lerobot.checkpoints import load_policy
-    from vins_lerobot.envs.tasks import get_task
     from vins_lerobot.eval.oracle import oracle_induced_action
     from vins_lerobot.eval.rollout import observation_batch
 
@@ -74,10 +73,11 @@ def test_the_oracle_takes_the_candidate_whose_simulated_next_state_v_ranks_highe
     drawn = []
     candidates = policy.candidates
     policy.candidates = lambda s, g: drawn.append(candidates(s, g)) or drawn[-1]
-    chosen = oracle_induced_action(policy, preprocessor, envs, preprocessor(observation_batch(task, observations)))
+    chosen = oracle_induced_action(policy, preprocessor, task, envs,
+                                   preprocessor(observation_batch(task, observations)))
     firsts = []
-    for i, (env, observation) in enumerate(zip(envs, observations, strict=True)):
-        nexts = [{**observation, "observation": o} for o in simulate_candidates(env, drawn[0][i].numpy())]
+    for i, env in enumerate(envs):
+        nexts = task.simulate(env, drawn[0][i].numpy())
         batch = preprocessor(observation_batch(task, nexts))  # V of each simulated next state, scored one by one
         values = torch.stack([policy.value(policy.config.state(batch)[j:j + 1], policy.config.goal(batch)[j:j + 1])[0]
                               for j in range(len(nexts))])

@@ -110,6 +110,15 @@ class FetchTask:
         mujoco.mj_forward(u.model, u.data)
         return u._get_obs()
 
+    @staticmethod
+    def simulate(env, actions: np.ndarray) -> list[dict]:
+        """The observation one step of each action gives, from the env's current state, which it keeps (the
+        oracle model; it reproduces env.step exactly on Reach and Push, to ~6e-4 on PickAndPlace)."""
+        from vins_lerobot.envs.simulate import candidate_steps
+
+        u = env.unwrapped
+        return candidate_steps(u.model, u.data, lambda a: u.step(a)[0], actions)
+
     def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
         """Copies of one frame's observation features with the gripper at each (x, y): a value map's states."""
         state = np.repeat(np.asarray(frames[OBS_STATE], dtype=np.float32)[None], len(x), axis=0)

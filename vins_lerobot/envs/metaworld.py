@@ -132,6 +132,24 @@ class MetaWorldTask:
         mujoco.mj_forward(u.model, u.data)
         return u._get_obs().astype(np.float32)
 
+    @staticmethod
+    def simulate(env: MetaWorldEnv, actions: np.ndarray) -> list[np.ndarray]:
+        """The observation one step of each action gives, from the env's current state, which it keeps (the
+        oracle model). Besides MuJoCo's state, Meta-World's step reads the previous frame (the observation stacks
+        it) and counts the episode's steps."""
+        from vins_lerobot.envs.simulate import candidate_steps
+
+        u = env.env
+
+        def get():
+            last = u._last_stable_obs
+            return u._prev_obs.copy(), None if last is None else last.copy(), u.curr_path_length
+
+        def put(saved) -> None:
+            u._prev_obs, u._last_stable_obs, u.curr_path_length = saved[0].copy(), saved[1], saved[2]
+
+        return candidate_steps(u.model, u.data, lambda a: env.step(a)[0], actions, (get, put))
+
     def move_gripper(self, frames: dict, x: np.ndarray, y: np.ndarray) -> dict:
         """Copies of one frame's observation features with the hand at each (x, y): a value map's states."""
         hand = np.repeat(np.asarray(frames[OBS_STATE], dtype=np.float32)[None], len(x), axis=0)

@@ -81,7 +81,7 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
             else:
                 batch = preprocessor(observation_batch(task, observations))
                 if oracle:
-                    action = oracle_induced_action(policy, preprocessor, envs, batch)
+                    action = oracle_induced_action(policy, preprocessor, task, envs, batch)
                 else:
                     action = policy.select_action(batch)
                 action = postprocessor(action).cpu().numpy()
