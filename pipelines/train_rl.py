@@ -19,7 +19,8 @@ def main(argv=None) -> int:
     p = ArgumentParser(description=__doc__)
     p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a vins pretrained_model folder")
     p.add_argument("--output_dir", type=Path, required=True)
-    p.add_argument("--env", choices=sorted(TASKS), default=None, help="default: the task of the policy's dataset")
+    p.add_argument("--env", default=None, metavar="TASK",
+                   help=f"{', '.join(sorted(TASKS))} or metaworld/<task> (default: the task of the policy's dataset)")
     p.add_argument("--env_steps", type=int, default=100_000)
     p.add_argument("--around_bc", action="store_true", help="search around the BC action (default: around a = 0)")
     p.add_argument("--alpha", type=float, default=None, help="search radius (default: 1 around 0, the checkpoint's around BC)")
@@ -31,7 +32,7 @@ def main(argv=None) -> int:
     p.add_argument("--n_envs", type=int, default=10, help="episodes collected in lockstep")
     p.add_argument("--gamma", type=float, default=None, help="TD discount in the RL phase (default: the checkpoint's)")
     p.add_argument("--bootstrap_time_limit", action="store_true",
-                   help="treat the 50-step time limit as a cut, not a terminal state: bootstrap V past it (needs --gamma < 1)")
+                   help="treat the time limit as a cut, not a terminal state: bootstrap V past it (needs --gamma < 1)")
     p.add_argument("--ns_mu", type=float, default=0.0,
                    help="keep mu x L_ns on demonstration states during RL (default 0: the paper's TD only)")
     p.add_argument("--ns_anchor", choices=NS_ANCHORS, default="target",

@@ -136,6 +136,22 @@ def test_a_metaworld_object_fixed_to_its_frame_cannot_be_displaced():
     Perturbation("object", 0.05).check(get_task("metaworld/push-v3"))
 
 
+def test_vins_rl_collects_and_learns_on_metaworld_through_the_same_loop(reach_demos, tmp_path, train_config):
+    from vins_lerobot.rl.vins_rl import RLConfig, RLError, train_rl, validate
+    from vins_lerobot.training.in_memory import train
+
+    trained = train(train_config("vins", reach_demos.out, tmp_path / "vins", steps=20), progress=False)
+    checkpoint = trained.output_dir / "checkpoints" / "last" / "pretrained_model"
+    with pytest.raises(RLError, match="multiple of n_envs x 500"):  # whole Meta-World episodes a stage
+        validate(RLConfig(checkpoint, tmp_path / "bad", n_envs=2, n_collect=600))
+    cfg = RLConfig(checkpoint, tmp_path / "rl", env_steps=1000, n_collect=1000, n_envs=2, n_inner=5, batch_size=32,
+                   eval_freq=1000, eval_episodes=2)
+    validate(cfg)
+    result = train_rl(cfg, progress=False, log=lambda *_: None)
+    assert [row["env_steps"] for row in result["curve"]] == [0, 1000] and result["updates_this_run"] == 5
+    assert json.loads((tmp_path / "rl/checkpoints/last/pretrained_model/config.json").read_text())["type"] == "vins"
+
+
 def test_the_expert_reference_row_runs_on_metaworld():
     from vins_lerobot.eval.evaluate import EvalRequest, evaluate
 

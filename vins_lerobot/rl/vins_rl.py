@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from vins_lerobot.atomic import save_figure, write_csv, writing
-from vins_lerobot.envs.fetch import EPISODE_STEPS, FetchTask, get_task, make_env  # 50 steps: a time limit
+from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
 from vins_lerobot.seeds import RL_SEED_STREAM
@@ -60,7 +60,7 @@ class RLConfig:
     eval_episodes: int = 50
     n_envs: int = 10  # episodes collected in lockstep
     gamma: float | None = None  # TD discount in the RL phase; default: the checkpoint's
-    bootstrap_time_limit: bool = False  # the 50-step time limit is not a terminal state: bootstrap V past it
+    bootstrap_time_limit: bool = False  # the time limit is not a terminal state: bootstrap V past it
     ns_mu: float = 0.0  # > 0 keeps mu x L_ns on demonstration states (the paper uses none in the RL phase)
     ns_anchor: str = "target"  # L_ns anchored to V_target(s), or to the demonstration's return ("mc_return")
     clip_targets: bool = False  # clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does
@@ -71,7 +71,7 @@ class RLConfig:
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
 
-def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
+def validate(cfg: RLConfig) -> tuple:
     """Every check that needs no rollout; returns the task and the demonstrations' root."""
     from vins_lerobot.checkpoints import (
         CheckpointError,
@@ -103,13 +103,6 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.bc_on_successes and not cfg.around_bc:
         raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
-    if cfg.n_collect % (cfg.n_envs * EPISODE_STEPS):
-        raise RLError(f"--n_collect must be a multiple of n_envs x {EPISODE_STEPS} = {cfg.n_envs * EPISODE_STEPS}"
-                      f" (whole episodes per stage), got {cfg.n_collect}")
-    if cfg.env_steps % cfg.n_collect:
-        raise RLError(f"--env_steps must be a multiple of --n_collect ({cfg.n_collect}), got {cfg.env_steps}")
-    if cfg.eval_freq % cfg.n_collect:
-        raise RLError(f"--eval_freq must be a multiple of --n_collect ({cfg.n_collect}), got {cfg.eval_freq}")
     try:
         config = check_checkpoint(cfg.policy_path)
     except CheckpointError as e:
@@ -124,8 +117,16 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
         root = require_complete_dataset(root)
         task = get_task(cfg.task or dataset_env_id(root) or "")
         check_policy_matches_task(config, task, Path(cfg.policy_path))
-    except (CheckpointError, IncompleteDatasetError) as e:
+    except (CheckpointError, IncompleteDatasetError, ValueError) as e:
         raise RLError(str(e)) from None
+    steps = task.episode_steps  # collection is in whole episodes: the env's time limit
+    if cfg.n_collect % (cfg.n_envs * steps):
+        raise RLError(f"--n_collect must be a multiple of n_envs x {steps} = {cfg.n_envs * steps} (whole episodes"
+                      f" of {task.env_id} per stage), got {cfg.n_collect}")
+    if cfg.env_steps % cfg.n_collect:
+        raise RLError(f"--env_steps must be a multiple of --n_collect ({cfg.n_collect}), got {cfg.env_steps}")
+    if cfg.eval_freq % cfg.n_collect:
+        raise RLError(f"--eval_freq must be a multiple of --n_collect ({cfg.n_collect}), got {cfg.eval_freq}")
     out = Path(cfg.output_dir)
     if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
         raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
@@ -145,7 +146,7 @@ def validate(cfg: RLConfig) -> tuple[FetchTask, Path]:
     return task, Path(root)
 
 
-def resume_options(cfg: RLConfig, task: FetchTask) -> dict:
+def resume_options(cfg: RLConfig, task) -> dict:
     return {**{k: getattr(cfg, k) for k in RESUME_OPTIONS}, "task": task.name}
 
 
@@ -198,33 +199,34 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
 
 
 @torch.no_grad()
-def collect(policy, preprocessor, postprocessor, envs, seeds: list[int],
+def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             bootstrap_time_limit: bool = False) -> dict[str, torch.Tensor]:
-    """One batch of whole episodes in lockstep with the induced policy; their transitions, normalised."""
+    """One batch of whole episodes in lockstep with the induced policy; their transitions, normalised. The reward
+    is the policy's own (the paper's -1 a step until success, or the env's with reward="dataset")."""
     from vins_lerobot.eval.rollout import observation_batch
 
-    FETCH_PUSH = get_task("push")  # VINS+RL runs on Fetch only; every Fetch task shares the observation layout
     c = policy.config
     observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
     policy.reset(seed=seeds[0])  # fresh search noise for every batch, reproducible from its seeds
-    batch = preprocessor(observation_batch(FETCH_PUSH, observations))
+    batch = preprocessor(observation_batch(task, observations))
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
-    for t in range(EPISODE_STEPS):
+    for t in range(task.episode_steps):
         action = policy.select_action(batch)
         raw = postprocessor(action).cpu().numpy()
         steps = [env.step(a) for env, a in zip(envs, raw, strict=True)]
         observations = [s[0] for s in steps]
-        next_batch = preprocessor(observation_batch(FETCH_PUSH, observations))
+        next_batch = preprocessor(observation_batch(task, observations))
         out["s"].append(c.state(batch))
         out["s_next"].append(c.state(next_batch))
         out["g"].append(c.goal(batch))
         out["a"].append(action)
-        out["r"].append(torch.tensor([float(s[1]) for s in steps]))
+        out["r"].append(torch.tensor([float(s[1]) if c.reward == "dataset" else float(task.success(s[4])) - 1.0
+                                      for s in steps]))
         # Either the time limit ends V's horizon, or (bootstrap_time_limit) s' is an ordinary next state.
-        out["terminal"].append(torch.full((len(envs),), t == EPISODE_STEPS - 1 and not bootstrap_time_limit))
+        out["terminal"].append(torch.full((len(envs),), t == task.episode_steps - 1 and not bootstrap_time_limit))
         batch = next_batch
-    ended_at_goal = out["r"][-1] == 0  # Fetch's reward is 0 exactly when the goal is reached
-    out["imitate"] = [ended_at_goal] * EPISODE_STEPS
+    ended_at_goal = torch.tensor([task.success(s[4]) for s in steps])
+    out["imitate"] = [ended_at_goal] * task.episode_steps
     return {k: torch.cat(v) for k, v in out.items()}
 
 
@@ -340,7 +342,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
     exclude = dataset_seeds(root)
     eval_seeds = evaluation_seeds(cfg.eval_episodes, exclude)
-    n_episodes = math.ceil(cfg.env_steps / EPISODE_STEPS)
+    n_episodes = math.ceil(cfg.env_steps / task.episode_steps)
     collect_seeds = evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + cfg.seed)
     envs = [make_env(task) for _ in range(cfg.n_envs)]
     options = resume_options(cfg, task)
@@ -357,9 +359,9 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                    dynamic_ncols=True)
         while step < cfg.env_steps:
             start = time.perf_counter()
-            for i in range(0, cfg.n_collect, cfg.n_envs * EPISODE_STEPS):
-                first = (step + i) // EPISODE_STEPS
-                buffer.add(**collect(policy, pre, post, envs, collect_seeds[first:first + cfg.n_envs],
+            for i in range(0, cfg.n_collect, cfg.n_envs * task.episode_steps):
+                first = (step + i) // task.episode_steps
+                buffer.add(**collect(policy, pre, post, task, envs, collect_seeds[first:first + cfg.n_envs],
                                      cfg.bootstrap_time_limit))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
