@@ -29,7 +29,8 @@ TEST_WORKERS ?= 2
 test: $(STAMP) system-deps
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
-# For development: everything but the end-to-end runs (`make test`, the full suite, is what CI runs).
+# Before a commit (under 3 minutes on 2 cores): every test but those marked slow, which start a process or train for
+# more than a few seconds. `make test`, the whole suite, is what CI runs.
 test-fast: $(STAMP) system-deps
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow"
 

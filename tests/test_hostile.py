@@ -385,6 +385,7 @@ def test_a_training_killed_while_it_saves_leaves_only_complete_checkpoints(world
     assert (out / "checkpoints/last").resolve() in [s.resolve() for s in steps]
 
 
+@pytest.mark.slow
 def test_make_demos_refuses_to_replace_the_folder_it_runs_in_before_any_work(world, tmp_path):
     inside = tmp_path / "dataset"
     shutil.copytree(world["D"], inside)
@@ -395,6 +396,7 @@ def test_make_demos_refuses_to_replace_the_folder_it_runs_in_before_any_work(wor
     assert digest(inside) == before and sorted(p.name for p in tmp_path.iterdir()) == ["dataset"]
 
 
+@pytest.mark.slow
 def test_a_valid_250_character_name_is_written_in_full(tmp_path):
     """The hidden temporary sibling of a long name must not push it past the 255-character limit."""
     from vins_lerobot.atomic import write_text
@@ -491,6 +493,7 @@ def _killed_at(commit_step: int, module: str, run) -> None:
     assert os.waitstatus_to_exitcode(status) == 137, "the commit finished before the kill point"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("commit_step", [1, 2, 3])
 def test_an_evaluation_killed_inside_its_commit_leaves_the_old_result_or_the_new_never_a_mix(
         world, tmp_path, monkeypatch, capsys, commit_step):
@@ -512,6 +515,7 @@ def test_an_evaluation_killed_inside_its_commit_leaves_the_old_result_or_the_new
     assert sorted(p.name for p in tmp_path.iterdir()) == ["e"]
 
 
+@pytest.mark.slow
 def test_a_sigterm_inside_a_commit_waits_for_it_and_says_the_result_is_in(world, tmp_path):
     import signal
 

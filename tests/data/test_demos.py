@@ -31,6 +31,7 @@ def parquet_hash(root) -> str:
     return hashlib.sha256((root / "data/chunk-000/file-000.parquet").read_bytes()).hexdigest()
 
 
+@pytest.mark.slow
 def test_loads_with_stock_lerobot_offline(push_demos):
     ds = load(push_demos.out)
     task = get_task("push")

@@ -19,6 +19,7 @@ def run_cli(*args, **kwargs):
                           text=True, cwd=kwargs.pop("cwd", ROOT), **kwargs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -38,6 +39,7 @@ def test_bad_arguments_exit_2_and_write_nothing(tmp_path, args, message):
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_existing_output_is_kept_unless_overwrite(tmp_path):
     out = tmp_path / "d"
     assert run_cli("--env", "reach", "--n", "2", "--out", str(out)).returncode == 0
@@ -51,6 +53,7 @@ def test_existing_output_is_kept_unless_overwrite(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
 
 
+@pytest.mark.slow
 def test_cli_reports_success_and_path(tmp_path):
     out = tmp_path / "d"
     result = run_cli("--env", "pick", "--n", "2", "--out", str(out))
@@ -59,6 +62,7 @@ def test_cli_reports_success_and_path(tmp_path):
     assert "from 2 attempts" in result.stdout and str(out) in result.stdout
 
 
+@pytest.mark.slow
 def test_failing_expert_exits_with_a_message(tmp_path):
     result = run_cli("--env", "push", "--n", "3", "--noise", "5", "--out", str(tmp_path / "d"))
     assert result.returncode == 1
@@ -66,6 +70,7 @@ def test_failing_expert_exits_with_a_message(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_interrupted_run_leaves_no_dataset_and_next_run_works(tmp_path, sig):
     out = tmp_path / "d"
@@ -86,6 +91,7 @@ def test_interrupted_run_leaves_no_dataset_and_next_run_works(tmp_path, sig):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]  # a killed run's leftovers are cleared
 
 
+@pytest.mark.slow
 def test_video_dataset_loads_with_frames(tmp_path):
     out = tmp_path / "v"
     result = run_cli("--env", "reach", "--n", "2", "--video", "--out", str(out),
@@ -98,6 +104,7 @@ def test_video_dataset_loads_with_frames(tmp_path):
     assert float(frame.std()) > 0.01  # a rendered scene, not a blank image
 
 
+@pytest.mark.slow
 def test_lerobot_dataset_viz_reads_our_dataset(push_demos, tmp_path):
     viz = Path(sys.executable).with_name("lerobot-dataset-viz")
     result = subprocess.run(
@@ -110,6 +117,7 @@ def test_lerobot_dataset_viz_reads_our_dataset(push_demos, tmp_path):
     assert len(recordings) == 1 and recordings[0].stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_overwrite_replaces_only_a_lerobot_dataset(tmp_path):
     folder = tmp_path / "notes"
     folder.mkdir()
@@ -119,6 +127,7 @@ def test_overwrite_replaces_only_a_lerobot_dataset(tmp_path):
     assert (folder / "notes.txt").read_text() == "x"
 
 
+@pytest.mark.slow
 def test_a_second_writer_to_the_same_out_is_refused_while_the_first_runs(tmp_path):
     from vins_lerobot.atomic import exclusive
 
@@ -130,6 +139,7 @@ def test_a_second_writer_to_the_same_out_is_refused_while_the_first_runs(tmp_pat
     assert not out.exists() and not (tmp_path / ".d.lock").exists()
 
 
+@pytest.mark.slow
 def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
     out = tmp_path / "d"
     (tmp_path / ".d.lock").write_text("999999")  # no such process

@@ -62,6 +62,7 @@ def test_unknown_metaworld_task_is_refused_before_any_work(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_bc_and_vins_train_on_metaworld_and_evaluate_on_fresh_goals(reach_demos, tmp_path, train_config):
     from vins_lerobot.checkpoints import load_policy
     from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, resolve
@@ -177,6 +178,7 @@ def test_stock_lerobot_eval_runs_a_metaworld_checkpoint(reach_demos, tmp_path, t
     assert info["overall"]["n_episodes"] == 1
 
 
+@pytest.mark.slow
 def test_a_checkpoint_names_its_env_and_evaluates_with_its_dataset_gone(tmp_path, train_config):
     import shutil
 
@@ -196,6 +198,7 @@ def test_a_checkpoint_names_its_env_and_evaluates_with_its_dataset_gone(tmp_path
         resolve(EvalRequest(checkpoint, task="metaworld/push-v3"))
 
 
+@pytest.mark.slow
 def test_replay_records_metaworld_rollouts_and_episodes_with_value_maps_over_the_hand(reach_demos, tmp_path,
                                                                                       train_config):
     import rerun.dataframe as rdf

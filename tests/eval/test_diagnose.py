@@ -15,6 +15,7 @@ def test_dim_groups():
     assert dim_groups(["grip_pos_x", "grip_pos_y", "gripper_state_r"]) == {"grip_pos": [0, 1], "gripper_state": [2]}
 
 
+@pytest.mark.slow
 def test_diagnose_reports_every_number(trained_checkpoints, tmp_path):
     from vins_lerobot.data.demos import DemoConfig, make_demos
 

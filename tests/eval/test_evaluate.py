@@ -19,6 +19,7 @@ from vins_lerobot.seeds import evaluation_seeds
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_evaluation_seeds_avoid_the_demonstrations_and_are_shared(push_demos, trained_checkpoints):
     demo = dataset_seeds(push_demos.out)
     _, seeds_bc, _ = resolve(EvalRequest(trained_checkpoints["bc"], n_episodes=30))
@@ -30,6 +31,7 @@ def test_evaluation_seeds_avoid_the_demonstrations_and_are_shared(push_demos, tr
     assert evaluation_seeds(4, {first[1]}) == [first[0]] + first[2:5]
 
 
+@pytest.mark.slow
 def test_evaluate_writes_records_and_summary_independent_of_workers(trained_checkpoints, tmp_path):
     one = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=12, workers=1, out_dir=tmp_path / "a"),
                    progress=False)
@@ -105,6 +107,7 @@ def run_cli(args):
                           capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
 
 
+@pytest.mark.slow
 def test_cli_prints_rates_and_writes_files(trained_checkpoints, tmp_path):
     result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "4", "--output_dir", str(tmp_path / "e")])
     assert result.returncode == 0, result.stderr[-2000:]
@@ -112,6 +115,7 @@ def test_cli_prints_rates_and_writes_files(trained_checkpoints, tmp_path):
     assert (tmp_path / "e/summary.json").is_file() and (tmp_path / "e/records.jsonl").is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, message", [
     (["--policy.path=/nonexistent"], "not a policy checkpoint"),
     (["--eval.n_episodes", "0"], "--eval.n_episodes must be positive"),
@@ -127,6 +131,7 @@ def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, m
     assert not (tmp_path / "e").exists()
 
 
+@pytest.mark.slow
 def test_cli_keeps_an_earlier_result_and_datasets_unless_told(trained_checkpoints, push_demos, tmp_path):
     out = tmp_path / "e"
     assert run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "3", "--output_dir", str(out)]).returncode == 0
@@ -143,6 +148,7 @@ def test_cli_keeps_an_earlier_result_and_datasets_unless_told(trained_checkpoint
     assert not (push_demos.out / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_cli_refuses_an_unwritable_out_before_any_episode(trained_checkpoints, tmp_path):
     (tmp_path / "file").write_text("x")
     result = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "500", "--output_dir",
@@ -155,6 +161,7 @@ def test_evaluate_refuses_a_policy_of_another_task_before_any_episode(trained_ch
         resolve(EvalRequest(trained_checkpoints["vins"], task="reach"))
 
 
+@pytest.mark.slow
 def test_stock_lerobot_eval_runs_our_env(trained_checkpoints, tmp_path):
     result = subprocess.run(
         [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={trained_checkpoints['vins']}",

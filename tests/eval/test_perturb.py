@@ -30,6 +30,7 @@ def test_zero_magnitude_is_the_unperturbed_episode(kind):
     assert expert_run("push", Perturbation(kind, 0.0)) == expert_run("push")
 
 
+@pytest.mark.slow
 def test_zero_magnitude_is_unperturbed_for_a_learned_policy_too(trained_checkpoints, tmp_path):
     plain = evaluate(EvalRequest(trained_checkpoints["vins"], n_episodes=10, workers=1, out_dir=tmp_path / "a"),
                      progress=False)
@@ -108,6 +109,7 @@ def test_a_perturbation_outside_the_episode_or_without_an_object_is_refused(trai
         resolve(EvalRequest(None, task="reach", expert=True, perturbation=Perturbation("object", 0.1)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, words", [
     (["--perturb", "wind:1"], "unknown perturbation kind"),
     (["--perturb", "object:-1"], "magnitude must be a distance >= 0"),

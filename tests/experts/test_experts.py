@@ -9,6 +9,7 @@ from vins_lerobot.experts import make_expert
 from vins_lerobot.seeds import reset_seeds
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["reach", "push", "pick"])
 def test_expert_succeeds_on_fresh_seeds(task):
     env, expert = make_env(task), make_expert(task)

@@ -66,6 +66,7 @@ def act_unbatched(result, observation: dict) -> np.ndarray:
     return post(policy.select_action(batch)).numpy()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("policy_type", ["bc", "vins", "iql"])
 def test_a_goal_conditioned_user_dataset_trains_with_no_policy_flags_and_acts_unbatched(tmp_path, policy_type):
     root = write_dataset(tmp_path / "ds")
@@ -82,6 +83,7 @@ def test_a_goal_conditioned_user_dataset_trains_with_no_policy_flags_and_acts_un
         assert c.value_state_names is None and result.policy.perturb_indices.tolist() == [0, 1]  # every state dim
 
 
+@pytest.mark.slow
 def test_a_dataset_without_a_goal_and_without_names(tmp_path):
     root = write_dataset(tmp_path / "ds", goal_key=None, names="none")
     for policy_type in ("bc", "vins"):
@@ -103,6 +105,7 @@ def test_a_goal_under_another_key_and_lerobot_s_dict_names(tmp_path):
     assert c.state_names == ["x", "y"]
 
 
+@pytest.mark.slow
 def test_actions_outside_the_unit_box_are_normalised_not_clipped(tmp_path):
     root = write_dataset(tmp_path / "ds", goal_key=None, action_scale=3.0)
     result = train(config("bc", root, tmp_path / "run", steps=1500), progress=False)
@@ -111,6 +114,7 @@ def test_actions_outside_the_unit_box_are_normalised_not_clipped(tmp_path):
     assert (action > 1.5).all(), action
 
 
+@pytest.mark.slow
 def test_a_dense_dataset_reward_bounds_v_by_its_own_range(tmp_path):
     root = write_dataset(tmp_path / "ds", dense_reward="positive")  # r = 1 - distance, mostly > 0
     result = train(config("vins", root, tmp_path / "run", steps=800, reward="dataset"), progress=False)
@@ -176,6 +180,7 @@ def test_both_trainers_take_a_user_dataset_with_no_policy_flags(tmp_path, policy
     assert post(policy.select_action(batch)).shape == (1, 2)
 
 
+@pytest.mark.slow
 def test_the_policy_modules_import_only_lerobot_and_torch_of_the_project_s_stages():
     import subprocess
     import sys

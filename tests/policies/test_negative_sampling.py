@@ -18,6 +18,7 @@ def value_gap(result, dataset_root):
     return gap.mean().item(), (policy.config.ns_lambda * dist).mean().item()
 
 
+@pytest.mark.slow
 def test_negative_sampling_lowers_value_off_the_demonstrations(push_demos, train_config, tmp_path):
     # The paper's anchor V_target(s) makes the drop relative to V(s) itself (the default's G(s) is tested below).
     with_ns = train(train_config("vins", push_demos.out, tmp_path / "ns", steps=1500, ns_lambda=5.0, ns_anchor="target",
@@ -32,6 +33,7 @@ def test_negative_sampling_lowers_value_off_the_demonstrations(push_demos, train
     assert abs(gap_without) < 0.4 * expected, (gap_without, expected)
 
 
+@pytest.mark.slow
 def test_the_monte_carlo_anchor_pulls_perturbed_values_to_the_return_minus_lambda_distance(push_demos, train_config,
                                                                                            tmp_path):
     cfg = train_config("vins", push_demos.out, tmp_path / "mc", steps=1500, ns_lambda=5.0, ns_anchor="mc_return",

@@ -48,6 +48,7 @@ def test_trained_policy_acts_identically_after_reload(policy_type, push_demos, t
             "policy_postprocessor.json"} <= files
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("policy_type", POLICY_TYPES)
 @pytest.mark.parametrize("entry_point", ["lerobot-train", "pipelines/train.py"])
 def test_cli_entry_points_train_checkpoints_that_load(policy_type, entry_point, push_demos, tmp_path):

@@ -3,6 +3,7 @@ non-default choice at once through the in-memory trainer, saved and reloaded."""
 
 import math
 
+import pytest
 import torch
 
 from tests.policies.test_policies import act, checkpoint, env_observations
@@ -37,6 +38,7 @@ def test_every_option_trains_saves_and_reloads(push_demos, train_config, tmp_pat
     assert torch.equal(act(result.policy, result.preprocessor, result.postprocessor, batch), act(policy, pre, post, batch))
 
 
+@pytest.mark.slow
 def test_the_search_perturbs_only_the_named_action_dims(trained_checkpoints):
     policy, pre, _ = load_policy(trained_checkpoints["vins"], {"search_action_names": ["dx", "dy", "dz"]})
     batch = pre(dict(env_observations()))

@@ -44,6 +44,7 @@ def episode_length(dataset_root: Path, episode: int) -> int:
     return int(LeRobotDataset("local/d", root=dataset_root).meta.episodes[episode]["length"])
 
 
+@pytest.mark.slow
 def test_a_dataset_episode_is_recorded_frame_by_frame(push_demos, tmp_path):
     out = tmp_path / "replay.rrd"
     result = replay("--dataset.root", push_demos.out, "--episode", "3", "--out", out)
@@ -53,6 +54,7 @@ def test_a_dataset_episode_is_recorded_frame_by_frame(push_demos, tmp_path):
     assert "rerun " in result.stdout and not list(tmp_path.glob(".*partial*"))
 
 
+@pytest.mark.slow
 def test_episode_lists_and_all(push_demos, tmp_path):
     assert parse_episodes(["1", "4"], 6) == [1, 4] and parse_episodes(["1,4,5"], 6) == [1, 4, 5]
     assert parse_episodes(["all"], 6) == list(range(6))
@@ -61,6 +63,7 @@ def test_episode_lists_and_all(push_demos, tmp_path):
     assert {f"/episode_{i}/scene/gripper" for i in range(6)} <= entities(out)
 
 
+@pytest.mark.slow
 def test_the_camera_stream_is_recorded_when_the_dataset_has_one(tmp_path):
     from vins_lerobot.data.demos import DemoConfig, make_demos
 
@@ -73,6 +76,7 @@ def test_the_camera_stream_is_recorded_when_the_dataset_has_one(tmp_path):
     assert frames_of(out, "episode_0/camera/front") == episode_length(root, 0)
 
 
+@pytest.mark.slow
 def test_a_vins_rollout_records_its_search_and_value_maps(trained_checkpoints, tmp_path):
     out = tmp_path / "rollout.rrd"
     result = replay("--policy.path", trained_checkpoints["vins"], "--env", "push", "--seed", "123", "--out", out,
@@ -88,6 +92,7 @@ def test_a_vins_rollout_records_its_search_and_value_maps(trained_checkpoints, t
     assert [p.name[-8:] for p in pngs] == ["t000.png", "t020.png", "t040.png"]
 
 
+@pytest.mark.slow
 def test_a_bc_rollout_records_without_the_search(trained_checkpoints, tmp_path):
     out = tmp_path / "bc.rrd"
     assert replay("--policy.path", trained_checkpoints["bc"], "--env", "push", "--seed", "5", "--out", out).returncode == 0
@@ -115,6 +120,7 @@ def test_the_value_map_grid_equals_v_evaluated_directly(trained_checkpoints, pus
     assert np.array_equal(states[:, untouched], np.repeat(state[None, untouched].astype(np.float32), 49, axis=0))
 
 
+@pytest.mark.slow
 def test_with_and_without_negative_sampling_side_by_side(trained_checkpoints, push_demos, tmp_path):
     no_ns = train(small_train_config("vins", push_demos.out, tmp_path / "no_ns", steps=50, negative_sampling=False),
                   progress=False).output_dir / "checkpoints/last/pretrained_model"
@@ -130,6 +136,7 @@ def test_with_and_without_negative_sampling_side_by_side(trained_checkpoints, pu
     assert width > 1.6 * height  # two panels side by side
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["episode_out_of_range", "not_a_dataset", "bc_value_map", "out_exists",
                                   "nothing_to_replay", "wrong_env"])
 def test_bad_input_exits_2_before_any_work(case, push_demos, trained_checkpoints, tmp_path):

@@ -3,11 +3,13 @@
 import tempfile
 
 import numpy as np
+import pytest
 
 from vins_lerobot.envs.fetch import get_task
 from vins_lerobot.rl.baselines import BaselineConfig, bc_pretrain, make_agent, preload_demos, run_baseline
 
 
+@pytest.mark.slow
 def test_demos_preload_as_whole_her_episodes_and_bc_fits_them(push_demos):
     task = get_task("push")
     model = make_agent(task, BaselineConfig("sac_her_demos", env_steps=100))
@@ -17,6 +19,7 @@ def test_demos_preload_as_whole_her_episodes_and_bc_fits_them(push_demos):
     assert bc_pretrain(model, push_demos.out, steps=300) < 0.5 * first
 
 
+@pytest.mark.slow
 def test_both_baselines_learn_and_are_evaluated_on_the_given_seeds(push_demos, tmp_path, monkeypatch):
     monkeypatch.delenv("SB3_LOGDIR", raising=False)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's default logger would make folders

@@ -41,6 +41,7 @@ def full_run(trained_checkpoints, tmp_path_factory):
     return out, result
 
 
+@pytest.mark.slow
 def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
     out, result = full_run
     rows = curve(out)
@@ -65,6 +66,7 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
     assert policy.config.use_bc_prior is False and policy.config.alpha == 1.0
 
 
+@pytest.mark.slow
 def test_the_study_variant_bootstraps_past_the_time_limit_and_keeps_ns(full_run, trained_checkpoints, tmp_path):
     out = tmp_path / "variant"
     result = train_rl(trained_checkpoints["vins"], out, "--env_steps", "100", "--around_bc", "--gamma", "0.98",
@@ -132,6 +134,7 @@ def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_acti
     assert torch.equal(buffer.data["a_label"][-3:], own["a"])
 
 
+@pytest.mark.slow
 def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints):
     out, _ = full_run
     before = load_file(str(trained_checkpoints["vins"] / "model.safetensors"))
@@ -141,6 +144,7 @@ def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints)
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("model."))
 
 
+@pytest.mark.slow
 def test_self_imitation_fits_bc_to_the_demos_and_the_episodes_that_end_at_the_goal(trained_checkpoints, tmp_path):
     out = tmp_path / "self_imitation"
     result = train_rl(trained_checkpoints["vins"], out, "--env_steps", "200", "--around_bc", "--bc_on_successes")
@@ -177,6 +181,7 @@ def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_
     assert all(torch.equal(full[k], v) for k, v in last_weights(out).items())
 
 
+@pytest.mark.slow
 def test_resuming_with_other_options_is_refused_and_leaves_the_run_alone(full_run, trained_checkpoints):
     out = full_run[0]
     before = curve(out)
@@ -214,6 +219,7 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
     assert set(again.sample(10, among=again.imitation_indices())["s"][:, 0].tolist()) == {2.0}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero"])

@@ -13,6 +13,7 @@ class Stop(Exception):
     pass
 
 
+@pytest.mark.slow
 def test_a_signal_that_one_of_the_pools_threads_receives_still_stops_the_run_at_once():
     def stop(signum, frame):
         raise Stop

@@ -9,6 +9,7 @@ from vins_lerobot.study.settings import Profile
 TINY = Profile(seeds=1, trials=3, oracle_trials=1, k_oracle=2, steps=10, batch_size=32)
 
 
+@pytest.mark.slow
 def test_probes_run_in_two_phases_and_report(tmp_path):
     make_study_datasets(tmp_path, [("push", 3)], ["clean"])
     train_phase, eval_phase = plan_probes(tmp_path, ["push_3_clean"], seeds=1, trials=3, profile=TINY)

@@ -81,6 +81,7 @@ def test_a_result_is_stale_only_when_a_field_it_depends_on_differs(tmp_path):
         assert stale_results([job]) == ([job.result_path] if stale else []), changed
 
 
+@pytest.mark.slow
 def test_local_pool_and_ray_give_identical_results(tiny_jobs):
     import ray  # a dev dependency
     local_jobs, ray_jobs = tiny_jobs
@@ -169,6 +170,7 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     assert not run_dir.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, words", [
     (["--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
     (["--demo_seeds", "1"], "--demo_seeds 1: a 95% interval"),

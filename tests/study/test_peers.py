@@ -90,6 +90,7 @@ def test_reproduce_peers_trains_by_the_stopping_rule_and_writes_the_paired_table
     assert "| Push 3, clean | Diffusion Policy | 1 x 3 |" in (tmp_path / "peers.md").read_text()
 
 
+@pytest.mark.slow
 def test_peers_with_a_peer_that_is_not_installed_exit_2_naming_it_and_the_install(tmp_path):
     # The CLI itself, with the diffusion peer's package pointed at one that no environment has.
     out = tmp_path / "out"

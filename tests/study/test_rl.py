@@ -81,6 +81,7 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
     assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}
 
 
+@pytest.mark.slow
 def test_reproduce_rl_rejects_an_unknown_method_before_any_work(tmp_path):
     import subprocess
     import sys

@@ -31,6 +31,7 @@ def value_on_demonstrations(result, root):
     return value_report(result.policy, demos.state, demos.goal, demos.mc_return)
 
 
+@pytest.mark.slow
 def test_the_default_value_function_stays_in_the_range_of_returns_where_the_paper_s_drifts(noisy_push, train_config,
                                                                                             tmp_path):
     # 3,000 steps on 10 noisy episodes is long enough for the paper's target-network anchor to sink below -50.
@@ -56,6 +57,7 @@ def test_the_bounds_warning_names_the_problem_and_ignores_a_few_extreme_states()
     assert "outside [-50, 0]" in warning and "diverging" in warning and "clip_targets=true" in warning
 
 
+@pytest.mark.slow
 def test_a_learning_curve_records_validation_success_and_v_s_bias_without_changing_training(push_demos, train_config,
                                                                                           tmp_path):
     from lerobot.configs.default import EvalConfig
@@ -87,6 +89,7 @@ def test_the_stopping_rule_keeps_the_highest_validation_success_and_the_earliest
     assert best_curve_step(rows) == 10000 and best_curve_step([]) is None
 
 
+@pytest.mark.slow
 def test_stopping_at_a_perfect_validation_keeps_the_checkpoint_the_full_run_keeps(train_config, tmp_path):
     from lerobot.configs.default import EvalConfig
     from safetensors.torch import load_file
@@ -106,6 +109,7 @@ def test_stopping_at_a_perfect_validation_keeps_the_checkpoint_the_full_run_keep
     assert best[0].keys() == best[1].keys() and all(torch.equal(best[0][k], best[1][k]) for k in best[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flags, message", [(["--eval_freq=-5"], "--eval_freq must be >= 0"),
                                             (["--eval_freq=10", "--eval.n_episodes=0"], "--eval.n_episodes must be >= 1")])
 def test_a_learning_curve_that_cannot_be_evaluated_is_one_clear_error(flags, message, push_demos, tmp_path):
@@ -118,6 +122,7 @@ def test_a_learning_curve_that_cannot_be_evaluated_is_one_clear_error(flags, mes
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_resumed_run_continues_its_learning_curve(push_demos, tmp_path):
     out = tmp_path / "o"
     base = [sys.executable, str(ROOT / "pipelines/train.py")]

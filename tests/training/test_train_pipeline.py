@@ -28,6 +28,7 @@ def test_episode_offsets_clamp_to_the_episode_and_mark_padding():
     assert pad[:, 1].tolist() == [False, False, True, False, True]
 
 
+@pytest.mark.slow
 def test_resume_continues_exactly_where_an_uninterrupted_run_goes(push_demos, train_config, tmp_path):
     straight = train(train_config("vins", push_demos.out, tmp_path / "straight", steps=20), progress=False)
     first = train(train_config("vins", push_demos.out, tmp_path / "resumed", steps=10), progress=False)
@@ -42,6 +43,7 @@ def test_resume_continues_exactly_where_an_uninterrupted_run_goes(push_demos, tr
     assert steps["step"] == 20
 
 
+@pytest.mark.slow
 def test_missing_dataset_root_is_one_clear_error(tmp_path):
     result = run(["--policy.type=vins", f"--dataset.root={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'o'}"],
                  tmp_path)
@@ -51,17 +53,20 @@ def test_missing_dataset_root_is_one_clear_error(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_resume_without_a_checkpoint_is_one_clear_error(tmp_path):
     result = run(["--resume=true", f"--output_dir={tmp_path / 'o'}"], tmp_path)
     assert result.returncode != 0 and "no checkpoint" in result.stderr and "Traceback" not in result.stderr
 
 
+@pytest.mark.slow
 def test_existing_output_dir_is_refused(push_demos, tmp_path):
     (tmp_path / "o").mkdir()
     result = run(["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={tmp_path / 'o'}"], tmp_path)
     assert result.returncode == 2 and "already exists" in result.stderr
 
 
+@pytest.mark.slow
 def test_a_non_finite_loss_never_leaves_checkpoints_last_on_bad_weights(push_demos, tmp_path):
     # lr 1e10: the first update blows the weights up (finite, ~1e10) and the next loss is non-finite, so the
     # checkpoint saved after that update is not a good one and --resume must not start from it.
@@ -101,6 +106,7 @@ def test_the_last_good_checkpoint_is_named_and_linked(push_demos, train_config, 
     assert (tmp_path / "o/checkpoints/last").resolve().name == "000003"
 
 
+@pytest.mark.slow
 def test_sizes_that_cannot_train_exit_2_before_any_work(push_demos, tmp_path):
     for flag in ("--batch_size=0", "--steps=0", "--steps=-5", "--save_freq=0"):
         out = tmp_path / flag.strip("-").replace("=", "_")
