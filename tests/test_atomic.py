@@ -22,3 +22,30 @@ def test_a_folder_is_replaced_whole(tmp_path):
         (partial / "pretrained_model" / "model.safetensors").write_bytes(b"w")
     assert [p.name for p in target.iterdir()] == ["pretrained_model"]
     assert [p.name for p in tmp_path.iterdir()] == ["020000"]
+
+
+def test_a_lock_is_held_once_a_process_refuses_another_and_leaves_nothing_behind(tmp_path):
+    import os
+
+    from vins_lerobot import atomic
+
+    def in_child(forget: bool) -> int:
+        """A forked child trying the lock: as the holder's worker (it shares the lock), or, forgetting what the
+        parent holds, as a process of its own would."""
+        pid = os.fork()
+        if pid == 0:
+            if forget:
+                atomic._held.clear()
+                atomic._taken_by.clear()
+            try:
+                with atomic.exclusive(out, "--out"):
+                    os._exit(0)
+            except atomic.Busy as e:
+                os._exit(3 if f"another run (pid {os.getppid()}) is writing" in str(e) else 4)
+            os._exit(5)
+        return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+
+    out = tmp_path / "new" / "deeper" / "out"  # the folders above it are made for the lock
+    with atomic.exclusive(out, "--out"), atomic.exclusive(out, "--out"):  # a stage inside a stage: taken again
+        assert in_child(forget=False) == 0 and in_child(forget=True) == 3
+    assert list(tmp_path.iterdir()) == []  # no lock file, and no folder the run made and left empty
