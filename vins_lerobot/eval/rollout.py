@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -50,12 +51,16 @@ def observation_batch(task, observations: list) -> dict[str, torch.Tensor]:
 
 @torch.no_grad()
 def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], oracle: bool = False,
-                 envs: list | None = None, perturbation=None, expert=None) -> list[EpisodeRecord]:
+                 envs: list | None = None, perturbation=None, expert=None, on_step: Callable | None = None,
+                 reset_seed: int | None = None) -> list[EpisodeRecord]:
     """Roll `policy` out once per seed, all seeds stepped together; records in the order of `seeds`.
 
-    `policy.reset()` is called once for the batch, so a batch of the same seeds gives the same episodes.
+    `policy.reset()` is called once for the batch (`reset(seed=reset_seed)` when given: VINS+RL's fresh search
+    noise for every batch it collects), so a batch of the same seeds gives the same episodes.
     `perturbation` (eval/perturb.py) disturbs every episode the same way; `expert` (a scripted expert, a
-    function of one observation) acts instead of a policy, through the same loop.
+    function of one observation) acts instead of a policy, through the same loop. `on_step(t, batch, action,
+    steps)` sees each step: the preprocessed observations, the policy's action before the postprocessor, and
+    every env's (obs, reward, terminated, truncated, info).
     """
     from vins_lerobot.eval.oracle import oracle_induced_action
     from vins_lerobot.eval.perturb import directions, displace_objects, push_actions
@@ -65,7 +70,7 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
     try:
         observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
         if policy is not None:
-            policy.reset()
+            policy.reset() if reset_seed is None else policy.reset(seed=reset_seed)
         dirs = directions(seeds) if perturbation is not None else None
         n = len(seeds)
         returns = np.zeros(n)
@@ -84,13 +89,15 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
                     action = oracle_induced_action(policy, preprocessor, task, envs, batch)
                 else:
                     action = policy.select_action(batch)
-                action = postprocessor(action).cpu().numpy()
+                chosen, action = action, postprocessor(action).cpu().numpy()
             if perturbation is not None:
                 action = push_actions(perturbation, t, action, dirs, task)
+            steps = [env.step(a) for env, a in zip(envs, action, strict=True)]
+            if on_step is not None:
+                on_step(t, batch, chosen, steps)
             observations = []
             t += 1
-            for i, env in enumerate(envs):
-                obs, reward, terminated, truncated, info = env.step(action[i])
+            for i, (obs, reward, terminated, truncated, info) in enumerate(steps):
                 observations.append(obs)
                 returns[i] += reward
                 final[i] = task.success(info)

@@ -201,21 +201,17 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
 @torch.no_grad()
 def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             bootstrap_time_limit: bool = False) -> dict[str, torch.Tensor]:
-    """One batch of whole episodes in lockstep with the induced policy; their transitions, normalised. The reward
-    is the policy's own (the paper's -1 a step until success, or the env's with reward="dataset")."""
-    from vins_lerobot.eval.rollout import observation_batch
+    """One batch of whole episodes in lockstep with the induced policy, through the evaluator's loop; their
+    transitions, normalised. The reward is the policy's own (the paper's -1 a step until success, or the env's
+    with reward="dataset")."""
+    from vins_lerobot.eval.rollout import observation_batch, run_episodes
 
     c = policy.config
-    observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
-    policy.reset(seed=seeds[0])  # fresh search noise for every batch, reproducible from its seeds
-    batch = preprocessor(observation_batch(task, observations))
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
-    for t in range(task.episode_steps):
-        action = policy.select_action(batch)
-        raw = postprocessor(action).cpu().numpy()
-        steps = [env.step(a) for env, a in zip(envs, raw, strict=True)]
-        observations = [s[0] for s in steps]
-        next_batch = preprocessor(observation_batch(task, observations))
+    ended_at_goal = []
+
+    def record(t: int, batch: dict, action: torch.Tensor, steps: list) -> None:
+        next_batch = preprocessor(observation_batch(task, [s[0] for s in steps]))
         out["s"].append(c.state(batch))
         out["s_next"].append(c.state(next_batch))
         out["g"].append(c.goal(batch))
@@ -224,9 +220,11 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
                                       for s in steps]))
         # Either the time limit ends V's horizon, or (bootstrap_time_limit) s' is an ordinary next state.
         out["terminal"].append(torch.full((len(envs),), t == task.episode_steps - 1 and not bootstrap_time_limit))
-        batch = next_batch
-    ended_at_goal = torch.tensor([task.success(s[4]) for s in steps])
-    out["imitate"] = [ended_at_goal] * task.episode_steps
+        ended_at_goal[:] = [task.success(s[4]) for s in steps]
+
+    # A fresh search noise for every batch, reproducible from its seeds.
+    run_episodes(policy, preprocessor, postprocessor, task, seeds, envs=envs, on_step=record, reset_seed=seeds[0])
+    out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
     return {k: torch.cat(v) for k, v in out.items()}
 
 
