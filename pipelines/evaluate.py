@@ -52,7 +52,7 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.atomic import Busy, exclusive, name_too_long, recover
+    from vins_lerobot.atomic import Busy, taken_over
     from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate
     from vins_lerobot.eval.perturb import (
         DEFAULT_DURATION,
@@ -107,9 +107,7 @@ def main(argv=None) -> int:
         if os.path.islink(request.out_dir):  # the folder it points to is the one written, and locked
             request.out_dir = request.out_dir.resolve()
         _committed.append(request.out_dir / "summary.json")
-        with exclusive(request.out_dir, "--output_dir"):  # one evaluation a folder, held until its result is in
-            if not name_too_long(request.out_dir) and (note := recover(request.out_dir)):
-                print(note, file=sys.stderr)
+        with taken_over(request.out_dir, "--output_dir"):  # one evaluation a folder, held until its result is in
             check_out_dir(request.out_dir, a.overwrite)
             summary = evaluate(request, progress=not a.no_progress)
     except (EvalError, ValueError, Busy) as e:

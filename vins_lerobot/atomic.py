@@ -172,6 +172,17 @@ def exclusive(path: Path, flag: str, what: str | None = None) -> Iterator[None]:
         _remove_empty(made)
 
 
+@contextlib.contextmanager
+def taken_over(path: Path, flag: str) -> Iterator[None]:
+    """`exclusive(path)`, with what a run killed mid-commit left there put right first (and said on stderr)."""
+    import sys
+
+    with exclusive(path, flag):
+        if not name_too_long(path) and (note := recover(path)):
+            print(note, file=sys.stderr)
+        yield
+
+
 def _missing_folders(folder: Path) -> list[Path]:
     """`folder` and its ancestors that do not exist yet, deepest first."""
     missing = []

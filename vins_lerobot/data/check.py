@@ -4,10 +4,9 @@ stage checks first and names the missing file instead (a local path never reache
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
-from vins_lerobot.atomic import Busy, exclusive, name_too_long, recover
+from vins_lerobot.atomic import Busy, name_too_long, taken_over
 
 REQUIRED_META = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
 
@@ -77,9 +76,8 @@ def require_complete_dataset(root: Path | None, flag: str = "--dataset.root") ->
     root = Path(root)
     if not root.exists() and not name_too_long(root) and root.parent.is_dir():  # make_demos killed mid-commit?
         try:
-            with exclusive(root, flag):
-                if note := recover(root):
-                    print(note, file=sys.stderr)
+            with taken_over(root, flag):
+                pass
         except Busy as e:
             raise IncompleteDatasetError(f"{flag}={root}: {e}") from None
     if not root.exists():

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import os
-import sys
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import Busy, exclusive, name_too_long, recover, unwritable
+from vins_lerobot.atomic import Busy, name_too_long, taken_over, unwritable
 from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
@@ -124,9 +123,7 @@ def make_demos(cfg: DemoConfig, progress: bool = True) -> DemoReport:
     dataset at a time, and what a killed run left there put right first."""
     out = cfg.resolved_out()
     try:
-        with exclusive(out, "--out"):
-            if not name_too_long(out) and (note := recover(out)):
-                print(note, file=sys.stderr)
+        with taken_over(out, "--out"):
             return _make_demos(cfg, progress)
     except Busy as e:
         raise DemoError(str(e)) from None
