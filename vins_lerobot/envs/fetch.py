@@ -10,6 +10,8 @@ import gymnasium as gym
 import numpy as np
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
+from vins_lerobot.envs.simulate import candidate_steps
+
 OBS_ACHIEVED_GOAL = "observation.achieved_goal"  # the datasets' key for achieved_goal (data/features.py imports it)
 
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
@@ -114,8 +116,6 @@ class FetchTask:
     def simulate(env, actions: np.ndarray) -> list[dict]:
         """The observation one step of each action gives, from the env's current state, which it keeps (the
         oracle model; it reproduces env.step exactly on Reach and Push, to ~6e-4 on PickAndPlace)."""
-        from vins_lerobot.envs.simulate import candidate_steps
-
         u = env.unwrapped
         return candidate_steps(u.model, u.data, lambda a: u.step(a)[0], actions)
 

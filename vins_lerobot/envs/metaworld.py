@@ -19,6 +19,8 @@ import gymnasium as gym
 import numpy as np
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
+from vins_lerobot.envs.simulate import candidate_steps
+
 FAMILY = "metaworld"
 FPS = 80  # 0.0025 s timestep x frame_skip 5
 EPISODE_STEPS = 500  # Meta-World's max_path_length
@@ -137,8 +139,6 @@ class MetaWorldTask:
         """The observation one step of each action gives, from the env's current state, which it keeps (the
         oracle model). Besides MuJoCo's state, Meta-World's step reads the previous frame (the observation stacks
         it) and counts the episode's steps."""
-        from vins_lerobot.envs.simulate import candidate_steps
-
         u = env.env
 
         def get():

@@ -30,7 +30,7 @@ from lerobot.utils.train_utils import (
     save_checkpoint,
 )
 
-from vins_lerobot.atomic import name_too_long, write_text
+from vins_lerobot.atomic import exclusive, name_too_long, write_text
 from vins_lerobot.checkpoints import NON_FINITE_MARK
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
@@ -240,8 +240,6 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
           validation: Callable | None = None) -> TrainResult:
     """`train_in_memory`, and a run that fails or is interrupted before it writes any file leaves no output folder
     behind (one would block both --resume and a fresh run)."""
-    from vins_lerobot.atomic import exclusive
-
     if cfg.output_dir is None:
         return train_in_memory(cfg, progress, stop_at_ceiling, validation)
     with exclusive(Path(cfg.output_dir), "--output_dir"):  # one run a folder (a second is refused, naming the first)
