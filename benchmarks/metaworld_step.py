@@ -1,11 +1,13 @@
 """The cost of acting on Meta-World against the simulator's own step, side by side in one run.
 
-    python benchmarks/metaworld_step.py [--task push-v3] [--steps 500]
+    python benchmarks/metaworld_step.py [--task push-v3] [--steps 200] [--rounds 7]
 
 Rows: one env step of the task (MuJoCo, 5 substeps), and one select_action of bc and of vins at its default
 search (k candidates through M and V) on one observation and on a batch of 10 (the evaluator's lockstep
-envs), per observation. The networks are freshly initialised on a small dataset of the task: their cost does
-not depend on the weights. Target: vins per observation <= the env step, in the evaluator's batch.
+envs), per observation. The rows are timed in interleaved rounds, so a change in machine load hits every row
+alike; each row's ratio to the env step is taken within a round, and the median round and the range are
+printed. The networks are freshly initialised on a small dataset of the task: their cost does not depend on
+the weights. Target: vins per observation <= the env step, in the evaluator's batch.
 """
 
 import tempfile
@@ -19,8 +21,6 @@ from vins_lerobot.cli import ArgumentParser
 
 
 def per_call_ms(fn, calls: int) -> float:
-    for _ in range(20):
-        fn()
     start = time.perf_counter()
     for _ in range(calls):
         fn()
@@ -30,8 +30,11 @@ def per_call_ms(fn, calls: int) -> float:
 def main() -> None:
     p = ArgumentParser(description=__doc__)
     p.add_argument("--task", default="push-v3")
-    p.add_argument("--steps", type=int, default=500, help="calls timed per row")
+    p.add_argument("--steps", type=int, default=200, help="env steps timed per round (select_action: half as many)")
+    p.add_argument("--rounds", type=int, default=7, help="interleaved rounds; the median and range are printed")
     a = p.parse_args()
+    if a.steps < 2 or a.rounds < 1:
+        p.error(f"--steps must be >= 2 and --rounds >= 1, got {a.steps} and {a.rounds}")
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
@@ -53,7 +56,7 @@ def main() -> None:
         if env.env.curr_path_length >= 499:
             env.reset(seed=int(rng.integers(1 << 30)))
 
-    rows = {"env step": per_call_ms(env_step, a.steps)}
+    rows = {"env step": (env_step, a.steps, 1)}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "demos"
         make_demos(DemoConfig(task=task.env_id, n=1, out=root), progress=False)
@@ -63,13 +66,21 @@ def main() -> None:
             pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
             for n in (1, 10):
                 batch = pre(observation_batch(task, [obs] * n))
-                with torch.no_grad():
-                    rows[f"{name} select_action, batch of {n}, per observation"] = per_call_ms(
-                        lambda p=policy, b=batch: (p.reset(), p.select_action(b)), a.steps // 2) / n
-    env_ms = rows["env step"]
-    print(f"metaworld/{a.task}, one torch thread:")
-    for label, ms in rows.items():
-        print(f"  {label:50s} {ms:7.3f} ms  ({ms / env_ms:.2f}x the env step)")
+                rows[f"{name} select_action, batch of {n}, per observation"] = (
+                    lambda p=policy, b=batch: (p.reset(), p.select_action(b)), a.steps // 2, n)
+        with torch.no_grad():
+            for fn, calls, _ in rows.values():  # warm-up
+                per_call_ms(fn, 10)
+            ms = {label: [] for label in rows}
+            for _ in range(a.rounds):
+                for label, (fn, calls, n) in rows.items():
+                    ms[label].append(per_call_ms(fn, calls) / n)
+    env_ms = np.array(ms["env step"])
+    print(f"metaworld/{a.task}, one torch thread, {a.rounds} interleaved rounds (median [min, max] of the rounds):")
+    for label, values in ms.items():
+        v, ratio = np.array(values), np.array(values) / env_ms
+        print(f"  {label:50s} {np.median(v):7.3f} ms   {np.median(ratio):5.2f}x the env step"
+              f" [{ratio.min():.2f}, {ratio.max():.2f}]")
 
 
 if __name__ == "__main__":

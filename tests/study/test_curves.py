@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.study.markdown_rows import has_row
 from vins_lerobot.study.curves import write_curves
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,8 +31,8 @@ def test_the_curves_table_averages_seeds_and_checks_flatness_from_the_rule_s_len
     md, png = write_curves(tmp_path, tmp_path / "out", "# header")
     text = md.read_text()
     # bc: mean over seeds 0.45 / 0.55 / 0.65 / 0.65 at 5k / 10k / 20k / 50k; from 20k on (0.65 + 0.75 + 6 x 0.65) / 8
-    assert "| Push 100, noisy | bc | 45 | 55 | 65 | 65 | 66 |  |" in text
-    assert "| Push 100, noisy | vins | 90 | 90 | 90 | 90 | 90 | 2.0 |" in text
+    assert has_row(text, "Push 100, noisy", "bc", "45", "55", "65", "65", "66", "")
+    assert has_row(text, "Push 100, noisy", "vins", "90", "90", "90", "90", "90", "2.0")
     assert "bc (2 seeds)" in text and "vins (1 seed)" in text and "V - return -2" in text
     assert png.stat().st_size > 0
 

@@ -2,6 +2,7 @@
 
 import pytest
 
+from tests.study.markdown_rows import has_row
 from vins_lerobot.study.investigate import DEFAULTS, EVAL_VARIANTS, TRAIN_VARIANTS, plan_probes, run_probe, write_report
 from vins_lerobot.study.jobs import make_study_datasets
 from vins_lerobot.study.settings import Profile
@@ -26,4 +27,4 @@ def test_probes_run_in_two_phases_and_report(tmp_path):
     assert k1.result_path != defaults.result_path
     report = write_report(tmp_path, tmp_path, "profile tiny").read_text()
     assert f"probes measured at git commit {result['commit']};" in report  # the numbers' provenance, by the code
-    assert "## push_3_clean" in report and f"| {DEFAULTS} | train |" in report and "| k 1 (the BC prior alone) | eval |" in report
+    assert "## push_3_clean" in report and has_row(report, DEFAULTS, "train") and has_row(report, "k 1 (the BC prior alone)", "eval")

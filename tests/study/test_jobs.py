@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.study.markdown_rows import has_cell, has_row, rows
 from vins_lerobot.study.executor import run_jobs
 from vins_lerobot.study.jobs import make_study_datasets, plan, plan_peers, run_job, stale_results
 from vins_lerobot.study.settings import PAPER_DATASETS, Profile
@@ -119,16 +120,16 @@ def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
                  "demos_curve.md", "demos_curve.png", "perturbation.md", "perturbation.png"):
         assert (tmp_path / name).is_file(), name
     table1 = (tmp_path / "table1.md").read_text()
-    assert "| Push 3 | 2 x 3 | goal reached at any step |" in table1 and "goal held at the last step" in table1
-    assert "VINS - BC [95% CI]" in table1 and any(v in table1 for v in ("| better |", "| worse |", "| no detectable"))
+    assert has_row(table1, "Push 3", "2 x 3", "goal reached at any step") and "goal held at the last step" in table1
+    assert "VINS - BC [95% CI]" in table1 and has_cell(table1, "better", "worse", "no detectable difference")
     demos = (tmp_path / "demos_curve.md").read_text()
-    assert "| Push | 2 | clean | 2 x 2 |" in demos and "| Push | 3 | clean | 2 x 3 |" in demos
-    assert "| VINS, search margin 0.1 | VINS - BC [95% CI] | verdict | margin - BC [95% CI] | verdict |" in demos
+    assert has_row(demos, "Push", "2", "clean", "2 x 2") and has_row(demos, "Push", "3", "clean", "2 x 3")
+    assert rows(demos)[0][-5:] == ["VINS, search margin 0.1", "VINS - BC [95% CI]", "verdict", "margin - BC [95% CI]", "verdict"]
     curve_vins = json.loads((tmp_path / "raw/push_2_clean/vins/seed0.json").read_text())
     assert sorted(curve_vins["methods"]) == ["VINS", "VINS, search margin 0.1"]
     perturbation = (tmp_path / "perturbation.md").read_text()
-    assert "| Push 3, clean | object 0.06 m | goal reached at any step |" in perturbation
-    assert "| Push 3, clean | none |" in perturbation
+    assert has_row(perturbation, "Push 3, clean", "object 0.06 m", "goal reached at any step")
+    assert has_row(perturbation, "Push 3, clean", "none")
     # The stopping rule chose a checkpoint, and its choice is recorded.
     result = json.loads((tmp_path / "raw/push_3_clean/vins/seed0.json").read_text())
     assert result["best_step"] in (5, 10) and "checkpoints/best" in result["methods"]["VINS"]["policy_path"]

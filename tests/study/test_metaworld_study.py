@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vins_lerobot.study.metaworld import METAWORLD_PROFILE, plan_metaworld
+from tests.study.markdown_rows import has_row
+from vins_lerobot.study.metaworld import METAWORLD_METHODS, METAWORLD_PROFILE, plan_metaworld, regime_markdown
 from vins_lerobot.study.stats import bootstrap_mean, mean_of_differences
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -26,6 +27,20 @@ def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
     assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS", "VINS, search radius 0.03"] and jobs[-1].methods() == [
         "VINS w/o negative sampling"]
     assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
+
+
+def test_the_table_has_a_row_a_task_and_the_mean_over_tasks():
+    ones, zeros = np.ones(4), np.zeros(4)
+    cell = lambda a, b: {"success": {0: a, 1: b}, "final_success": {0: zeros, 1: zeros}}  # noqa: E731
+    table = {("clean", task, m): cell(ones, ones if m == "BC" else zeros) for task in ("reach-v3", "push-v3")
+             for m in METAWORLD_METHODS}
+    text = "\n".join(regime_markdown(table, "clean", ["reach-v3", "push-v3", "door-open-v3"]))
+    # BC 100%, every VINS row 50%: -50 points on each task, paired over 2 seeds x 4 episodes, and in the mean
+    assert has_row(text, "reach-v3", "2 x 4", "100", "50", "50", "50", "-50.0 [-100.0, +0.0]")
+    assert has_row(text, "push-v3", "2 x 4", "100", "50", "50", "50")
+    assert has_row(text, "**mean over 2 tasks**", "", "100", "50", "50", "50")
+    assert not has_row(text, "door-open-v3") and "No finished" not in text
+    assert regime_markdown(table, "noisy", ["reach-v3"]) == ["No finished noisy jobs yet."]
 
 
 def test_mean_over_tasks_is_the_mean_of_their_differences_and_its_interval_covers_it():
@@ -52,7 +67,7 @@ def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-3000:]
     table = (tmp_path / "out/metaworld.md").read_text()
-    assert "| reach-v3 | 2 x 2 |" in table and "core-hours" in table and "git commit" in table
+    assert has_row(table, "reach-v3", "2 x 2") and "core-hours" in table and "git commit" in table
     assert (tmp_path / "out/metaworld.png").is_file()
     raw = sorted((tmp_path / "out/metaworld/raw").glob("*/*/seed*.json"))
     assert len(raw) == 6

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.study.markdown_rows import has_cell, has_row
 from vins_lerobot.study.settings import DIFFUSION_FIELDS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -71,13 +72,13 @@ def test_reproduce_peers_trains_by_the_stopping_rule_and_writes_the_paired_table
                                                                   ("gripper", 0.2), ("object", 0.03),
                                                                   ("object", 0.06), ("object", 0.12)}
     peers = (tmp_path / "peers.md").read_text()
-    assert "| Push 3, clean | Diffusion Policy | 2 x 3 | goal reached at any step |" in peers
+    assert has_row(peers, "Push 3, clean", "Diffusion Policy", "2 x 3", "goal reached at any step")
     assert "goal held at the last step" in peers and "VINS - peer [95% CI]" in peers
-    assert any(v in peers for v in ("| better |", "| worse |", "| no detectable difference |"))
-    assert "| Push 3, clean | object 0.06 m | Diffusion Policy |" in peers
+    assert has_cell(peers, "better", "worse", "no detectable difference")
+    assert has_row(peers, "Push 3, clean", "object 0.06 m", "Diffusion Policy")
     iql = json.loads((tmp_path / "raw/push_3_clean/iql/seed1.json").read_text())
     assert len(iql["methods"]["IQL (torchrl)"]["episodes"]["success"]) == 3 and len(iql["perturbed"]["IQL (torchrl)"]) == 6
-    assert "| Push 3, clean | IQL (torchrl) | 2 x 3 | goal held at the last step |" in peers
+    assert has_row(peers, "Push 3, clean", "IQL (torchrl)", "2 x 3", "goal held at the last step")
     assert (tmp_path / "peers.png").is_file()
     again = subprocess.run(args, capture_output=True, text=True, timeout=600, env=ENV)
     assert again.returncode == 0 and "8 jobs (the peers' and the BC and VINS ones they are compared with), 8 already" \
@@ -87,7 +88,7 @@ def test_reproduce_peers_trains_by_the_stopping_rule_and_writes_the_paired_table
     table_only = subprocess.run(args + ["--tables_only"], capture_output=True, text=True, timeout=600, env=ENV)
     assert table_only.returncode == 0 and "7 already done" in table_only.stdout
     assert not (tmp_path / "raw/push_3_clean/diffusion/seed1.json").exists()
-    assert "| Push 3, clean | Diffusion Policy | 1 x 3 |" in (tmp_path / "peers.md").read_text()
+    assert has_row((tmp_path / "peers.md").read_text(), "Push 3, clean", "Diffusion Policy", "1 x 3")
 
 
 @pytest.mark.slow

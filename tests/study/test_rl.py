@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from tests.study.markdown_rows import has_row
 from vins_lerobot.study.rl import write_rl_results
 
 
@@ -24,10 +25,10 @@ def test_the_table_has_any_step_and_last_step_success_with_the_spread_over_seeds
     table, png = write_rl_results(tmp_path, tmp_path / "out", "test")
     text = table.read_text()
     reached, held = text.split("### goal held at the last step")
-    assert "| VINS+RL | 2 | 70.0 ± 14.1 | 70.0 ± 14.1 | 70.0 ± 14.1 | 70.0 ± 14.1 |" in reached
-    assert "| VINS+RL | 2 | 30.0 ± 14.1 | 30.0 ± 14.1 | 30.0 ± 14.1 | 30.0 ± 14.1 |" in held
-    assert "| SAC + HER | 1 | 10.0 | 30.0 | - | - |" in reached
-    assert "| SAC + HER | 1 | 0.0 | 10.0 | - | - |" in held
+    assert has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 4)
+    assert has_row(held, "VINS+RL", "2", *["30.0 ± 14.1"] * 4)
+    assert has_row(reached, "SAC + HER", "1", "10.0", "30.0", "-", "-")
+    assert has_row(held, "SAC + HER", "1", "0.0", "10.0", "-", "-")
     assert "## pick" not in text and png.is_file()
 
 
@@ -47,7 +48,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     assert "8 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
     for method in ("VINS+RL", "VINS+RL + BC self-imitation", "SAC + HER", "SAC + HER + demos + BC"):
-        assert f"| {method} | 1 |" in table
+        assert has_row(table, method, "1")
     assert (tmp_path / "rl_curves.png").is_file()
     import json
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_json, write_text
 from vins_lerobot.study.jobs import TrainingJob, dataset_path, git_commit, policy_config
+from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.settings import DIFFUSION_FIELDS, PEER_BATCH_SIZES, REGIMES, TASK_TITLES
 
 CURVE_DATASETS = [("push", 100), ("pick", 100)]
@@ -151,8 +152,8 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
         lines += [f"## {_title(dataset)}", "",
                   "Validation success % (goal reached at any step / held at the last step), mean ± std over seeds;"
                   " V - return: V's mean bias on held-out expert states, in steps.", "",
-                  "| step | " + " | ".join(f"{m} ({n_seeds[m]} seed{'s' * (n_seeds[m] > 1)})" for m in here) + " |",
-                  "|---|" + "---|" * len(here)]
+                  ]
+        rows = []
         for step in steps:
             cells = []
             for m in here:
@@ -161,7 +162,8 @@ def write_curves(root: Path, out_dir: Path, header: str) -> tuple[Path, Path]:
                 if c.get("value_bias"):
                     text += f", V - return {_cell(c['value_bias'], 1.0)}"
                 cells.append(text)
-            lines.append(f"| {step} | " + " | ".join(cells) + " |")
+            rows.append([str(step), *cells])
+        lines += markdown_table(["step", *(f"{m} ({n_seeds[m]} seed{'s' * (n_seeds[m] > 1)})" for m in here)], rows)
         lines.append("")
     md = out_dir / "learning_curves.md"
     write_text(md, "\n".join(lines))
@@ -180,9 +182,8 @@ def summary_lines(table: dict, datasets: list[str], methods: list[str]) -> list[
              f"Validation success % at any step, mean over seeds, at {', '.join(f'{s:,}' for s in SUMMARY_STEPS)} steps;"
              f" the mean of every point from {FLAT_FROM:,} steps on (the stopping rule's budget: a curve that still"
              " climbs past it would show here above the 20k value); the largest |V - return| over all points, in"
-             " steps.", "",
-             "| setting | method | " + " | ".join(f"{s // 1000}k" for s in SUMMARY_STEPS)
-             + f" | mean from {FLAT_FROM // 1000}k | largest abs V - return |", "|---|---|" + "---|" * (len(SUMMARY_STEPS) + 2)]
+             " steps.", ""]
+    rows = []
     for dataset in datasets:
         for m in methods:
             cells = table.get((dataset, m))
@@ -193,8 +194,10 @@ def summary_lines(table: dict, datasets: list[str], methods: list[str]) -> list[
             biases = [abs(b) for c in cells.values() for b in c.get("value_bias", [])]
             worst = f"{max(biases):.1f}" if biases and m != "bc" else ""
             mean_late = f"{100 * np.mean(late):.0f}" if late else ""
-            lines.append(f"| {_title(dataset)} | {m} | " + " | ".join(at) + f" | {mean_late} | {worst} |")
-    return lines + [""]
+            rows.append([_title(dataset), m, *at, mean_late, worst])
+    header = ["setting", "method", *(f"{s // 1000}k" for s in SUMMARY_STEPS), f"mean from {FLAT_FROM // 1000}k",
+              "largest abs V - return"]
+    return lines + markdown_table(header, rows) + [""]
 
 
 def _plot_grid(table: dict, datasets: list[str], methods: list[str], out: Path) -> None:

@@ -14,6 +14,7 @@ from pathlib import Path
 from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.policies.presets import FETCH_VALUE_STATE_NAMES
 from vins_lerobot.study.jobs import dataset_path, git_commit, train_policy
+from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.settings import Profile
 
 GRIPPER_AND_OBJECT = ["grip_pos_x", "grip_pos_y", "grip_pos_z", "object_pos_x", "object_pos_y", "object_pos_z"]
@@ -123,8 +124,8 @@ def write_report(root: Path, out: Path, meta: str) -> Path:
              f" and the paired difference to the defaults run of the same seed; probes measured at git commit"
              f"{'s' if len(commits) > 1 else ''} {', '.join(sorted(commits))}; {meta}.", ""]
     for dataset in sorted({k[0] for k in rows}):
-        lines += [f"## {dataset}", "", "| variant | kind | success % | vs defaults | seeds | never moved |"
-                  " moved, not to goal | knocked off |", "|---|---|---|---|---|---|---|---|"]
+        lines += [f"## {dataset}", ""]
+        table = []
         defaults = rows.get((dataset, "train", DEFAULTS), {})
         for kind, name in order:
             by_seed = rows.get((dataset, kind, name))
@@ -136,9 +137,10 @@ def write_report(root: Path, out: Path, meta: str) -> Path:
                        for k in ("never_moved_object", "moved_not_to_goal", "knocked_off_table")}
             std = rates.std(ddof=1) if len(rates) > 1 else 0.0
             delta = f"{np.mean(paired):+.1f}" if paired and name != DEFAULTS else ""
-            lines.append(f"| {name} | {kind} | {rates.mean():.1f} ± {std:.1f} | {delta} | {len(rates)} | "
-                         f"{outcome['never_moved_object']} | {outcome['moved_not_to_goal']} | {outcome['knocked_off_table']} |")
-        lines.append("")
+            table.append([name, kind, f"{rates.mean():.1f} ± {std:.1f}", delta, str(len(rates)),
+                          *(str(outcome[k]) for k in ("never_moved_object", "moved_not_to_goal", "knocked_off_table"))])
+        lines += markdown_table(["variant", "kind", "success %", "vs defaults", "seeds", "never moved",
+                                 "moved, not to goal", "knocked off"], table) + [""]
     path = Path(out) / "investigation.md"
     write_text(path, "\n".join(lines))
     return path

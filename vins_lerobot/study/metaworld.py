@@ -16,6 +16,8 @@ import numpy as np
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.envs.metaworld import HARD, MT10
 from vins_lerobot.study.jobs import Job
+from vins_lerobot.study.markdown import markdown_table
+from vins_lerobot.study.records import outcome_array
 from vins_lerobot.study.settings import CURVE_METHODS, METAWORLD_EXTRA_METHODS, Profile
 from vins_lerobot.study.stats import difference, mean_of_differences
 
@@ -55,7 +57,7 @@ def collect(root: Path) -> dict:
             cell = table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), method),
                                     {"success": {}, "final_success": {}})
             for measure in cell:
-                cell[measure][job["seed"]] = np.array([c == "1" for c in summary["episodes"][measure]], dtype=float)
+                cell[measure][job["seed"]] = outcome_array(summary["episodes"][measure])
     return table
 
 
@@ -78,10 +80,8 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
         return [f"No finished {regime} jobs yet."]
     lines = []
     for measure, label in MEASURES.items():
-        lines += [f"**Success {label}** (%, mean over training seeds; each - BC paired, 95% interval)", "",
-                  "| task | seeds x episodes | " + " | ".join(methods) + " | "
-                  + " | ".join(f"{m} - BC | verdict" for m in COMPARED) + " |",
-                  "|---|---|" + "---|" * len(methods) + "---|---|" * len(COMPARED)]
+        lines += [f"**Success {label}** (%, mean over training seeds; each - BC paired, 95% interval)", ""]
+        body = []
         diffs: dict[str, dict[str, np.ndarray]] = {m: {} for m in COMPARED}  # method -> task -> (seeds, episodes)
         for task in rows:
             bc = table[(regime, task, methods[0])]
@@ -98,16 +98,16 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
                                            for s in common])
                 cells += [d.cell(), d.verdict]
             rates = [_rate(table.get((regime, task, m)), measure) for m in methods]
-            lines.append(f"| {task} | {size} | " + " | ".join(rates) + " | " + " | ".join(cells) + " |")
+            body.append([task, size, *rates, *cells])
         complete = [t for t in rows if all(t in diffs[m] for m in COMPARED)]  # the mean compares like with like
         if len(complete) > 1:
             avg = [f"{np.mean([rate(table[(regime, t, m)], measure) for t in complete]):.0f}"
                    if all((regime, t, m) in table for t in complete) else "" for m in methods]  # like with like
             means = [mean_of_differences([diffs[m][t] for t in complete]) for m in COMPARED]
             cells = [x for d in means for x in (d.cell(), d.verdict)]
-            lines.append(f"| **mean over {len(complete)} tasks** | | " + " | ".join(avg) + " | "
-                         + " | ".join(cells) + " |")
-        lines.append("")
+            body.append([f"**mean over {len(complete)} tasks**", "", *avg, *cells])
+        header = ["task", "seeds x episodes", *methods, *(x for m in COMPARED for x in (f"{m} - BC", "verdict"))]
+        lines += markdown_table(header, body) + [""]
     return lines
 
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_json, write_text
 from vins_lerobot.study.jobs import dataset_path, train_policy
+from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.settings import QUICK
 
 RL_TASKS = ("push", "pick")
@@ -145,20 +146,20 @@ def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
         runs.setdefault((r["job"]["task"], r["job"]["method"]), []).append(r["curve"])
     names = {v: k for k, v in RL_METHODS.items()}
     lines = ["# VINS+RL against RL baselines", "", f"Success %, mean ± std over seeds; {meta}.", "", PAPER_CLAIM, ""]
-    header = " | ".join(f"{s:,} env steps" for s in CHECKPOINT_STEPS)
+    header = [f"{s:,} env steps" for s in CHECKPOINT_STEPS]
     for task in [t for t in RL_TASKS if any(k[0] == t for k in runs)]:
         lines += [f"## {task}", ""]
         for metric, meaning in METRICS.items():
-            lines += [f"### {meaning}", "", f"| method | seeds | start | {header} |",
-                      "|---|---|---|" + "---|" * len(CHECKPOINT_STEPS)]
+            lines += [f"### {meaning}", ""]
+            rows = []
             for method in RL_METHODS.values():
                 curves = runs.get((task, method))
                 if not curves:
                     continue
                 cells = [mean_std_cell([success_at(c, steps, metric) for c in curves])
                          for steps in [0, *CHECKPOINT_STEPS]]
-                lines.append(f"| {names[method]} | {len(curves)} | " + " | ".join(cells) + " |")
-            lines.append("")
+                rows.append([names[method], str(len(curves)), *cells])
+            lines += markdown_table(["method", "seeds", "start", *header], rows) + [""]
     table = Path(out) / "rl_table.md"
     write_text(table, "\n".join(lines))
     fig, axes = plt.subplots(1, len(RL_TASKS), figsize=(6 * len(RL_TASKS), 4), squeeze=False)

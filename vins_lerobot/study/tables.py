@@ -14,6 +14,8 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.eval.rollout import OUTCOMES
+from vins_lerobot.study.markdown import markdown_table
+from vins_lerobot.study.records import outcome_array
 from vins_lerobot.study.settings import (
     CURVE_METHODS,
     DEMO_CURVE_METHODS,
@@ -59,8 +61,7 @@ def collect_episodes(results: list[dict]) -> dict:
             if episodes is None:  # a result written before per-episode outcomes were kept
                 continue
             for measure in MEASURES:
-                outcome = np.frombuffer(episodes[measure].encode(), dtype=np.uint8) - ord("0")
-                table[(*setting, method, point)][measure][job["seed"]] = outcome.astype(float)
+                table[(*setting, method, point)][measure][job["seed"]] = outcome_array(episodes[measure])
     return table
 
 
@@ -114,25 +115,28 @@ def _seeds(table: dict, key: tuple) -> str:
 
 
 def table1_markdown(table: dict, regime: str) -> str:
-    lines = ["| setting | seeds x episodes | measure | BC | VINS | VINS - BC [95% CI] | verdict | VINS, search margin 0.1"
-             " | margin - BC [95% CI] | verdict | paper BC | paper VINS |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    header = ["setting", "seeds x episodes", "measure", "BC", "VINS", "VINS - BC [95% CI]", "verdict",
+              "VINS, search margin 0.1", "margin - BC [95% CI]", "verdict", "paper BC", "paper VINS"]
+    rows = []
     for d in _datasets(table, regime, TABLE1_METHODS):
         for measure, words in MEASURES.items():
             bc, vins, margin = ((regime, d, m, None) for m in ("BC", "VINS", MARGIN_METHOD))
             paper = [PAPER.get(m, {}).get(d) for m in TABLE1_METHODS] if measure == "success" else [None, None]
-            lines.append(f"| {_title(d)} | {_seeds(table, vins)} | {words} | {_rate_cell(table.get(bc), measure)} | "
-                         f"{_rate_cell(table.get(vins), measure)} | "
-                         + " | ".join(_diff_cells(table, vins, bc, measure)) + " | "
-                         + f"{_rate_cell(table.get(margin), measure)} | "
-                         + " | ".join(_diff_cells(table, margin, bc, measure)) + " | "
-                         + " | ".join(f"{p[0]:.1f} ± {p[1]:.1f}" if p else "" for p in paper) + " |")
-    return "\n".join(lines)
+            rows.append([_title(d), _seeds(table, vins), words, _rate_cell(table.get(bc), measure),
+                         _rate_cell(table.get(vins), measure), *_diff_cells(table, vins, bc, measure),
+                         _rate_cell(table.get(margin), measure), *_diff_cells(table, margin, bc, measure),
+                         *(_paper_cell(p) for p in paper)])
+    return "\n".join(markdown_table(header, rows))
+
+
+def _paper_cell(paper: tuple[float, float] | None) -> str:
+    return f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else ""
 
 
 def table2_markdown(table: dict, regime: str) -> str:
-    lines = ["| setting | method | seeds x episodes | measure | success % | method - VINS [95% CI] | verdict | paper |",
-             "|---|---|---|---|---|---|---|---|"]
+    header = ["setting", "method", "seeds x episodes", "measure", "success %", "method - VINS [95% CI]", "verdict",
+              "paper"]
+    rows = []
     for d in _datasets(table, regime, TABLE2_METHODS, ablations=True):
         vins = (regime, d, "VINS", None)
         for method in TABLE2_METHODS:
@@ -141,11 +145,9 @@ def table2_markdown(table: dict, regime: str) -> str:
                 continue
             for measure, words in MEASURES.items():
                 paper = PAPER.get(method, {}).get(d) if measure == "success" else None
-                lines.append(f"| {_title(d)} | {method} | {_seeds(table, key)} | {words} | "
-                             f"{_rate_cell(table.get(key), measure)} | "
-                             + " | ".join(_diff_cells(table, key, vins, measure)) + " | "
-                             + (f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "") + " |")
-    return "\n".join(lines)
+                rows.append([_title(d), method, _seeds(table, key), words, _rate_cell(table.get(key), measure),
+                             *_diff_cells(table, key, vins, measure), _paper_cell(paper)])
+    return "\n".join(markdown_table(header, rows))
 
 
 def outcome_table(results: list[dict], regime: str) -> str:
@@ -157,16 +159,14 @@ def outcome_table(results: list[dict], regime: str) -> str:
             key = (f"{r['job']['task']}_{r['job']['n_demos']}", method)
             counts[key] += np.array([summary["outcomes"][o] for o in OUTCOMES])
     order = [*METHODS, EXPERT]
-    lines = ["| dataset | method | " + " | ".join(o.replace("_", " ") for o in OUTCOMES) + " |",
-             "|---|---|" + "---|" * len(OUTCOMES)]
     def by_task_count_method(item):
         (dataset, method), _ = item
         task, n = dataset.split("_")
         return task, int(n), order.index(method)
 
-    for (dataset, method), c in sorted(counts.items(), key=by_task_count_method):
-        lines.append(f"| {_title(dataset)} | {method} | " + " | ".join(str(x) for x in c) + " |")
-    return "\n".join(lines)
+    rows = [[_title(dataset), method, *(str(x) for x in c)]
+            for (dataset, method), c in sorted(counts.items(), key=by_task_count_method)]
+    return "\n".join(markdown_table(["dataset", "method", *(o.replace("_", " ") for o in OUTCOMES)], rows))
 
 
 def _save(fig, path: Path) -> None:
@@ -211,9 +211,9 @@ def demo_counts(table: dict, task: str, regime: str) -> list[int]:
 
 
 def demos_markdown(table: dict, regimes: list[str]) -> str:
-    lines = ["| task | demos | regime | seeds x episodes | measure | " + " | ".join(DEMO_CURVE_METHODS)
-             + " | VINS - BC [95% CI] | verdict | margin - BC [95% CI] | verdict |",
-             "|---|---|---|---|---|" + "---|" * (len(DEMO_CURVE_METHODS) + 4)]
+    header = ["task", "demos", "regime", "seeds x episodes", "measure", *DEMO_CURVE_METHODS, "VINS - BC [95% CI]",
+              "verdict", "margin - BC [95% CI]", "verdict"]
+    rows = []
     for task in sorted({d.split("_")[0] for (_, d, m, _) in _keys(table) if m in CURVE_METHODS} - {"reach"}):
         for regime in regimes:
             for n in demo_counts(table, task, regime):
@@ -221,10 +221,9 @@ def demos_markdown(table: dict, regimes: list[str]) -> str:
                 for measure, words in MEASURES.items():
                     cells = [_rate_cell(table.get((regime, d, m, None)), measure) for m in DEMO_CURVE_METHODS]
                     bc, vins, margin = ((regime, d, m, None) for m in ("BC", "VINS", MARGIN_METHOD))
-                    lines.append(f"| {TASK_TITLES[task]} | {n} | {regime} | {_seeds(table, vins)} | {words} | "
-                                 + " | ".join(cells) + " | " + " | ".join(_diff_cells(table, vins, bc, measure)) + " | "
-                                 + " | ".join(_diff_cells(table, margin, bc, measure)) + " |")
-    return "\n".join(lines)
+                    rows.append([TASK_TITLES[task], str(n), regime, _seeds(table, vins), words, *cells,
+                                 *_diff_cells(table, vins, bc, measure), *_diff_cells(table, margin, bc, measure)])
+    return "\n".join(markdown_table(header, rows))
 
 
 def demos_chart(table: dict, regimes: list[str], path: Path) -> None:
@@ -296,9 +295,7 @@ def _drop_cells(cells: dict, zero: dict, other: str, measure: str) -> list[str]:
 
 def perturbation_markdown(rows: list[dict]) -> str:
     methods = [EXPERT, *CURVE_METHODS]
-    lines = ["| setting | perturbation | measure | " + " | ".join(methods)
-             + " | VINS's drop - BC's drop [95% CI] | verdict |",
-             "|---|---|---|" + "---|" * (len(methods) + 2)]
+    lines = []
     for row in rows:
         cells, zero = row["cells"], row["zero"]
         for measure, words in MEASURES.items():
@@ -307,9 +304,9 @@ def perturbation_markdown(rows: list[dict]) -> str:
             if row["magnitude"] > 0 and all(cells.get(m) and zero.get(m) for m in ("VINS", "BC")):
                 diff = _drop_cells(cells, zero, "BC", measure)
             what = "none" if row["magnitude"] == 0 else f"{row['kind']} {row['magnitude']:g} m"
-            lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {what} | {words} | "
-                         + " | ".join(rate_cells) + " | " + " | ".join(diff) + " |")
-    return "\n".join(lines)
+            lines.append([f"{_title(row['dataset'])}, {row['regime']}", what, words, *rate_cells, *diff])
+    header = ["setting", "perturbation", "measure", *methods, "VINS's drop - BC's drop [95% CI]", "verdict"]
+    return "\n".join(markdown_table(header, lines))
 
 
 def perturbation_chart(rows: list[dict], path: Path) -> None:
@@ -419,8 +416,7 @@ def _on_seeds(cell: dict | None, like: dict | None) -> dict | None:
 def peers_markdown(table: dict) -> str:
     """Per setting and peer: BC, VINS and the peer (on the peer's training seeds), VINS - peer with its interval
     and verdict; then, per perturbation, each one's success and VINS's drop - the peer's."""
-    lines = ["| setting | peer | seeds x episodes | measure | BC | VINS | peer | VINS - peer [95% CI] | verdict |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for regime, d in peer_settings(table):
         for peer in PEER_METHODS:
             key = (regime, d, peer, None)
@@ -429,26 +425,27 @@ def peers_markdown(table: dict) -> str:
             vins = (regime, d, "VINS", None)
             bc_cell, vins_cell = (_on_seeds(table.get((regime, d, m, None)), table[key]) for m in ("BC", "VINS"))
             for measure, words in MEASURES.items():
-                lines.append(f"| {_title(d)}, {regime} | {peer} | {_seeds(table, key)} | {words} | "
-                             f"{_rate_cell(bc_cell, measure)} | {_rate_cell(vins_cell, measure)} | "
-                             f"{_rate_cell(table.get(key), measure)} | "
-                             + " | ".join(_diff_cells(table, vins, key, measure)) + " |")
-    rows = [r for r in perturbation_rows(table, ["VINS", *PEER_METHODS]) if r["magnitude"] > 0
-            and (r["regime"], r["dataset"]) in peer_settings(table)]
+                rows.append([f"{_title(d)}, {regime}", peer, _seeds(table, key), words, _rate_cell(bc_cell, measure),
+                             _rate_cell(vins_cell, measure), _rate_cell(table.get(key), measure),
+                             *_diff_cells(table, vins, key, measure)])
+    lines = markdown_table(["setting", "peer", "seeds x episodes", "measure", "BC", "VINS", "peer",
+                            "VINS - peer [95% CI]", "verdict"], rows)
+    perturbed = [r for r in perturbation_rows(table, ["VINS", *PEER_METHODS]) if r["magnitude"] > 0
+                 and (r["regime"], r["dataset"]) in peer_settings(table)]
+    rows = []
+    for row in perturbed:
+        cells, zero = row["cells"], row["zero"]
+        for peer in PEER_METHODS:
+            if not (cells.get(peer) and zero.get(peer) and cells.get("VINS") and zero.get("VINS")):
+                continue
+            rows.append([f"{_title(row['dataset'])}, {row['regime']}", f"{row['kind']} {row['magnitude']:g} m", peer,
+                         _rate_cell(_on_seeds(cells["VINS"], cells[peer]), "success"),
+                         _rate_cell(cells[peer], "success"), *_drop_cells(cells, zero, peer, "success")])
     if rows:
         lines += ["", "Under perturbation (success at any step; the drop is against the same seeds and episodes"
-                  " unperturbed; positive: VINS loses less):", "",
-                  "| setting | perturbation | peer | VINS | peer | VINS's drop - peer's drop [95% CI] | verdict |",
-                  "|---|---|---|---|---|---|---|"]
-        for row in rows:
-            cells, zero = row["cells"], row["zero"]
-            for peer in PEER_METHODS:
-                if not (cells.get(peer) and zero.get(peer) and cells.get("VINS") and zero.get("VINS")):
-                    continue
-                diff = _drop_cells(cells, zero, peer, "success")
-                lines.append(f"| {_title(row['dataset'])}, {row['regime']} | {row['kind']} {row['magnitude']:g} m |"
-                             f" {peer} | {_rate_cell(_on_seeds(cells['VINS'], cells[peer]), 'success')} |"
-                             f" {_rate_cell(cells[peer], 'success')} | " + " | ".join(diff) + " |")
+                  " unperturbed; positive: VINS loses less):", ""]
+        lines += markdown_table(["setting", "perturbation", "peer", "VINS", "peer",
+                                 "VINS's drop - peer's drop [95% CI]", "verdict"], rows)
     return "\n".join(lines)
 
 
