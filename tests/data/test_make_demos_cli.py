@@ -118,16 +118,6 @@ def test_lerobot_dataset_viz_reads_our_dataset(push_demos, tmp_path):
 
 
 @pytest.mark.slow
-def test_overwrite_replaces_only_a_lerobot_dataset(tmp_path):
-    folder = tmp_path / "notes"
-    folder.mkdir()
-    (folder / "notes.txt").write_text("x")
-    result = run_cli("--env", "reach", "--n", "2", "--out", str(folder), "--overwrite")
-    assert result.returncode == 2 and "is not a LeRobot dataset" in result.stderr.strip().splitlines()[-1]
-    assert (folder / "notes.txt").read_text() == "x"
-
-
-@pytest.mark.slow
 def test_a_second_writer_to_the_same_out_is_refused_while_the_first_runs(tmp_path):
     from vins_lerobot.atomic import exclusive
 

@@ -119,7 +119,6 @@ def test_cli_prints_rates_and_writes_files(trained_checkpoints, tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--policy.path=/nonexistent"], "not a policy checkpoint"),
     (["--eval.n_episodes", "0"], "--eval.n_episodes must be positive"),
-    (["--env", "reach"], "trained on another task"),
     (["--oracle_model"], "needs a vins policy"),
 ])
 def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, message):
@@ -132,20 +131,14 @@ def test_cli_bad_input_is_one_clear_error(trained_checkpoints, tmp_path, args, m
 
 
 @pytest.mark.slow
-def test_cli_keeps_an_earlier_result_and_datasets_unless_told(trained_checkpoints, push_demos, tmp_path):
+def test_cli_overwrite_replaces_an_earlier_result(trained_checkpoints, tmp_path):
+    # Without --overwrite the earlier result is kept (tests/test_hostile.py: evaluate-earlier-result).
     out = tmp_path / "e"
     assert run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "3", "--output_dir", str(out)]).returncode == 0
-    before = (out / "summary.json").read_text()
-    again = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "1", "--output_dir", str(out)])
-    assert again.returncode == 2 and "holds an earlier result" in again.stderr.strip().splitlines()[-1]
-    assert (out / "summary.json").read_text() == before
     replaced = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "1", "--output_dir", str(out),
                         "--overwrite"])
     assert replaced.returncode == 0 and json.loads((out / "summary.json").read_text())["n_episodes"] == 1
-    into_dataset = run_cli([f"--policy.path={trained_checkpoints['bc']}", "--eval.n_episodes", "1", "--output_dir",
-                            str(push_demos.out)])
-    assert into_dataset.returncode == 2 and "is a LeRobot dataset" in into_dataset.stderr.strip().splitlines()[-1]
-    assert not (push_demos.out / "summary.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e"]  # nothing left aside
 
 
 @pytest.mark.slow

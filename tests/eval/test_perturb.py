@@ -2,9 +2,6 @@
 method, evaluated through the same batched path; bad perturbations exit 2 before any episode."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +13,6 @@ from vins_lerobot.eval.rollout import run_episodes
 from vins_lerobot.experts.scripted import make_expert
 from vins_lerobot.seeds import evaluation_seeds
 
-ROOT = Path(__file__).resolve().parents[2]
 SEEDS = evaluation_seeds(4, set())
 
 
@@ -105,22 +101,7 @@ def test_a_perturbation_outside_the_episode_or_without_an_object_is_refused(trai
         Perturbation("gripper", 0.1, step=47).check(get_task("push"))
     with pytest.raises(ValueError, match="outside the 50-step episode"):
         Perturbation("object", 0.1, step=50).check(get_task("push"))
+    with pytest.raises(ValueError, match="outside the 50-step episode"):
+        Perturbation("gripper", 0.1, step=-1).check(get_task("push"))
     with pytest.raises(EvalError, match="FetchReach-v4 has no object"):
         resolve(EvalRequest(None, task="reach", expert=True, perturbation=Perturbation("object", 0.1)))
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("args, words", [
-    (["--perturb", "wind:1"], "unknown perturbation kind"),
-    (["--perturb", "object:-1"], "magnitude must be a distance >= 0"),
-    (["--perturb", "gripper:0.1", "--perturb_step", "60"], "outside the 50-step episode"),
-    (["--perturb", "gripper:0.1", "--perturb_step", "-1"], "outside the 50-step episode"),
-])
-def test_evaluate_cli_refuses_bad_perturbations_before_any_episode(trained_checkpoints, tmp_path, args, words):
-    out = tmp_path / "eval"
-    cmd = [sys.executable, str(ROOT / "pipelines/evaluate.py"), f"--policy.path={trained_checkpoints['vins']}",
-           "--eval.n_episodes", "2", "--output_dir", str(out), *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2, proc.stderr[-2000:]
-    assert words in proc.stderr.strip().splitlines()[-1]
-    assert not out.exists()

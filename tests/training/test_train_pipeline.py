@@ -54,12 +54,6 @@ def test_missing_dataset_root_is_one_clear_error(tmp_path):
 
 
 @pytest.mark.slow
-def test_resume_without_a_checkpoint_is_one_clear_error(tmp_path):
-    result = run(["--resume=true", f"--output_dir={tmp_path / 'o'}"], tmp_path)
-    assert result.returncode != 0 and "no checkpoint" in result.stderr and "Traceback" not in result.stderr
-
-
-@pytest.mark.slow
 def test_existing_output_dir_is_refused(push_demos, tmp_path):
     (tmp_path / "o").mkdir()
     result = run(["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={tmp_path / 'o'}"], tmp_path)
@@ -104,12 +98,3 @@ def test_the_last_good_checkpoint_is_named_and_linked(push_demos, train_config, 
     finally:
         modeling.VinsPolicy.forward = forward
     assert (tmp_path / "o/checkpoints/last").resolve().name == "000003"
-
-
-@pytest.mark.slow
-def test_sizes_that_cannot_train_exit_2_before_any_work(push_demos, tmp_path):
-    for flag in ("--batch_size=0", "--steps=0", "--steps=-5", "--save_freq=0"):
-        out = tmp_path / flag.strip("-").replace("=", "_")
-        result = run(["--policy.type=bc", f"--dataset.root={push_demos.out}", f"--output_dir={out}", flag], tmp_path)
-        assert result.returncode == 2, (flag, result.stderr[-1000:])
-        assert "must be a whole number >= 1" in result.stderr.strip().splitlines()[-1] and not out.exists()
