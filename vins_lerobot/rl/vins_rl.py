@@ -260,7 +260,7 @@ def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
 
 
 def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, optimizer,
-         buffer: ReplayBuffer, curve: list[dict], train_config: Path, options: dict) -> Path:
+         buffer: ReplayBuffer, curve: list[dict], train_config: Path | None, options: dict) -> Path:
     """checkpoints/<env steps>/ in LeRobot's layout, written beside and renamed into place; then `last`.
     Only the newest checkpoint keeps the replay buffer (tens of MB): resuming needs no other."""
     from lerobot.utils.train_utils import save_training_state, update_last_checkpoint
@@ -272,7 +272,8 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
         policy.save_pretrained(pretrained)
         preprocessor.save_pretrained(pretrained)
         postprocessor.save_pretrained(pretrained)
-        shutil.copy(train_config, pretrained / "train_config.json")  # evaluate.py reads the demos' seeds from it
+        if train_config is not None:  # evaluate.py reads the demos' seeds from it
+            shutil.copy(train_config, pretrained / "train_config.json")
         save_training_state(partial, env_steps, optimizer)
         buffer.save(partial / "training_state" / BUFFER_FILE)
         (partial / "training_state" / CURVE_FILE).write_text(json.dumps(curve))
