@@ -3,8 +3,8 @@
     python benchmarks/metaworld_step.py [--task push-v3] [--steps 200] [--rounds 7]
 
 Rows: one env step of the task (MuJoCo, 5 substeps), and one select_action of bc and of vins at its default
-search (k candidates through M and V) on one observation and on a batch of 10 (the evaluator's lockstep
-envs), per observation. The rows are timed in interleaved rounds, so a change in machine load hits every row
+search (k = 200 candidates through M and V) and at each `--k`, on one observation and on a batch of 10 (the
+evaluator's lockstep envs), per observation. The rows are timed in interleaved rounds, so a change in machine load hits every row
 alike; each row's ratio to the env step is taken within a round, and the median round and the range are
 printed. The networks are freshly initialised on a small dataset of the task: their cost does not depend on
 the weights. Target: vins per observation <= the env step, in the evaluator's batch.
@@ -32,9 +32,10 @@ def main() -> None:
     p.add_argument("--task", default="push-v3")
     p.add_argument("--steps", type=int, default=200, help="env steps timed per round (select_action: half as many)")
     p.add_argument("--rounds", type=int, default=7, help="interleaved rounds; the median and range are printed")
+    p.add_argument("--k", type=int, nargs="*", default=[50], help="vins rows with fewer search candidates too")
     a = p.parse_args()
-    if a.steps < 2 or a.rounds < 1:
-        p.error(f"--steps must be >= 2 and --rounds >= 1, got {a.steps} and {a.rounds}")
+    if a.steps < 2 or a.rounds < 1 or any(k < 1 for k in a.k):
+        p.error(f"--steps must be >= 2, --rounds and every --k >= 1, got {a.steps}, {a.rounds} and {a.k}")
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
@@ -61,7 +62,9 @@ def main() -> None:
         root = Path(tmp) / "demos"
         make_demos(DemoConfig(task=task.env_id, n=1, out=root), progress=False)
         meta = LeRobotDataset(f"local/{root.name}", root=root).meta
-        for name, cfg in (("bc", BcConfig()), ("vins", VinsConfig())):
+        configs = [("bc", BcConfig()), ("vins", VinsConfig())]
+        configs += [(f"vins k={k}", VinsConfig(n_candidates=k)) for k in a.k if k != VinsConfig.n_candidates]
+        for name, cfg in configs:
             policy = make_policy(cfg, ds_meta=meta).eval()
             pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
             for n in (1, 10):
@@ -79,7 +82,7 @@ def main() -> None:
     print(f"metaworld/{a.task}, one torch thread, {a.rounds} interleaved rounds (median [min, max] of the rounds):")
     for label, values in ms.items():
         v, ratio = np.array(values), np.array(values) / env_ms
-        print(f"  {label:50s} {np.median(v):7.3f} ms   {np.median(ratio):5.2f}x the env step"
+        print(f"  {label:56s} {np.median(v):7.3f} ms   {np.median(ratio):5.2f}x the env step"
               f" [{ratio.min():.2f}, {ratio.max():.2f}]")
 
 

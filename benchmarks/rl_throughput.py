@@ -1,7 +1,8 @@
-"""Env steps/s and updates/s of VINS+RL (`pipelines/train_rl.py`'s loop), next to bare env stepping and the
-SAC + HER baseline at the same update ratio, and the projected time of 1e5 env steps.
+"""Env steps/s and updates/s of VINS+RL (`pipelines/train_rl.py`'s loop), next to bare env stepping, the
+SAC + HER baseline at the same update ratio and the RLPD-style peer (LeRobot's SAC, 10 critics, at its default
+0.5 update steps an env step), and the projected time of 1e5 env steps.
 
-    python benchmarks/rl_throughput.py --vins <vins pretrained_model> [--env_steps 5000]
+    python benchmarks/rl_throughput.py --vins <vins pretrained_model> [--env_steps 5000] [--rlpd_steps 2000]
 
 Every row runs in this process on one core, one after the other. Target: 1e5 env steps with the
 default stages (N_inner 500 per 1,000 env steps) in under an hour.
@@ -9,6 +10,7 @@ default stages (N_inner 500 per 1,000 env steps) in under an hour.
 
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -40,12 +42,26 @@ def sac_rate(task, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def rlpd_rates(root: Path, out: Path, steps: int) -> tuple[float, float, float]:
+    """The RLPD-style peer's env steps/s collecting, update steps/s, and env steps/s overall, once learning has
+    started (the 1,000 random-action steps before it are not timed)."""
+    from vins_lerobot.rl.rlpd import RLPDConfig, train_rlpd
+
+    warm = RLPDConfig(root, out, env_steps=1000, eval_freq=1000, eval_episodes=1)
+    train_rlpd(warm, log=lambda *_: None)
+    start = time.perf_counter()
+    r = train_rlpd(replace(warm, env_steps=1000 + steps, eval_freq=steps), log=lambda *_: None)
+    wall = time.perf_counter() - start
+    return r["env_steps_this_run"] / r["collect_seconds"], r["updates_this_run"] / r["update_seconds"], steps / wall
+
+
 def main() -> None:
     p = ArgumentParser(description=__doc__)
     p.add_argument("--vins", type=Path, required=True, help="a vins pretrained_model")
     p.add_argument("--env", default="push")
     p.add_argument("--env_steps", type=int, default=5000, help="VINS+RL env steps to time (a multiple of 1,000)")
     p.add_argument("--sac_steps", type=int, default=2000)
+    p.add_argument("--rlpd_steps", type=int, default=1000, help="RLPD env steps to time (a multiple of 50)")
     a = p.parse_args()
     torch.set_num_threads(1)
     task = get_task(a.env)
@@ -65,11 +81,17 @@ def main() -> None:
             print(f"VINS+RL {name}: {collect:.0f} env steps/s collecting ({collect / bare:.2f}x bare),"
                   f" {update:.0f} updates/s; overall {overall:.0f} env steps/s with updates and 2 evaluations of"
                   f" 10 episodes: 1e5 env steps in about {1e5 / overall / 60:.0f} min")
+        from vins_lerobot.checkpoints import checkpoint_dataset_root
+
+        rlpd_collect, rlpd_updates, rlpd = rlpd_rates(checkpoint_dataset_root(a.vins), Path(tmp) / "rlpd", a.rlpd_steps)
     sac = sac_rate(task, a.sac_steps)
     print(f"bare env, random actions: {bare:.0f} steps/s")
     study = overall_rates["study (VINS_RL_OPTIONS)"]
     print(f"SAC + HER (0.5 updates per env step): {sac:.0f} env steps/s overall, {study / sac:.1f}x fewer than"
           f" the study's VINS+RL; 1e5 env steps in about {1e5 / sac / 60:.0f} min")
+    print(f"RLPD-style SAC (10 critics, batch 256, 0.5 update steps per env step): {rlpd_collect:.0f} env steps/s"
+          f" collecting, {rlpd_updates:.1f} update steps/s; {rlpd:.1f} env steps/s overall, {study / rlpd:.1f}x fewer"
+          f" than the study's VINS+RL; 1e5 env steps in about {1e5 / rlpd / 3600:.1f} h")
 
 
 if __name__ == "__main__":

@@ -236,12 +236,13 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=50)),
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
                                                help="a subset of vins_rl vins_rl_self_imitation sac_her sac_her_demos"
-                                                    " (default: all four)")),
+                                                    " rlpd (default: all five)")),
         "rl_baseline_seeds": (("--rl_baseline_seeds",), dict(type=int, default=None,
                                                              help="seeds of the SAC baselines (default: --seeds)")),
         "rl_extra": (("--rl_set",), dict(dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                                          help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps,"
-                                              " learning_starts, offline_steps")),
+                                              " learning_starts, offline_steps; rlpd's num_critics, utd_ratio,"
+                                              " update_every")),
         "curve_methods": (("--curve_methods",), dict(nargs="+", default=None, metavar="METHOD",
                                                      help="default: bc vins (vins_lerobot/study/curves.py lists the"
                                                           " others)")),

@@ -25,7 +25,7 @@ TINY = dict(eval_episodes=2, learning_starts=50, batch_size=32, num_critics=4)
 
 def buffers(push_demos, cfg):
     policy, pre, _ = sac_policy(cfg, push_demos.out)
-    demos = demo_transitions(pre, push_demos.out)
+    demos = demo_transitions(policy, pre, push_demos.out)
     offline = ReplayBuffer(len(demos["s"]), demos["s"].shape[1], 0, demos["a"].shape[1])
     offline.add(**demos)
     online = ReplayBuffer(64, demos["s"].shape[1], 0, demos["a"].shape[1])

@@ -45,9 +45,10 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
             "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
     result = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "8 RL jobs, 0 already done" in result.stdout
+    assert "10 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
-    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "SAC + HER", "SAC + HER + demos + BC"):
+    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "SAC + HER", "SAC + HER + demos + BC",
+                   "RLPD-style SAC (LeRobot)"):
         assert has_row(table, method, "1")
     assert (tmp_path / "rl_curves.png").is_file()
     import json
@@ -55,7 +56,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     si = json.loads((tmp_path / "rl/raw/push/vins_rl_self_imitation/seed0.json").read_text())["options"]
     assert si["bc_on_successes"] is True and {**si, "bc_on_successes": False} != si
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "8 RL jobs, 8 already done" in again.stdout
+    assert again.returncode == 0 and "10 RL jobs, 10 already done" in again.stdout
     # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
     path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
     r = json.loads(path.read_text())
@@ -73,10 +74,10 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]
     vins = ("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2
-    each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + vins] * 2 + [vins]
+    each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("rlpd",) * 2 + vins] * 2 + [vins]
     assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]
     assert {(j.task, j.method, j.seed) for j in jobs} == (
-        {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos") for s in range(2)}
+        {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos", "rlpd") for s in range(2)}
         | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation") for s in range(3)})
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
     assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}

@@ -132,9 +132,9 @@ class Acting:
         return torch.tanh(means) if self.mode == "mean" else actions
 
 
-def observation(batch: dict) -> torch.Tensor:
-    """The preprocessed state features, concatenated: one buffer row (the buffer's goal stays empty)."""
-    return torch.cat([batch[k] for k in (OBS_STATE, OBS_ENV_STATE) if k in batch], dim=-1)
+def observation(batch: dict, policy) -> torch.Tensor:
+    """The policy's preprocessed state features, concatenated: one buffer row (the buffer's goal stays empty)."""
+    return torch.cat([batch[k] for k in policy.config.input_features], dim=-1)
 
 
 def as_features(x: torch.Tensor, policy) -> dict[str, torch.Tensor]:
@@ -146,12 +146,13 @@ def as_features(x: torch.Tensor, policy) -> dict[str, torch.Tensor]:
     return out
 
 
-def demo_transitions(pre, root: Path) -> dict[str, torch.Tensor]:
+def demo_transitions(policy, pre, root: Path) -> dict[str, torch.Tensor]:
     """The demonstrations' transitions with a next frame, normalised by SAC's processor; r = -1 a step until
     success, as VINS+RL's; no demonstration frame is terminal (their episodes end at the time limit)."""
     from vins_lerobot.policies.transitions import DatasetTransitions
 
-    demos = DatasetTransitions(root, [OBS_STATE], OBS_ENV_STATE, pre, gamma=1.0)
+    first, *rest = policy.config.input_features  # the buffer row's order: observation(batch, policy)'s
+    demos = DatasetTransitions(root, [first], rest[0] if rest else None, pre, gamma=1.0)
     rows = demos.real_next.nonzero().squeeze(-1)
     s = torch.cat([demos.state, demos.goal], dim=-1)
     action = demos.executed_action if demos.executed_action is not None else demos.action
@@ -209,7 +210,7 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     torch.manual_seed(cfg.seed)
     policy, pre, post = sac_policy(cfg, root)
     optimizers = make_optimizers(policy)
-    demos = demo_transitions(pre, root)
+    demos = demo_transitions(policy, pre, root)
     offline = ReplayBuffer(len(demos["s"]), demos["s"].shape[1], 0, demos["a"].shape[1])
     offline.add(**demos)
     if last.is_dir():
@@ -241,7 +242,7 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     def record(t: int, batch: dict, action: torch.Tensor, steps: list) -> None:
         nonlocal step, logs
         next_batch = pre(observation_batch(task, [s[0] for s in steps]))
-        online.add(s=observation(batch), s_next=observation(next_batch), g=torch.zeros(len(steps), 0), a=action,
+        online.add(s=observation(batch, policy), s_next=observation(next_batch, policy), g=torch.zeros(len(steps), 0), a=action,
                    r=torch.tensor([float(task.success(s[4])) - 1.0 for s in steps]),
                    terminal=torch.tensor([bool(s[2]) for s in steps]))  # a time limit is a cut, not an end
         before, step = step, step + len(steps)

@@ -18,7 +18,8 @@ from vins_lerobot.study.settings import QUICK
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
 RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation", "SAC + HER": "sac_her",
-              "SAC + HER + demos + BC": "sac_her_demos"}
+              "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
+RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 # The study's VINS+RL (docs/rl.md, "The study's variant"): search around BC (around a = 0 starts from the weak w/o-BC
 # policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
@@ -93,6 +94,15 @@ def run_rl_job(job: RLJob) -> dict:
                        output_dir=run_dir,
                        **{k: v for k, v in job.extra.items() if k in ("n_collect", "n_inner", "n_envs", "batch_size")})
         result = train_rl(cfg, progress=False, log=lambda *_: None)  # resumes a killed job from its checkpoint
+        curve, seconds = result["curve"], result["collect_seconds"] + result["update_seconds"]
+    elif job.method == "rlpd":
+        from vins_lerobot.rl.rlpd import RLPDConfig, train_rlpd
+
+        run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
+        cfg = RLPDConfig(data, run_dir, task=job.task, env_steps=job.env_steps, eval_freq=job.eval_freq,
+                         eval_episodes=job.eval_episodes, seed=job.seed,
+                         **{k: v for k, v in job.extra.items() if k in RLPD_EXTRA})
+        result = train_rlpd(cfg, log=lambda *_: None)  # resumes a killed job from its checkpoint
         curve, seconds = result["curve"], result["collect_seconds"] + result["update_seconds"]
     else:
         seeds = evaluation_seeds(job.eval_episodes, dataset_seeds(data))  # the same seeds as train_rl's
