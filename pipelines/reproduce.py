@@ -235,8 +235,8 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=5000)),
         "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=50)),
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
-                                               help="a subset of vins_rl vins_rl_self_imitation sac_her sac_her_demos"
-                                                    " rlpd (default: all five)")),
+                                               help="a subset of vins_rl vins_rl_self_imitation vins_rl_paper sac_her"
+                                                    " sac_her_demos rlpd (default: all six)")),
         "rl_baseline_seeds": (("--rl_baseline_seeds",), dict(type=int, default=None,
                                                              help="seeds of the SAC baselines (default: --seeds)")),
         "rl_extra": (("--rl_set",), dict(dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",

@@ -49,3 +49,29 @@ def test_a_lock_is_held_once_a_process_refuses_another_and_leaves_nothing_behind
     with atomic.exclusive(out, "--out"), atomic.exclusive(out, "--out"):  # a stage inside a stage: taken again
         assert in_child(forget=False) == 0 and in_child(forget=True) == 3
     assert list(tmp_path.iterdir()) == []  # no lock file, and no folder the run made and left empty
+
+
+def test_a_waiting_lock_takes_over_when_the_holder_ends(tmp_path):
+    import os
+    import time
+
+    from vins_lerobot import atomic
+
+    out, started = tmp_path / "run", tmp_path / "started"
+    pid = os.fork()
+    if pid == 0:  # a process of its own holding the lock for half a second
+        atomic._held.clear()
+        atomic._taken_by.clear()
+        with atomic.exclusive(out, "--out"):
+            started.touch()
+            time.sleep(0.5)
+            (tmp_path / "first").touch()
+        os._exit(0)
+    while not started.exists():
+        time.sleep(0.01)
+    with pytest.raises(atomic.Busy):
+        with atomic.exclusive(out, "--out"):
+            pass
+    with atomic.exclusive(out, "--out", wait=True):  # waits for the holder, then holds it
+        assert (tmp_path / "first").exists()
+    os.waitpid(pid, 0)

@@ -137,9 +137,10 @@ def drop_locks() -> None:
 
 
 @contextlib.contextmanager
-def exclusive(path: Path, flag: str, what: str | None = None) -> Iterator[None]:
+def exclusive(path: Path, flag: str, what: str | None = None, wait: bool = False) -> Iterator[None]:
     """One run writes `path` at a time: a lock on a hidden `.<name>.lock` beside it, holding the holder's pid. A
-    second run is refused with a `Busy` naming it; the kernel drops a killed holder's lock, so none goes stale.
+    second run is refused with a `Busy` naming it (with `wait`, it waits for the first to finish); the kernel drops
+    a killed holder's lock, so none goes stale.
     Where no file can be made beside `path` there is no lock (nor anything to protect: the stage's own check that
     it can write refuses it)."""
     lock = sibling(Path(os.path.abspath(path)), ".lock")  # abspath: "." has a name
@@ -153,7 +154,7 @@ def exclusive(path: Path, flag: str, what: str | None = None) -> Iterator[None]:
         return
     made = _missing_folders(lock.parent)  # made for the lock: removed with it where the run wrote nothing there
     try:
-        fd = _lock(lock, what or str(path), flag)
+        fd = _lock(lock, what or str(path), flag, wait)
     except Busy:
         _remove_empty(made)
         raise
@@ -200,7 +201,7 @@ def _remove_empty(folders: list[Path]) -> None:
             return
 
 
-def _lock(lock: Path, what: str, flag: str) -> int | None:
+def _lock(lock: Path, what: str, flag: str, wait: bool = False) -> int | None:
     for _ in range(10):
         try:
             lock.parent.mkdir(parents=True, exist_ok=True)
@@ -208,7 +209,7 @@ def _lock(lock: Path, what: str, flag: str) -> int | None:
         except OSError:
             return None
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.read(fd, 32).decode(errors="replace").strip()
             os.close(fd)

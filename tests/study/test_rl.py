@@ -45,9 +45,10 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
             "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
     result = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "10 RL jobs, 0 already done" in result.stdout
+    assert "12 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
-    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "SAC + HER", "SAC + HER + demos + BC",
+    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL, the paper's Algorithm 3", "SAC + HER",
+                   "SAC + HER + demos + BC",
                    "RLPD-style SAC (LeRobot)"):
         assert has_row(table, method, "1")
     assert (tmp_path / "rl_curves.png").is_file()
@@ -55,8 +56,12 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
 
     si = json.loads((tmp_path / "rl/raw/push/vins_rl_self_imitation/seed0.json").read_text())["options"]
     assert si["bc_on_successes"] is True and {**si, "bc_on_successes": False} != si
+    assert json.loads((tmp_path / "rl/raw/push/vins_rl_paper/seed0.json").read_text())["options"] == {}
+    # The three VINS+RL rows of a seed start from one offline vins run, trained once and marked finished.
+    start = json.loads((tmp_path / "rl/runs/push/offline_vins/seed0.finished.json").read_text())
+    assert start["steps"] == 20 and start["checkpoint"] == "last"
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "10 RL jobs, 10 already done" in again.stdout
+    assert again.returncode == 0 and "12 RL jobs, 12 already done" in again.stdout
     # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
     path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
     r = json.loads(path.read_text())
@@ -73,12 +78,12 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
 
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]
-    vins = ("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2
+    vins = ("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2 + ("vins_rl_paper",) * 2
     each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("rlpd",) * 2 + vins] * 2 + [vins]
     assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]
     assert {(j.task, j.method, j.seed) for j in jobs} == (
         {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos", "rlpd") for s in range(2)}
-        | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation") for s in range(3)})
+        | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_paper") for s in range(3)})
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
     assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}
 
@@ -94,3 +99,25 @@ def test_reproduce_rl_rejects_an_unknown_method_before_any_work(tmp_path):
                              "--rl_methods", "ppo"], capture_output=True, text=True, timeout=300)
     assert result.returncode == 2 and "unknown --rl_methods ['ppo']" in result.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "o").exists()
+
+
+def test_vins_rl_starts_from_the_tables_study_s_checkpoint_when_it_was_trained_alike(trained_checkpoints, tmp_path):
+    import json
+    from dataclasses import asdict, replace
+
+    from vins_lerobot.study.rl import RLJob, vins_checkpoint
+    from vins_lerobot.study.settings import QUICK, STANDARD
+
+    result = tmp_path / "raw/push_100_clean/vins/seed0.json"
+    result.parent.mkdir(parents=True)
+    checkpoint = str(trained_checkpoints["vins"])
+    result.write_text(json.dumps({"job": {"profile": asdict(STANDARD)}, "methods": {"VINS": {"policy_path": checkpoint}}}))
+    job = RLJob("push", "vins_rl", 0, str(tmp_path), 100, 100, 2)
+    assert vins_checkpoint(job) == trained_checkpoints["vins"]
+    # One trained otherwise is not today's VINS: VINS+RL would train its own (here it finds it already finished).
+    result.write_text(json.dumps({"job": {"profile": asdict(replace(QUICK, steps=20))},
+                                  "methods": {"VINS": {"policy_path": checkpoint}}}))
+    done = tmp_path / "rl/runs/push/offline_vins/seed0.finished.json"
+    done.parent.mkdir(parents=True)
+    done.write_text(json.dumps({"checkpoint": "best"}))
+    assert vins_checkpoint(job) == tmp_path / "rl/runs/push/offline_vins/seed0/checkpoints/best/pretrained_model"

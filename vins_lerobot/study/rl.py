@@ -13,11 +13,12 @@ import numpy as np
 from vins_lerobot.atomic import save_figure, write_json, write_text
 from vins_lerobot.study.jobs import dataset_path, train_policy
 from vins_lerobot.study.markdown import markdown_table
-from vins_lerobot.study.settings import QUICK
+from vins_lerobot.study.settings import QUICK, STANDARD, Profile
 
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
-RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation", "SAC + HER": "sac_her",
+RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation",
+              "VINS+RL, the paper's Algorithm 3": "vins_rl_paper", "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
 CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
@@ -29,7 +30,9 @@ CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
 VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamma": 0.98, "bootstrap_time_limit": True,
                    "clip_targets": True}
 # The same, plus an extension beyond the paper: pi_BC also learns from the agent's episodes that end at the goal.
-VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_self_imitation": {**VINS_RL_OPTIONS, "bc_on_successes": True}}
+# And the paper's own Algorithm 3 (train_rl.py's defaults: TD only, M updated, the search around a = 0 with alpha 1).
+VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_self_imitation": {**VINS_RL_OPTIONS, "bc_on_successes": True},
+                    "vins_rl_paper": {}}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
@@ -63,17 +66,38 @@ def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episode
     return sorted(jobs, key=lambda j: (j.seed, j.method in VINS_RL_VARIANTS))
 
 
+TRAINING_FIELDS = ("steps", "batch_size", "eval_freq", "eval_episodes")  # what makes two offline vins runs alike
+
+
 def vins_checkpoint(job: RLJob) -> Path:
-    """The study's offline vins run of this seed; trained here (quick profile) when the study has none."""
+    """VINS+RL's start: the offline vins checkpoint of this seed by the standard profile (bounded V, the stopping
+    rule's best checkpoint). The tables study's, where its result for this seed names one trained alike; otherwise
+    trained here once (`--rl_set offline_steps=N`: N steps of the quick profile, for tests). The RL jobs of one task
+    and seed share it: the second waits for the first."""
+    from vins_lerobot.atomic import exclusive
+
     n, regime = job.n_demos, RL_REGIME
     dataset = f"{job.task}_{n}_{regime}"
-    run_dir = Path(job.root) / "runs" / dataset / "vins" / f"seed{job.seed}"
-    checkpoint = run_dir / "checkpoints" / "last" / "pretrained_model"
-    if not checkpoint.is_dir():
-        steps = job.extra.get("offline_steps", QUICK.steps)
-        train_policy(dataset_path(Path(job.root), job.task, n, regime), run_dir, "vins", {},
-                     replace(QUICK, steps=steps), job.seed)
-    return checkpoint
+    steps = job.extra.get("offline_steps")
+    profile = asdict(STANDARD if steps is None else replace(QUICK, steps=steps))
+    study = Path(job.root) / "raw" / dataset / "vins" / f"seed{job.seed}.json"
+    if study.is_file():
+        result = json.loads(study.read_text())
+        path = Path(result["methods"]["VINS"]["policy_path"])
+        if (all(result["job"]["profile"].get(k) == profile[k] for k in TRAINING_FIELDS)
+                and (path / "model.safetensors").is_file()):
+            return path
+    run_dir = Path(job.root) / "rl" / "runs" / job.task / "offline_vins" / f"seed{job.seed}"
+    done = run_dir.parent / f"{run_dir.name}.finished.json"  # beside it: a killed training leaves checkpoints too
+    with exclusive(run_dir, "--work_dir", wait=True):
+        if done.is_file():
+            return run_dir / "checkpoints" / json.loads(done.read_text())["checkpoint"] / "pretrained_model"
+        trained = train_policy(dataset_path(Path(job.root), job.task, n, regime), run_dir, "vins", {},
+                               Profile(**profile), job.seed)
+        chosen = "best" if trained.best_step is not None else "last"  # the stopping rule's choice, if it ran
+        write_json(done, {"checkpoint": chosen, "best_step": trained.best_step, "steps": trained.steps,
+                          "profile": profile})
+        return run_dir / "checkpoints" / chosen / "pretrained_model"
 
 
 def run_rl_job(job: RLJob) -> dict:
