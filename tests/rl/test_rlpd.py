@@ -85,6 +85,7 @@ def test_a_run_checkpoints_and_a_resumed_run_ends_with_the_same_weights(push_dem
     ({"env_steps": 150, "eval_freq": 100}, "--env_steps must be a multiple of --eval_freq"),
     ({"discount": 1.0}, r"--discount must be in \[0, 1\)"),
     ({"utd_ratio": 0}, "--utd_ratio must be positive"),
+    ({"task": "pick"}, "are of FetchPush-v4, not FetchPickAndPlace-v4"),
 ])
 def test_bad_input_is_refused_before_any_work(push_demos, tmp_path, change, words):
     with pytest.raises(RLError, match=words):

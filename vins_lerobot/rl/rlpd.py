@@ -70,9 +70,13 @@ def validate(cfg: RLPDConfig):
         raise RLError(f"--discount must be in [0, 1), got {cfg.discount}")
     try:
         root = require_complete_dataset(cfg.dataset_root)
-        task = get_task(cfg.task or dataset_env_id(root) or "")
+        recorded = dataset_env_id(root)
+        task = get_task(cfg.task or recorded or "")
     except (IncompleteDatasetError, ValueError) as e:
         raise RLError(str(e)) from None
+    if recorded is not None and recorded != task.env_id:
+        raise RLError(f"the demonstrations at {root} are of {recorded}, not {task.env_id}: pass their task (or none)"
+                      " as --env, or demonstrations of this one")
     episode = cfg.n_envs * task.episode_steps
     if cfg.eval_freq % episode:
         raise RLError(f"--eval_freq must be a multiple of n_envs x {task.episode_steps} = {episode} (checkpoints fall"
@@ -286,9 +290,3 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
             "updates_this_run": counts["updates"], "collect_seconds": seconds["collect"],
             "update_seconds": seconds["update"],
             "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}}
-
-
-def throughput(result: dict) -> str:
-    """This run's env steps/s (collecting, updates excluded) and update steps/s."""
-    return (f"{result['env_steps_this_run'] / max(result['collect_seconds'], 1e-9):.0f} env steps/s collecting,"
-            f" {result['updates_this_run'] / max(result['update_seconds'], 1e-9):.1f} update steps/s")
