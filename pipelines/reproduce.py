@@ -115,8 +115,8 @@ def rl_part(a, p) -> Part:
         write_rl_results,
     )
 
-    seeds = 3 if a.seeds is None else a.seeds  # an explicit 0 is refused below, never replaced
-    baseline_seeds = seeds if a.rl_baseline_seeds is None else a.rl_baseline_seeds
+    seeds = 5 if a.seeds is None else a.seeds  # an explicit 0 is refused below, never replaced
+    baseline_seeds = min(seeds, 3) if a.rl_baseline_seeds is None else a.rl_baseline_seeds
     if min(seeds, baseline_seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
         p.error("--seeds, --rl_baseline_seeds, --rl_env_steps, --rl_eval_freq, --rl_eval_episodes and --rl_demos"
                 " must be positive")
@@ -232,13 +232,13 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
                                                       " none")),
         "rl_demos": (("--rl_demos",), dict(type=int, default=100, help="demonstrations per task the agents start from")),
         "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=100_000)),
-        "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=5000)),
-        "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=50)),
+        "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=10_000)),
+        "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=200)),
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
                                                help="a subset of vins_rl vins_rl_self_imitation vins_rl_paper sac_her"
                                                     " sac_her_demos rlpd (default: all six)")),
         "rl_baseline_seeds": (("--rl_baseline_seeds",), dict(type=int, default=None,
-                                                             help="seeds of the SAC baselines (default: --seeds)")),
+                                                             help="seeds of the SAC rows (default: 3, or --seeds if fewer)")),
         "rl_extra": (("--rl_set",), dict(dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
                                          help="smaller RL stages: n_collect, n_inner, n_envs, batch_size, bc_steps,"
                                               " learning_starts, offline_steps; rlpd's num_critics, utd_ratio,"
@@ -268,7 +268,8 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
     "curves": ("learning curves (validation success, V's bias), Push 100 and Pick 100 (--seeds 2, --steps 50000;"
                " results/curves/)",
                ("seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes", "curve_methods")),
-    "rl": ("VINS+RL against SAC + HER baselines, Push and Pick, clean demonstrations (--seeds 3; results/rl_*)",
+    "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick, clean demonstrations"
+           " (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps; results/rl_*)",
            ("seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
             "rl_baseline_seeds", "rl_extra")),
     "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"

@@ -25,10 +25,10 @@ def test_the_table_has_any_step_and_last_step_success_with_the_spread_over_seeds
     table, png = write_rl_results(tmp_path, tmp_path / "out", "test")
     text = table.read_text()
     reached, held = text.split("### goal held at the last step")
-    assert has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 4)
-    assert has_row(held, "VINS+RL", "2", *["30.0 ± 14.1"] * 4)
-    assert has_row(reached, "SAC + HER", "1", "10.0", "30.0", "-", "-")
-    assert has_row(held, "SAC + HER", "1", "0.0", "10.0", "-", "-")
+    assert has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 5)
+    assert has_row(held, "VINS+RL", "2", *["30.0 ± 14.1"] * 5)
+    assert has_row(reached, "SAC + HER", "1", "10.0", "10.0", "30.0", "-", "-")  # 1e4: the last point before it
+    assert has_row(held, "SAC + HER", "1", "0.0", "0.0", "10.0", "-", "-")
     assert "## pick" not in text and png.is_file()
 
 

@@ -21,7 +21,7 @@ RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self
               "VINS+RL, the paper's Algorithm 3": "vins_rl_paper", "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
-CHECKPOINT_STEPS = (20_000, 50_000, 100_000)
+CHECKPOINT_STEPS = (10_000, 20_000, 50_000, 100_000)
 # The study's VINS+RL (docs/rl.md, "The study's variant"): search around BC (around a = 0 starts from the weak w/o-BC
 # policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
 # V_target, and clip the targets to [-1/(1-gamma), 0] as HER does: with TD alone success fell towards BC's
