@@ -124,8 +124,13 @@ def rl_part(a, p) -> Part:
     if unknown:
         p.error(f"unknown --rl_methods {unknown}; choose from {sorted(RL_METHODS.values())}")
     work = a.work_dir or a.out
+    default_steps = 300_000 if a.rl_env_steps == 100_000 else a.rl_env_steps  # the profile's SAC rows run on to 3e5
+    baseline_steps = default_steps if a.rl_baseline_env_steps is None else a.rl_baseline_env_steps
+    if baseline_steps < a.rl_env_steps:
+        p.error(f"--rl_baseline_env_steps ({baseline_steps}) must be at least --rl_env_steps ({a.rl_env_steps}): the SAC"
+                " rows are compared with VINS+RL's up to there")
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
-                   a.rl_methods, baseline_seeds)
+                   a.rl_methods, baseline_seeds, baseline_steps)
     meta = (f"written at git commit {git_commit()} by `{command_line()}` from every result in {a.out / 'rl' / 'raw'}"
             f" (the seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
             " episodes per point")
@@ -237,6 +242,9 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
                                                help="a subset of vins_rl vins_rl_self_imitation vins_rl_paper sac_her"
                                                     " sac_her_demos rlpd (default: all six)")),
+        "rl_baseline_env_steps": (("--rl_baseline_env_steps",), dict(
+            type=int, default=None, help="env steps of the SAC rows (default: 300,000 with the default --rl_env_steps,"
+                                         " else --rl_env_steps)")),
         "rl_baseline_seeds": (("--rl_baseline_seeds",), dict(type=int, default=None,
                                                              help="seeds of the SAC rows (default: 3, or --seeds if fewer)")),
         "rl_extra": (("--rl_set",), dict(dest="rl_extra", type=parse_set, action="append", default=[], metavar="KEY=N",
@@ -271,7 +279,7 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
     "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick, clean demonstrations"
            " (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps; results/rl_*)",
            ("seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
-            "rl_baseline_seeds", "rl_extra")),
+            "rl_baseline_seeds", "rl_baseline_env_steps", "rl_extra")),
     "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"
                   " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",
                   ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps", "eval_freq",

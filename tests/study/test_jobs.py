@@ -181,6 +181,7 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["--demo_counts", "0"], "must be positive"),
     (["rl", "--seeds", "0"], "must be positive"),  # an explicit 0 never falls back to the default
     (["rl", "--rl_baseline_seeds", "0"], "must be positive"),
+    (["rl", "--rl_baseline_env_steps", "50000"], "--rl_baseline_env_steps (50000) must be at least --rl_env_steps"),
     (["curves", "--seeds", "0"], "must be positive"),
     # A flag the chosen part does not read is refused, never silently ignored.
     (["rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl` (only tables, peers, metaworld read it)"),

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from tests.study.markdown_rows import has_row
+from tests.study.markdown_rows import has_row, rows
 from vins_lerobot.study.rl import write_rl_results
 
 
@@ -29,7 +29,13 @@ def test_the_table_has_any_step_and_last_step_success_with_the_spread_over_seeds
     assert has_row(held, "VINS+RL", "2", *["30.0 ± 14.1"] * 5)
     assert has_row(reached, "SAC + HER", "1", "10.0", "10.0", "30.0", "-", "-")  # 1e4: the last point before it
     assert has_row(held, "SAC + HER", "1", "0.0", "0.0", "10.0", "-", "-")
-    assert "## pick" not in text and png.is_file()
+    assert "## pick" not in text and png.is_file() and "300,000 env steps" not in text
+    # A SAC row run on to 3e5 adds that column; the rows that stopped at 1e5 show none there.
+    long = tmp_path / "rl/raw/push/sac_her/seed1.json"
+    long.write_text(json.dumps({"job": {"task": "push", "method": "sac_her"},
+                                "curve": [point(s, 0.5, 0.5) for s in (0, 100_000, 300_000)]}))
+    reached = write_rl_results(tmp_path, tmp_path / "out", "test")[0].read_text().split("### goal held")[0]
+    assert rows(reached)[0][-1] == "300,000 env steps" and has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 5, "-")
 
 
 @pytest.mark.slow
@@ -84,6 +90,8 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
     assert {(j.task, j.method, j.seed) for j in jobs} == (
         {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos", "rlpd") for s in range(2)}
         | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_paper") for s in range(3)})
+    long = plan_rl(tmp_path, seeds=1, env_steps=100, eval_freq=100, eval_episodes=2, baseline_env_steps=300)
+    assert {(j.method in ("sac_her", "sac_her_demos", "rlpd"), j.env_steps) for j in long} == {(True, 300), (False, 100)}
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
     assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}
 

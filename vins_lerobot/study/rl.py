@@ -22,6 +22,7 @@ RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
 CHECKPOINT_STEPS = (10_000, 20_000, 50_000, 100_000)
+LONG_RUN_STEPS = (300_000,)  # the SAC rows' own end, a column once some run gets there
 # The study's VINS+RL (docs/rl.md, "The study's variant"): search around BC (around a = 0 starts from the weak w/o-BC
 # policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
 # V_target, and clip the targets to [-1/(1-gamma), 0] as HER does: with TD alone success fell towards BC's
@@ -56,12 +57,16 @@ class RLJob:
 
 
 def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
-            extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None):
+            extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None,
+            baseline_env_steps: int | None = None):
     """Every (task, method, seed) job, seed by seed (a cut-short run still compares every method) and within a
-    seed the slow SAC baselines first so that the two kinds share the workers."""
+    seed the slow SAC baselines first so that the two kinds share the workers. The SAC rows run on to
+    `baseline_env_steps` (default: env_steps), so a reader sees where each ends up."""
     methods = list(methods or RL_METHODS.values())
     n_seeds = {m: seeds if m in VINS_RL_VARIANTS or baseline_seeds is None else baseline_seeds for m in methods}
-    jobs = [RLJob(task, method, seed, str(root), env_steps, eval_freq, eval_episodes, n_demos, dict(extra or {}))
+    steps = {m: env_steps if m in VINS_RL_VARIANTS or baseline_env_steps is None else baseline_env_steps
+             for m in methods}
+    jobs = [RLJob(task, method, seed, str(root), steps[method], eval_freq, eval_episodes, n_demos, dict(extra or {}))
             for method in methods for seed in range(n_seeds[method]) for task in RL_TASKS]
     return sorted(jobs, key=lambda j: (j.seed, j.method in VINS_RL_VARIANTS))
 
@@ -180,7 +185,9 @@ def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
         runs.setdefault((r["job"]["task"], r["job"]["method"]), []).append(r["curve"])
     names = {v: k for k, v in RL_METHODS.items()}
     lines = ["# VINS+RL against RL baselines", "", f"Success %, mean ± std over seeds; {meta}.", "", PAPER_CLAIM, ""]
-    header = [f"{s:,} env steps" for s in CHECKPOINT_STEPS]
+    reached = {c[-1]["env_steps"] for curves in runs.values() for c in curves}
+    columns = [*CHECKPOINT_STEPS, *(s for s in LONG_RUN_STEPS if max(reached, default=0) >= s)]
+    header = [f"{s:,} env steps" for s in columns]
     for task in [t for t in RL_TASKS if any(k[0] == t for k in runs)]:
         lines += [f"## {task}", ""]
         for metric, meaning in METRICS.items():
@@ -191,7 +198,7 @@ def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
                 if not curves:
                     continue
                 cells = [mean_std_cell([success_at(c, steps, metric) for c in curves])
-                         for steps in [0, *CHECKPOINT_STEPS]]
+                         for steps in [0, *columns]]
                 rows.append([names[method], str(len(curves)), *cells])
             lines += markdown_table(["method", "seeds", "start", *header], rows) + [""]
     table = Path(out) / "rl_table.md"
