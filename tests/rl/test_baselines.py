@@ -29,3 +29,25 @@ def test_both_baselines_learn_and_are_evaluated_on_the_given_seeds(push_demos, t
         assert [c["env_steps"] for c in result["curve"]] == [0, 100, 200]
         assert all(0.0 <= c["success_rate"] <= 1.0 and np.isfinite(c["mean_return"]) for c in result["curve"])
     assert not list(tmp_path.glob("SB3-*"))  # learn() left no log folders behind
+
+
+@pytest.mark.slow
+def test_a_killed_baseline_resumes_from_its_last_evaluation(push_demos, tmp_path, monkeypatch):
+    import json
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    run_dir = tmp_path / "run"
+    cfg = BaselineConfig("sac_her_demos", env_steps=100, eval_freq=100, eval_episodes=2, bc_steps=20, learning_starts=50)
+    first = run_baseline(cfg, get_task("push"), push_demos.out, [101, 102], run_dir)
+    saved = json.loads((run_dir / "checkpoint/curve.json").read_text())
+    assert saved == first["curve"] and [c["env_steps"] for c in saved] == [0, 100]
+    # Run on to 200 env steps (as after a kill at 100): it goes on from the checkpoint, not from the start (a
+    # restart would evaluate step 100 again and lose this mark).
+    (run_dir / "checkpoint/curve.json").write_text(json.dumps([*saved[:1], {**saved[1], "mark": True}]))
+    more = run_baseline(BaselineConfig(**{**cfg.__dict__, "env_steps": 200}), get_task("push"), push_demos.out,
+                        [101, 102], run_dir)
+    assert more["curve"][1].get("mark") and [c["env_steps"] for c in more["curve"]] == [0, 100, 200]
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, _, variables = load_from_zip_file(run_dir / "checkpoint/model.zip", device="cpu")
+    assert data["num_timesteps"] == 200 and "log_ent_coef" in variables and not list(tmp_path.glob("SB3-*"))

@@ -120,18 +120,60 @@ def evaluate_agent(model, task: FetchTask, seeds: list[int]) -> dict:
             "mean_return": float(np.mean(returns))}
 
 
-def run_baseline(cfg: BaselineConfig, task: FetchTask, dataset_root: Path, eval_seeds: list[int]) -> dict:
-    """Train one baseline, evaluating every eval_freq env steps; returns its learning curve."""
+CHECKPOINT = "checkpoint"  # run_dir/checkpoint/: the agent, its replay buffer and the curve, replaced whole
+
+
+def save_checkpoint(model, curve: list[dict], run_dir: Path) -> None:
+    """The agent (weights, optimizers, step count), its replay buffer and the curve so far, as one folder."""
+    import json
+
+    from vins_lerobot.atomic import writing
+
+    with writing(Path(run_dir) / CHECKPOINT) as partial:
+        partial.mkdir(parents=True)
+        model.save(partial / "model.zip")
+        model.save_replay_buffer(partial / "replay_buffer.pkl")
+        (partial / "curve.json").write_text(json.dumps(curve))
+
+
+def load_checkpoint(task: FetchTask, cfg: BaselineConfig, run_dir: Path):
+    """The agent and curve a killed run left in run_dir, or (None, None)."""
+    import json
+
+    folder = Path(run_dir) / CHECKPOINT
+    if not (folder / "curve.json").is_file():
+        return None, None
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    model = make_agent(task, cfg)  # the same settings and env (SAC.load cannot rebuild HER's buffer without one)
+    data, params, variables = load_from_zip_file(folder / "model.zip", device="cpu")
+    model.set_parameters(params, exact_match=True)  # the networks and their optimizers
+    for name, value in variables.items():  # log_ent_coef, the entropy temperature
+        getattr(model, name).data.copy_(value.data)
+    model.num_timesteps, model._n_updates = data["num_timesteps"], data["_n_updates"]
+    model.load_replay_buffer(folder / "replay_buffer.pkl")  # HER's is given the env back
+    return model, json.loads((folder / "curve.json").read_text())
+
+
+def run_baseline(cfg: BaselineConfig, task: FetchTask, dataset_root: Path, eval_seeds: list[int],
+                 run_dir: Path | None = None) -> dict:
+    """Train one baseline, evaluating every eval_freq env steps; returns its learning curve. With run_dir, a
+    checkpoint is kept at every evaluation and a killed run resumes from the last one (its curve goes on from
+    there; SB3's env and RNG states are not kept, so the resumed steps are not the uninterrupted run's)."""
     if cfg.kind not in BASELINES:
         raise ValueError(f"unknown baseline {cfg.kind!r}; one of {BASELINES}")
-    model = make_agent(task, cfg)
-    if cfg.kind == "sac_her_demos":
-        preload_demos(model, dataset_root, task)
-        bc_pretrain(model, dataset_root, cfg.bc_steps)
-    curve = [{"env_steps": 0, **evaluate_agent(model, task, eval_seeds)}]
+    model, curve = load_checkpoint(task, cfg, run_dir) if run_dir is not None else (None, None)
+    if model is None:
+        model = make_agent(task, cfg)
+        if cfg.kind == "sac_her_demos":
+            preload_demos(model, dataset_root, task)
+            bc_pretrain(model, dataset_root, cfg.bc_steps)
+        curve = [{"env_steps": 0, **evaluate_agent(model, task, eval_seeds)}]
     start = time.perf_counter()
     while curve[-1]["env_steps"] < cfg.env_steps:
         chunk = min(cfg.eval_freq, cfg.env_steps - curve[-1]["env_steps"])
         model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
         curve.append({"env_steps": curve[-1]["env_steps"] + chunk, **evaluate_agent(model, task, eval_seeds)})
+        if run_dir is not None:
+            save_checkpoint(model, curve, run_dir)
     return {"curve": curve, "train_seconds": time.perf_counter() - start}

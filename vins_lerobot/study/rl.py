@@ -138,7 +138,8 @@ def run_rl_job(job: RLJob) -> dict:
         cfg = BaselineConfig(job.method, env_steps=job.env_steps, eval_freq=job.eval_freq,
                              eval_episodes=job.eval_episodes, seed=job.seed,
                              **{k: v for k, v in job.extra.items() if k in ("bc_steps", "learning_starts")})
-        result = run_baseline(cfg, get_task(job.task), data, seeds)
+        run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
+        result = run_baseline(cfg, get_task(job.task), data, seeds, run_dir)  # resumes a killed job
         curve, seconds = result["curve"], result["train_seconds"]
     out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
     if job.method in VINS_RL_VARIANTS:
