@@ -14,7 +14,6 @@ VINS+RL's do, and a killed run resumes from the last one.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,8 +22,15 @@ import torch
 
 from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.rl.buffer import ReplayBuffer
-from vins_lerobot.rl.vins_rl import BUFFER_FILE, CURVE_FILE, OPTIONS_FILE, RLError, evaluate_now, save, write_curve
-from vins_lerobot.seeds import RL_SEED_STREAM
+from vins_lerobot.rl.vins_rl import (
+    OPTIONS_FILE,
+    RLError,
+    episode_seeds,
+    evaluate_now,
+    resume_state,
+    save,
+    write_curve,
+)
 
 OBS_STATE, OBS_ENV_STATE, ACTION = "observation.state", "observation.environment_state", "action"
 # What a resumed run must share with the run it continues (--env_steps may grow).
@@ -200,11 +206,8 @@ def update_step(policy, optimizers, online: ReplayBuffer, offline: ReplayBuffer,
 
 def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     """Run (or resume) the RLPD-style peer into cfg.output_dir; returns its learning curve and throughput."""
-    from lerobot.utils.train_utils import load_training_state
 
-    from vins_lerobot.data.demos import dataset_seeds
     from vins_lerobot.eval.rollout import observation_batch, run_episodes
-    from vins_lerobot.seeds import evaluation_seeds
 
     torch.set_num_threads(1)
     task, root = validate(cfg)
@@ -226,17 +229,11 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
         from safetensors.torch import load_model
 
         load_model(policy, str(last / "pretrained_model" / "model.safetensors"))  # the encoders are shared tensors
-        step, optimizers, _ = load_training_state(last, optimizers, None)  # restores the RNG states too
-        online = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(cfg.env_steps - step, 0))
-        curve = json.loads((last / "training_state" / CURVE_FILE).read_text())
-        log(f"resuming from {last.resolve().name}: {step} env steps done, {online.size} transitions in the buffer")
+        step, optimizers, online, curve = resume_state(last, optimizers, cfg.env_steps, log)
     else:
         step, curve = 0, []
         online = ReplayBuffer(cfg.env_steps, demos["s"].shape[1], 0, demos["a"].shape[1])
-    exclude = dataset_seeds(root)
-    eval_seeds = evaluation_seeds(cfg.eval_episodes, exclude)  # the study's: every method on the same episodes
-    n_episodes = math.ceil(cfg.env_steps / task.episode_steps)
-    collect_seeds = evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + cfg.seed)
+    eval_seeds, collect_seeds = episode_seeds(root, task, cfg.eval_episodes, cfg.env_steps, cfg.seed)
     envs = [make_env(task) for _ in range(cfg.n_envs)]
     title = f"RLPD-style SAC on {task.env_id}"
     seconds = {"collect": 0.0, "update": 0.0}

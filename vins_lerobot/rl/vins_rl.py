@@ -284,6 +284,30 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
     return final
 
 
+def resume_state(last: Path, optimizer, env_steps: int, log) -> tuple:
+    """What a run's newest checkpoint holds besides the policy: the env steps done, the optimizer (and the RNG
+    states), the replay buffer with room for the steps to come, the curve."""
+    from lerobot.utils.train_utils import load_training_state
+
+    step, optimizer, _ = load_training_state(last, optimizer, None)  # restores the RNG states too
+    buffer = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(env_steps - step, 0))
+    curve = json.loads((last / "training_state" / CURVE_FILE).read_text())
+    log(f"resuming from {last.resolve().name}: {step} env steps done, {buffer.size} transitions in the buffer")
+    return step, optimizer, buffer, curve
+
+
+def episode_seeds(root: Path, task, eval_episodes: int, env_steps: int, seed: int) -> tuple[list[int], list[int]]:
+    """The evaluation seeds (the evaluator's, every RL method's) and the seeds of the episodes to collect: both
+    disjoint from the demonstrations' and from each other."""
+    from vins_lerobot.data.demos import dataset_seeds
+    from vins_lerobot.seeds import evaluation_seeds
+
+    exclude = dataset_seeds(root)
+    eval_seeds = evaluation_seeds(eval_episodes, exclude)
+    n_episodes = math.ceil(env_steps / task.episode_steps)
+    return eval_seeds, evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + seed)
+
+
 def make_optimizer(policy, train_bc: bool = False):
     """Adam on V and M at the checkpoint's learning rates; with train_bc, on pi_BC too (at its lr)."""
     c = policy.config
@@ -297,12 +321,9 @@ def make_optimizer(policy, train_bc: bool = False):
 def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     """Run (or resume) VINS+RL into cfg.output_dir; returns the learning curve and throughput."""
     from lerobot.datasets.utils import load_info
-    from lerobot.utils.train_utils import load_training_state
     from tqdm import tqdm
 
     from vins_lerobot.checkpoints import load_policy
-    from vins_lerobot.data.demos import dataset_seeds
-    from vins_lerobot.seeds import evaluation_seeds
 
     torch.set_num_threads(1)
     task, root = validate(cfg)
@@ -322,10 +343,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         torch.manual_seed(cfg.seed)
     optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes)
     if resuming:
-        step, optimizer, _ = load_training_state(last, optimizer, None)  # restores the RNG states too
-        buffer = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(cfg.env_steps - step, 0))
-        curve = json.loads((last / "training_state" / CURVE_FILE).read_text())
-        log(f"resuming from {last.resolve().name}: {step} env steps done, {buffer.size} transitions in the buffer")
+        step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps, log)
     else:
         step, curve = 0, []
         demos = demo_transitions(policy, pre, root)
@@ -339,10 +357,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
-    exclude = dataset_seeds(root)
-    eval_seeds = evaluation_seeds(cfg.eval_episodes, exclude)
-    n_episodes = math.ceil(cfg.env_steps / task.episode_steps)
-    collect_seeds = evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + cfg.seed)
+    eval_seeds, collect_seeds = episode_seeds(root, task, cfg.eval_episodes, cfg.env_steps, cfg.seed)
     envs = [make_env(task) for _ in range(cfg.n_envs)]
     options = resume_options(cfg, task)
     title = f"VINS+RL on {task.env_id} (search around {'BC' if cfg.around_bc else 'a = 0'})"
