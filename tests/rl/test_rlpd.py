@@ -96,3 +96,20 @@ def test_bad_input_is_refused_before_any_work(push_demos, tmp_path, change, word
 def test_a_missing_dataset_is_refused(tmp_path):
     with pytest.raises(RLError, match="LeRobot dataset"):
         validate(RLPDConfig(Path(tmp_path / "nope"), tmp_path / "o"))
+
+
+@pytest.mark.slow
+def test_the_cli_trains_checkpoints_and_reports_its_rates(push_demos, tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "run"
+    args = [sys.executable, str(root / "pipelines/train_rlpd.py"), f"--dataset.root={push_demos.out}", "--output_dir",
+            str(out), "--env_steps", "100", "--eval_freq", "100", "--eval.n_episodes", "2", "--learning_starts", "50",
+            "--batch_size", "32", "--num_critics", "4"]
+    run = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "update steps/s" in run.stdout and (out / "checkpoints/last/pretrained_model/model.safetensors").is_file()
+    again = subprocess.run(args[:-2] + ["--num_critics", "2"], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 2 and "other options (num_critics)" in again.stderr.strip().splitlines()[-1]
