@@ -206,7 +206,6 @@ def update_step(policy, optimizers, online: ReplayBuffer, offline: ReplayBuffer,
 
 def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     """Run (or resume) the RLPD-style peer into cfg.output_dir; returns its learning curve and throughput."""
-
     from vins_lerobot.eval.rollout import observation_batch, run_episodes
 
     torch.set_num_threads(1)
@@ -243,7 +242,8 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     def record(t: int, batch: dict, action: torch.Tensor, steps: list) -> None:
         nonlocal step, logs
         next_batch = pre(observation_batch(task, [s[0] for s in steps]))
-        online.add(s=observation(batch, policy), s_next=observation(next_batch, policy), g=torch.zeros(len(steps), 0), a=action,
+        online.add(s=observation(batch, policy), s_next=observation(next_batch, policy),
+                   g=torch.zeros(len(steps), 0), a=action,
                    r=torch.tensor([float(task.success(s[4])) - 1.0 for s in steps]),
                    terminal=torch.tensor([bool(s[2]) for s in steps]))  # a time limit is a cut, not an end
         before, step = step, step + len(steps)

@@ -295,7 +295,7 @@ def _drop_cells(cells: dict, zero: dict, other: str, measure: str) -> list[str]:
 
 def perturbation_markdown(rows: list[dict]) -> str:
     methods = [EXPERT, *CURVE_METHODS]
-    lines = []
+    body = []
     for row in rows:
         cells, zero = row["cells"], row["zero"]
         for measure, words in MEASURES.items():
@@ -304,9 +304,9 @@ def perturbation_markdown(rows: list[dict]) -> str:
             if row["magnitude"] > 0 and all(cells.get(m) and zero.get(m) for m in ("VINS", "BC")):
                 diff = _drop_cells(cells, zero, "BC", measure)
             what = "none" if row["magnitude"] == 0 else f"{row['kind']} {row['magnitude']:g} m"
-            lines.append([f"{_title(row['dataset'])}, {row['regime']}", what, words, *rate_cells, *diff])
+            body.append([f"{_title(row['dataset'])}, {row['regime']}", what, words, *rate_cells, *diff])
     header = ["setting", "perturbation", "measure", *methods, "VINS's drop - BC's drop [95% CI]", "verdict"]
-    return "\n".join(markdown_table(header, lines))
+    return "\n".join(markdown_table(header, body))
 
 
 def perturbation_chart(rows: list[dict], path: Path) -> None:
