@@ -42,6 +42,9 @@ def main(argv=None) -> int:
     p.add_argument("--bc_on_successes", action="store_true",
                    help="also fit the BC prior to the demonstrations and the agent's episodes that end at the goal"
                         " (self-imitation, not in the paper; needs --around_bc)")
+    p.add_argument("--her_k", type=int, default=0,
+                   help="goal relabelling (HER's future strategy, not in the paper): store each collected transition"
+                        " this many more times with an achieved goal of a later step of its episode (Fetch; e.g. 4)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                    help="the demonstrations (default: the checkpoint's training dataset)")
@@ -51,7 +54,8 @@ def main(argv=None) -> int:
                    around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,
                    batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
                    gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu, ns_anchor=a.ns_anchor,
-                   clip_targets=a.clip_targets, bc_on_successes=a.bc_on_successes, seed=a.seed, dataset_root=a.dataset_root)
+                   clip_targets=a.clip_targets, bc_on_successes=a.bc_on_successes, her_k=a.her_k, seed=a.seed,
+                   dataset_root=a.dataset_root)
     from vins_lerobot.atomic import Busy, exclusive
 
     try:

@@ -219,10 +219,48 @@ def test_the_buffer_appends_samples_and_round_trips(tmp_path):
     assert set(again.sample(10, among=again.imitation_indices())["s"][:, 0].tolist()) == {2.0}
 
 
+def test_her_relabels_each_transition_with_a_later_achieved_goal_and_its_reward():
+    import numpy as np
+
+    from vins_lerobot.rl.vins_rl import relabelled
+
+    steps, n = 4, 2  # two episodes of 4 steps; episode 1's object moves 0.1 a step along x, episode 0's stays
+    achieved = np.zeros((steps, n, 3))
+    achieved[:, 1, 0] = 0.1 * np.arange(1, steps + 1)
+    rows = steps * n
+    block = {"s": torch.arange(rows, dtype=torch.float32)[:, None], "s_next": torch.zeros(rows, 1),
+             "g": torch.full((rows, 3), 9.0), "a": torch.zeros(rows, 4), "r": -torch.ones(rows),
+             "terminal": torch.zeros(rows, dtype=torch.bool), "imitate": torch.ones(rows, dtype=torch.bool)}
+    reward = lambda a, g, info: -(np.linalg.norm(a - g, axis=-1) > 0.05).astype(np.float32)  # noqa: E731  Fetch's
+    out = relabelled(block, achieved, 3, reward, lambda g: torch.as_tensor(g, dtype=torch.float32),
+                     np.random.default_rng(0))
+    assert len(out["s"]) == 4 * rows and torch.equal(out["s"][rows:2 * rows], block["s"])
+    copy = {k: v[rows:] for k, v in out.items()}
+    t, episode = np.tile(np.repeat(np.arange(steps), n), 3), np.tile(np.arange(n), 3 * steps)
+    goal_x = copy["g"][:, 0].numpy()
+    assert (goal_x[episode == 0] == 0).all()  # the object never moved: every relabelled goal is where it lies
+    later = np.round(goal_x[episode == 1] / 0.1) - 1  # the step whose achieved goal was taken
+    assert (later >= t[episode == 1]).all()  # the future, never the past
+    assert torch.equal(copy["r"], torch.as_tensor(reward(achieved[t, episode], copy["g"].numpy(), {})))
+    assert (copy["r"][torch.as_tensor(episode == 0)] == 0).all() and not copy["imitate"].any()
+
+
+@pytest.mark.slow
+def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_path):
+    out = tmp_path / "her"
+    result = train_rl(trained_checkpoints["vins"], out, "--her_k", "2", "--env_steps", "100")
+    assert result.returncode == 0, result.stderr[-2000:]
+    stored = load_file(str(out / "checkpoints/last/training_state/replay_buffer.safetensors"))
+    demos = 6 * 50  # the shared Push dataset's frames come first
+    assert len(stored["s"]) == demos + 3 * 100 and torch.equal(stored["s"][demos:demos + 100], stored["s"][demos + 100:demos + 200])
+    assert not stored["imitate"][demos + 100:].any()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
-                                  "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero"])
+                                  "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
+                                  "negative_her_k"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -238,6 +276,7 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns_anchor", "zero"], "invalid choice: 'zero'"),
         "clip_without_discount": (trained_checkpoints["vins"], ["--clip_targets"], "--clip_targets needs --gamma < 1"),
         "self_imitation_around_zero": (trained_checkpoints["vins"], ["--bc_on_successes"], "needs --around_bc"),
+        "negative_her_k": (trained_checkpoints["vins"], ["--her_k", "-1"], "--her_k must be >= 0"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

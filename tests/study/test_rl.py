@@ -51,9 +51,10 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
             "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
     result = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "12 RL jobs, 0 already done" in result.stdout
+    assert "14 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
-    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL, the paper's Algorithm 3", "SAC + HER",
+    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL + HER goal relabelling",
+                   "VINS+RL, the paper's Algorithm 3", "SAC + HER",
                    "SAC + HER + demos + BC",
                    "RLPD-style SAC (LeRobot)"):
         assert has_row(table, method, "1")
@@ -67,7 +68,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     start = json.loads((tmp_path / "rl/runs/push/offline_vins/seed0.finished.json").read_text())
     assert start["steps"] == 20 and start["checkpoint"] == "last"
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "12 RL jobs, 12 already done" in again.stdout
+    assert again.returncode == 0 and "14 RL jobs, 14 already done" in again.stdout
     # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
     path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
     r = json.loads(path.read_text())
@@ -84,12 +85,13 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
 
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]
-    vins = ("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2 + ("vins_rl_paper",) * 2
+    vins = ("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2 + ("vins_rl_her",) * 2 + ("vins_rl_paper",) * 2
     each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("rlpd",) * 2 + vins] * 2 + [vins]
     assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]
     assert {(j.task, j.method, j.seed) for j in jobs} == (
         {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos", "rlpd") for s in range(2)}
-        | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_paper") for s in range(3)})
+        | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_her", "vins_rl_paper")
+           for s in range(3)})
     long = plan_rl(tmp_path, seeds=1, env_steps=100, eval_freq=100, eval_episodes=2, baseline_env_steps=300)
     assert {(j.method in ("sac_her", "sac_her_demos", "rlpd"), j.env_steps) for j in long} == {(True, 300), (False, 100)}
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])

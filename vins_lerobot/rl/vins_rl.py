@@ -38,7 +38,7 @@ def flag(field: str) -> str:
 
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                  "bc_on_successes")
+                  "bc_on_successes", "her_k")
 
 
 class RLError(ValueError):
@@ -67,6 +67,9 @@ class RLConfig:
     # Self-imitation (not in the paper): pi_BC also fits the demonstrations and the agent's episodes that end at
     # the goal, so the search around BC starts from what has worked; needs around_bc.
     bc_on_successes: bool = False
+    # Goal relabelling (HER's "future" strategy, not in the paper): each collected transition is also stored her_k
+    # times with the goal an achieved goal of a later step of its episode, and the reward that goal gives.
+    her_k: int = 0
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -103,6 +106,8 @@ def validate(cfg: RLConfig) -> tuple:
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.bc_on_successes and not cfg.around_bc:
         raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
+    if cfg.her_k < 0:
+        raise RLError(f"--her_k must be >= 0 (relabelled copies of each transition), got {cfg.her_k}")
     try:
         config = check_checkpoint(cfg.policy_path)
     except CheckpointError as e:
@@ -119,6 +124,9 @@ def validate(cfg: RLConfig) -> tuple:
         check_policy_matches_task(config, task, Path(cfg.policy_path))
     except (CheckpointError, IncompleteDatasetError, ValueError) as e:
         raise RLError(str(e)) from None
+    if cfg.her_k and (task.family != "fetch" or config.get("reward", "success") != "success"):
+        raise RLError(f"--her_k relabels goals with the success reward of a goal-conditioned Fetch task; {task.env_id}"
+                      f" with reward={config.get('reward', 'success')!r} has no such reward: drop --her_k")
     steps = task.episode_steps  # collection is in whole episodes: the env's time limit
     if cfg.n_collect % (cfg.n_envs * steps):
         raise RLError(f"--n_collect must be a multiple of n_envs x {steps} = {cfg.n_envs * steps} (whole episodes"
@@ -200,15 +208,15 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
 
 @torch.no_grad()
 def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
-            bootstrap_time_limit: bool = False) -> dict[str, torch.Tensor]:
+            bootstrap_time_limit: bool = False, her_k: int = 0) -> dict[str, torch.Tensor]:
     """One batch of whole episodes in lockstep with the induced policy, through the evaluator's loop; their
     transitions, normalised. The reward is the policy's own (the paper's -1 a step until success, or the env's
-    with reward="dataset")."""
+    with reward="dataset"). With her_k, each transition is followed by its her_k relabelled copies (`relabelled`)."""
     from vins_lerobot.eval.rollout import observation_batch, run_episodes
 
     c = policy.config
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
-    ended_at_goal = []
+    ended_at_goal, achieved = [], []
 
     def record(t: int, batch: dict, action: torch.Tensor, steps: list) -> None:
         next_batch = preprocessor(observation_batch(task, [s[0] for s in steps]))
@@ -221,11 +229,35 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
         # Either the time limit ends V's horizon, or (bootstrap_time_limit) s' is an ordinary next state.
         out["terminal"].append(torch.full((len(envs),), t == task.episode_steps - 1 and not bootstrap_time_limit))
         ended_at_goal[:] = [task.success(s[4]) for s in steps]
+        if her_k:
+            achieved.append(np.stack([s[0]["achieved_goal"] for s in steps]))
 
     # A fresh search noise for every batch, reproducible from its seeds.
     run_episodes(policy, preprocessor, postprocessor, task, seeds, envs=envs, on_step=record, reset_seed=seeds[0])
     out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
-    return {k: torch.cat(v) for k, v in out.items()}
+    block = {k: torch.cat(v) for k, v in out.items()}
+    if her_k:
+        goal_of = lambda raw: c.goal(preprocessor({c.goal_key: torch.as_tensor(raw, dtype=torch.float32)}))  # noqa: E731
+        block = relabelled(block, np.stack(achieved), her_k, envs[0].unwrapped.compute_reward, goal_of,
+                           np.random.default_rng(seeds[0]))
+    return block
+
+
+def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, compute_reward, normalise_goal,
+               rng: np.random.Generator) -> dict[str, torch.Tensor]:
+    """HER's "future" relabelling of one batch of episodes: `block`'s rows are step-major (t * n_envs + episode),
+    `achieved` the raw achieved goal after each step, (T, n_envs, 3). Every transition gets k copies, each with
+    the goal g' = the achieved goal after a step t' >= t of its episode and the env's reward for it (0 where s'
+    already achieves g', else -1), never marked for imitation."""
+    steps, n = achieved.shape[:2]
+    t, episode = np.repeat(np.arange(steps), n), np.tile(np.arange(n), steps)
+    copies = []
+    for _ in range(k):
+        goal = achieved[rng.integers(t, steps), episode]
+        reward = compute_reward(achieved[t, episode], goal, {})
+        copies.append({**block, "g": normalise_goal(goal), "r": torch.as_tensor(reward, dtype=torch.float32),
+                       "imitate": torch.zeros(len(t), dtype=torch.bool)})
+    return {key: torch.cat([block[key], *(c[key] for c in copies)]) for key in block}
 
 
 def evaluate_now(policy, preprocessor, postprocessor, task, seeds: list[int], envs) -> dict:
@@ -284,13 +316,14 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
     return final
 
 
-def resume_state(last: Path, optimizer, env_steps: int, log) -> tuple:
+def resume_state(last: Path, optimizer, capacity: int, log, done=lambda step: step) -> tuple:
     """What a run's newest checkpoint holds besides the policy: the env steps done, the optimizer (and the RNG
-    states), the replay buffer with room for the steps to come, the curve."""
+    states), the replay buffer with room for the rows to come (`capacity` in all, `done(step)` of them stored), the
+    curve."""
     from lerobot.utils.train_utils import load_training_state
 
     step, optimizer, _ = load_training_state(last, optimizer, None)  # restores the RNG states too
-    buffer = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(env_steps - step, 0))
+    buffer = ReplayBuffer.load(last / "training_state" / BUFFER_FILE, extra_capacity=max(capacity - done(step), 0))
     curve = json.loads((last / "training_state" / CURVE_FILE).read_text())
     log(f"resuming from {last.resolve().name}: {step} env steps done, {buffer.size} transitions in the buffer")
     return step, optimizer, buffer, curve
@@ -343,11 +376,12 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         torch.manual_seed(cfg.seed)
     optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes)
     if resuming:
-        step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps, log)
+        step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps * (1 + cfg.her_k), log,
+                                                      done=lambda step: step * (1 + cfg.her_k))
     else:
         step, curve = 0, []
         demos = demo_transitions(policy, pre, root)
-        buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps, demos["s"].shape[1], demos["g"].shape[1],
+        buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps * (1 + cfg.her_k), demos["s"].shape[1], demos["g"].shape[1],
                               demos["a"].shape[1])
         buffer.add(**demos)
     if cfg.ns_anchor == "mc_return":
@@ -376,7 +410,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             for i in range(0, cfg.n_collect, cfg.n_envs * task.episode_steps):
                 first = (step + i) // task.episode_steps
                 buffer.add(**collect(policy, pre, post, task, envs, collect_seeds[first:first + cfg.n_envs],
-                                     cfg.bootstrap_time_limit))
+                                     cfg.bootstrap_time_limit, cfg.her_k))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
             imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
