@@ -138,7 +138,8 @@ def rl_part(a, p) -> Part:
                 lambda: make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME]),
                 lambda start: write_rl_results(a.out, a.out, meta), (work / "rl" / "raw", a.out / "rl" / "raw"),
                 stale=lambda: stale_line(stale_results(jobs), f"VINS+RL results made with other options than"
-                                                            f" {VINS_RL_VARIANTS}"),
+                                                            f" {VINS_RL_VARIANTS} or from another offline start than"
+                                                            " the standard profile's vins checkpoint"),
                 describe=lambda j: f"{j.task} {j.method} seed {j.seed}",
                 report=lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
                                  f" {r['curve'][-1]['env_steps']} env steps")

@@ -78,6 +78,10 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     assert mixed.returncode == 2, mixed.stderr[-2000:]
     assert "holds VINS+RL results made with other options" in mixed.stderr.strip().splitlines()[-1]
     assert (tmp_path / "rl_table.md").read_text() == before
+    # So is one from another offline start (an older study's quick-profile vins): it records none or another.
+    path.write_text(json.dumps({k: v for k, v in r.items() if k != "start"}))
+    other_start = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert other_start.returncode == 2 and "from another offline start" in other_start.stderr.strip().splitlines()[-1]
 
 
 def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_count(tmp_path):

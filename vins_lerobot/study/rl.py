@@ -76,6 +76,19 @@ def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episode
 TRAINING_FIELDS = ("steps", "batch_size", "eval_freq", "eval_episodes")  # what makes two offline vins runs alike
 
 
+def start_profile(job: RLJob) -> dict:
+    """The profile VINS+RL's offline start is trained by: the standard one, or (`--rl_set offline_steps=N`, for
+    tests) N steps of the quick one."""
+    steps = job.extra.get("offline_steps")
+    return asdict(STANDARD if steps is None else replace(QUICK, steps=steps))
+
+
+def start_fields(job: RLJob) -> dict:
+    """What a VINS+RL result records of its start, and what a finished one must match."""
+    profile = start_profile(job)
+    return {k: profile[k] for k in TRAINING_FIELDS}
+
+
 def vins_checkpoint(job: RLJob) -> Path:
     """VINS+RL's start: the offline vins checkpoint of this seed by the standard profile (bounded V, the stopping
     rule's best checkpoint). The tables study's, where its result for this seed names one trained alike; otherwise
@@ -85,8 +98,7 @@ def vins_checkpoint(job: RLJob) -> Path:
 
     n, regime = job.n_demos, RL_REGIME
     dataset = f"{job.task}_{n}_{regime}"
-    steps = job.extra.get("offline_steps")
-    profile = asdict(STANDARD if steps is None else replace(QUICK, steps=steps))
+    profile = start_profile(job)
     study = Path(job.root) / "raw" / dataset / "vins" / f"seed{job.seed}.json"
     if study.is_file():
         result = json.loads(study.read_text())
@@ -145,15 +157,19 @@ def run_rl_job(job: RLJob) -> dict:
         curve, seconds = result["curve"], result["train_seconds"]
     out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
     if job.method in VINS_RL_VARIANTS:
-        out["options"] = VINS_RL_VARIANTS[job.method]
+        out["options"], out["start"] = VINS_RL_VARIANTS[job.method], start_fields(job)
     write_json(job.result_path, out)
     return out
 
 
 def stale_results(jobs: list[RLJob]) -> list[Path]:
-    """Finished VINS+RL results made with other options than their method's (they would mix two variants)."""
-    return [j.result_path for j in jobs if j.method in VINS_RL_VARIANTS and j.result_path.exists()
-            and json.loads(j.result_path.read_text()).get("options") != VINS_RL_VARIANTS[j.method]]
+    """Finished VINS+RL results made with other options than their method's, or from another offline start (they
+    would mix two variants in one row)."""
+    def stale(j: RLJob) -> bool:
+        r = json.loads(j.result_path.read_text())
+        return r.get("options") != VINS_RL_VARIANTS[j.method] or r.get("start") != start_fields(j)
+
+    return [j.result_path for j in jobs if j.method in VINS_RL_VARIANTS and j.result_path.exists() and stale(j)]
 
 
 METRICS = {"success_rate": "goal reached at any step, the paper's measure",
