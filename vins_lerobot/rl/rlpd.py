@@ -20,6 +20,8 @@ from pathlib import Path
 
 import torch
 
+from vins_lerobot.data.features import ACTION, OBS_STATE
+from vins_lerobot.data.features import OBS_GOAL as OBS_ENV_STATE  # LeRobot's environment_state: goal and objects
 from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.rl.buffer import ReplayBuffer
 from vins_lerobot.rl.vins_rl import (
@@ -32,7 +34,6 @@ from vins_lerobot.rl.vins_rl import (
     write_curve,
 )
 
-OBS_STATE, OBS_ENV_STATE, ACTION = "observation.state", "observation.environment_state", "action"
 # What a resumed run must share with the run it continues (--env_steps may grow).
 RESUME_OPTIONS = ("task", "eval_freq", "eval_episodes", "seed", "num_critics", "num_subsample_critics", "utd_ratio",
                   "update_every", "batch_size", "learning_starts", "discount", "n_envs")
