@@ -145,6 +145,8 @@ def test_vins_rl_collects_and_learns_on_metaworld_through_the_same_loop(reach_de
     checkpoint = trained.output_dir / "checkpoints" / "last" / "pretrained_model"
     with pytest.raises(RLError, match="multiple of n_envs x 500"):  # whole Meta-World episodes a stage
         validate(RLConfig(checkpoint, tmp_path / "bad", n_envs=2, n_collect=600))
+    with pytest.raises(RLError, match="--her_k relabels goals with the success reward of a goal-conditioned Fetch"):
+        validate(RLConfig(checkpoint, tmp_path / "bad", n_envs=2, n_collect=1000, her_k=4))
     cfg = RLConfig(checkpoint, tmp_path / "rl", env_steps=1000, n_collect=1000, n_envs=2, n_inner=5, batch_size=32,
                    eval_freq=1000, eval_episodes=2)
     validate(cfg)
