@@ -8,6 +8,7 @@ Every row runs in this process on one core, one after the other. Target: 1e5 env
 default stages (N_inner 500 per 1,000 env steps) in under an hour.
 """
 
+import math
 import tempfile
 import time
 from dataclasses import replace
@@ -47,10 +48,10 @@ def rlpd_rates(root: Path, out: Path, steps: int) -> tuple[float, float, float]:
     started (the 1,000 random-action steps before it are not timed)."""
     from vins_lerobot.rl.rlpd import RLPDConfig, train_rlpd
 
-    warm = RLPDConfig(root, out, env_steps=1000, eval_freq=1000, eval_episodes=1)
-    train_rlpd(warm, log=lambda *_: None)
+    warm = RLPDConfig(root, out, env_steps=steps * math.ceil(1000 / steps), eval_freq=steps, eval_episodes=1)
+    train_rlpd(warm, log=lambda *_: None)  # resumed below: the same options, more env steps
     start = time.perf_counter()
-    r = train_rlpd(replace(warm, env_steps=1000 + steps, eval_freq=steps), log=lambda *_: None)
+    r = train_rlpd(replace(warm, env_steps=warm.env_steps + steps), log=lambda *_: None)
     wall = time.perf_counter() - start
     return r["env_steps_this_run"] / r["collect_seconds"], r["updates_this_run"] / r["update_seconds"], steps / wall
 
