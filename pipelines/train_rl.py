@@ -14,7 +14,7 @@ from vins_lerobot.envs.fetch import TASKS
 
 def main(argv=None) -> int:
     from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS  # torch: under run_cli's signal handlers
-    from vins_lerobot.rl.vins_rl import RLConfig, RLError, train_rl, validate
+    from vins_lerobot.rl.vins_rl import RLConfig, RLError, run_summary, train_rl, validate
 
     p = ArgumentParser(description=__doc__)
     p.add_argument("--policy.path", dest="policy_path", type=Path, required=True, help="a vins pretrained_model folder")
@@ -64,12 +64,7 @@ def main(argv=None) -> int:
             result = train_rl(cfg, progress=not a.no_progress)
     except (RLError, Busy) as e:
         p.error(str(e))
-    curve = result["curve"]
-    print(f"success {curve[0]['success_rate']:.1%} at 0 env steps -> {curve[-1]['success_rate']:.1%} at"
-          f" {curve[-1]['env_steps']}; this run: {result['env_steps_this_run'] / max(result['collect_seconds'], 1e-9):.0f}"
-          f" env steps/s collecting, {result['updates_this_run'] / max(result['update_seconds'], 1e-9):.0f} updates/s")
-    print(f"learning curve: {cfg.output_dir / 'learning_curve.csv'} and .png\n"
-          f"checkpoint: {cfg.output_dir / 'checkpoints/last/pretrained_model'}")
+    print(run_summary(result, cfg.output_dir))
     return 0
 
 

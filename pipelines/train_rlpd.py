@@ -43,6 +43,7 @@ def main(argv=None) -> int:
                      batch_size=a.batch_size, learning_starts=a.learning_starts, discount=a.discount, n_envs=a.n_envs)
     from vins_lerobot.atomic import Busy, exclusive
     from vins_lerobot.rl.rlpd import RLError, train_rlpd, validate
+    from vins_lerobot.rl.vins_rl import run_summary
 
     try:
         with exclusive(cfg.output_dir, "--output_dir"):  # one run a folder; a second is refused, naming the first
@@ -50,12 +51,7 @@ def main(argv=None) -> int:
             result = train_rlpd(cfg)
     except (RLError, Busy) as e:
         p.error(str(e))
-    curve = result["curve"]
-    print(f"success {curve[0]['success_rate']:.1%} at 0 env steps -> {curve[-1]['success_rate']:.1%} at"
-          f" {curve[-1]['env_steps']}; this run: {result['env_steps_this_run'] / max(result['collect_seconds'], 1e-9):.0f}"
-          f" env steps/s collecting, {result['updates_this_run'] / max(result['update_seconds'], 1e-9):.1f} update steps/s")
-    print(f"learning curve: {cfg.output_dir / 'learning_curve.csv'} and .png\n"
-          f"checkpoint: {cfg.output_dir / 'checkpoints/last/pretrained_model'}")
+    print(run_summary(result, cfg.output_dir, "update steps", 1))
     return 0
 
 

@@ -214,6 +214,12 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     output_dir = Path(cfg.output_dir)
     last = output_dir / "checkpoints" / "last"
     options = {**{k: getattr(cfg, k) for k in RESUME_OPTIONS}, "task": task.name}
+    if last.is_dir():  # refused before anything is built
+        stored = json.loads((last / "training_state" / OPTIONS_FILE).read_text())
+        if stored != options:
+            changed = sorted(k for k in options if stored.get(k) != options[k])
+            raise RLError(f"{output_dir} holds a run with other options ({', '.join(changed)}): pass the same ones to"
+                          " resume it, or another --output_dir")
     torch.manual_seed(cfg.seed)
     policy, pre, post = sac_policy(cfg, root)
     optimizers = make_optimizers(policy)
@@ -221,11 +227,6 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     offline = ReplayBuffer(len(demos["s"]), demos["s"].shape[1], 0, demos["a"].shape[1])
     offline.add(**demos)
     if last.is_dir():
-        stored = json.loads((last / "training_state" / OPTIONS_FILE).read_text())
-        if stored != options:
-            changed = sorted(k for k in options if stored.get(k) != options[k])
-            raise RLError(f"{output_dir} holds a run with other options ({', '.join(changed)}): pass the same ones to"
-                          " resume it, or another --output_dir")
         from safetensors.torch import load_model
 
         load_model(policy, str(last / "pretrained_model" / "model.safetensors"))  # the encoders are shared tensors

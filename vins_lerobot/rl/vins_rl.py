@@ -237,8 +237,10 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
     out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
     block = {k: torch.cat(v) for k, v in out.items()}
     if her_k:
-        goal_of = lambda raw: c.goal(preprocessor({c.goal_key: torch.as_tensor(raw, dtype=torch.float32)}))  # noqa: E731
-        block = relabelled(block, np.stack(achieved), her_k, envs[0].unwrapped.compute_reward, goal_of,
+        def normalised_goal(raw: np.ndarray) -> torch.Tensor:
+            return c.goal(preprocessor({c.goal_key: torch.as_tensor(raw, dtype=torch.float32)}))
+
+        block = relabelled(block, np.stack(achieved), her_k, envs[0].unwrapped.compute_reward, normalised_goal,
                            np.random.default_rng(seeds[0]))
     return block
 
@@ -314,6 +316,17 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
     if previous is not None and previous != final.resolve():
         (previous / "training_state" / BUFFER_FILE).unlink(missing_ok=True)
     return final
+
+
+def run_summary(result: dict, output_dir: Path, updates: str = "updates", digits: int = 0) -> str:
+    """What a finished RL run prints: success at its start and end, this run's rates, and where its files are."""
+    curve = result["curve"]
+    collect = result["env_steps_this_run"] / max(result["collect_seconds"], 1e-9)
+    update = result["updates_this_run"] / max(result["update_seconds"], 1e-9)
+    return (f"success {curve[0]['success_rate']:.1%} at 0 env steps -> {curve[-1]['success_rate']:.1%} at"
+            f" {curve[-1]['env_steps']}; this run: {collect:.0f} env steps/s collecting, {update:.{digits}f} {updates}/s\n"
+            f"learning curve: {output_dir / 'learning_curve.csv'} and .png\n"
+            f"checkpoint: {output_dir / 'checkpoints/last/pretrained_model'}")
 
 
 def resume_state(last: Path, optimizer, capacity: int, log, done=lambda step: step) -> tuple:
