@@ -622,7 +622,8 @@ def test_sigterm_during_start_up_ends_in_one_line(world, tmp_path, name, delay):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err[-2000:]
-    assert err.strip().splitlines()[-1].startswith("interrupted: ") and "Traceback" not in err, err[-2000:]
+    lines = err.strip().splitlines()  # none: the signal came before the interpreter ran the CLI's first line
+    assert (not lines or lines[-1].startswith("interrupted: ")) and "Traceback" not in err, err[-2000:]
     assert not list(tmp_path.iterdir()), "a run interrupted before it wrote anything left files"
 
 
