@@ -1,5 +1,8 @@
 """The command-line conventions every stage shares: LeRobot's flag spelling, dashed spellings read the same."""
 
+import subprocess
+import sys
+
 import pytest
 
 from vins_lerobot.cli import ArgumentParser
@@ -45,3 +48,24 @@ def test_train_s_parser_reads_field_help_only_for_help_and_restores_it():
     with train.help_text_only_for_help(["--help"]):
         assert docstring.get_attribute_docstring is original
     assert docstring.get_attribute_docstring is original
+
+
+def test_a_signal_inside_an_import_under_redirect_stderr_that_runs_a_helper_ends_in_one_line(tmp_path):
+    # What `import gymnasium_robotics` does at start-up: stderr redirected, and pyGLFW's probe waiting on its pipes.
+    (tmp_path / "slow_import.py").write_text(
+        "import os, signal, subprocess, sys\n"
+        "helper = subprocess.Popen([sys.executable, '-c', 'print(input())'], stdin=subprocess.PIPE,"
+        " stdout=subprocess.PIPE, text=True)\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "helper.communicate('x')\n")
+    script = ("import contextlib, io, sys\n"
+              f"sys.path.insert(0, {str(tmp_path)!r})\n"
+              "from vins_lerobot.cli import run_cli\n"
+              "def main():\n"
+              "    with contextlib.redirect_stderr(io.StringIO()):\n"
+              "        import slow_import\n"
+              "    return 0\n"
+              "sys.exit(run_cli(main, 'nothing was written'))\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 143, done.stderr
+    assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr

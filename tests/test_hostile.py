@@ -621,9 +621,12 @@ def test_sigterm_during_start_up_ends_in_one_line(world, tmp_path, name, delay):
     time.sleep(delay)  # inside the imports of torch, LeRobot or MuJoCo (several seconds on one core)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 143, err[-2000:]
-    lines = err.strip().splitlines()  # none: the signal came before the interpreter ran the CLI's first line
-    assert (not lines or lines[-1].startswith("interrupted: ")) and "Traceback" not in err, err[-2000:]
+    lines = err.strip().splitlines()
+    if proc.returncode == -signal.SIGTERM:  # it came before the CLI installed its handler: the default, silent kill
+        assert not lines, err[-2000:]
+    else:  # also inside an import under redirect_stderr, or one that runs a helper process (pyGLFW's probe)
+        assert proc.returncode == 143 and lines and lines[-1].startswith("interrupted: "), (proc.returncode, err[-2000:])
+    assert "Traceback" not in err, err[-2000:]
     assert not list(tmp_path.iterdir()), "a run interrupted before it wrote anything left files"
 
 

@@ -27,6 +27,7 @@ _kept: list[str | Callable[[], str]] = []  # run_cli's line of what is on disk (
 def raise_interrupted(signum, frame):
     _received.append(signum)
     if _kept and _in_import(frame):  # an import may swallow the exception (a bare except); it writes nothing
+        _end_import_helpers()
         _exit_interrupted(128 + signum)
     raise Interrupted(128 + signum)
 
@@ -34,8 +35,20 @@ def raise_interrupted(signum, frame):
 def raise_keyboard_interrupt(signum, frame):
     _received.append(signum)
     if _kept and _in_import(frame):
+        _end_import_helpers()
         _exit_interrupted(128 + signum)
     raise KeyboardInterrupt
+
+
+def _end_import_helpers() -> None:
+    """Kill the processes an import started (pyGLFW's library probe): left behind, they print a BrokenPipeError
+    traceback after our last line. Linux lists a process's children under /proc; elsewhere there is nothing to do."""
+    for children in Path("/proc/self/task").glob("*/children"):
+        for pid in children.read_text().split():
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
 
 
 def _in_import(frame) -> bool:
@@ -48,9 +61,11 @@ def _in_import(frame) -> bool:
 
 def _exit_interrupted(code: int):
     kept = _kept[-1]() if callable(_kept[-1]) else _kept[-1]
-    print(f"\ninterrupted: {kept}", file=sys.stderr)  # a progress bar may hold the line
+    # sys.__stderr__: an import inside contextlib.redirect_stderr would swallow the line
+    print(f"\ninterrupted: {kept}", file=sys.__stderr__ or sys.stderr)  # \n: a progress bar may hold the line
     sys.stdout.flush()
     sys.stderr.flush()
+    (sys.__stderr__ or sys.stderr).flush()
     release_named_semaphores()
     from vins_lerobot.atomic import drop_locks
 
