@@ -62,6 +62,20 @@ def test_a_search_margin_keeps_a0_unless_a_candidate_is_clearly_better(trained_c
     assert plain.choose(scores).tolist() == [1, 2, 1]
 
 
+def test_a_longer_search_horizon_scores_a_candidate_by_v_after_bc_acts_in_the_model(trained_checkpoints):
+    policy, _, _ = load_policy(trained_checkpoints["vins"], {"search_horizon": 3})
+    torch.manual_seed(0)
+    s, g = torch.randn(2, policy.config.state_dim), torch.randn(2, policy.config.goal_dim)
+    candidates = policy.candidates(s, g)
+    state = policy.model(s[:, None].expand(*candidates.shape[:2], -1), candidates)
+    goal = g[:, None].expand(*candidates.shape[:2], -1)
+    for _ in range(2):
+        state = policy.model(state, policy.bc(state, goal))
+    torch.testing.assert_close(policy.score_candidates(s, g, candidates), policy.value(state, goal))
+    one_step, _, _ = load_policy(trained_checkpoints["vins"])
+    assert not torch.allclose(one_step.score_candidates(s, g, candidates), policy.value(state, goal))
+
+
 def test_bad_search_options_are_refused(trained_checkpoints):
     import pytest
 
@@ -74,3 +88,5 @@ def test_bad_search_options_are_refused(trained_checkpoints):
         VinsConfig(search_action_names=[])
     with pytest.raises(ValueError, match="search_margin must be >= 0"):
         VinsConfig(search_margin=-1.0)
+    with pytest.raises(ValueError, match="search_horizon must be >= 1"):
+        VinsConfig(search_horizon=0)

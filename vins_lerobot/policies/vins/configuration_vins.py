@@ -86,6 +86,10 @@ class VinsConfig(StatePolicyConfig):
     # margin by which a candidate's V must beat V(M(s, a0)) to replace a0 (0: the plain argmax).
     search_action_names: list[str] | None = None
     search_margin: float = 0.0
+    # Steps the search looks ahead (not in the paper, which scores V(M(s, a))): each candidate is taken for the first
+    # step, then pi_BC acts in M for the remaining search_horizon - 1, and the candidate is scored by V of the last
+    # predicted state (the constant -1 a step is the same for every candidate).
+    search_horizon: int = 1
 
     def check_search_action_names(self) -> None:
         """search_action_names must be action dims, once the action's names are known (read from the dataset)."""
@@ -141,6 +145,8 @@ class VinsConfig(StatePolicyConfig):
             raise ValueError(f"value_lr and model_lr must be > 0, got {self.value_lr} and {self.model_lr}")
         if not self.search_margin >= 0:
             raise ValueError(f"search_margin must be >= 0, got {self.search_margin}")
+        if self.search_horizon < 1:
+            raise ValueError(f"search_horizon must be >= 1 (1: the paper's one-step search), got {self.search_horizon}")
         if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight) < 0:
             raise ValueError("alpha, perturb_sigma, ns_lambda, ns_mu and mc_value_weight must be >= 0")
         if self.ns_anchor not in NS_ANCHORS:

@@ -262,8 +262,16 @@ class VinsPolicy(StatePolicy):
 
     @torch.no_grad()
     def score_candidates(self, s: Tensor, g: Tensor, candidates: Tensor) -> Tensor:
-        """V(M(s, a)) for every candidate, in one batched pass: (B, k)."""
-        return self.predict_and_score(s, g, candidates)[1]
+        """V(M(s, a)) for every candidate, in one batched pass: (B, k); with search_horizon H > 1, V of the state
+        M reaches after the candidate and H - 1 steps of pi_BC."""
+        predicted, scores = self.predict_and_score(s, g, candidates)
+        if self.config.search_horizon == 1:
+            return scores
+        b, k, _ = candidates.shape
+        g = g[:, None].expand(b, k, g.shape[-1])
+        for _ in range(self.config.search_horizon - 1):
+            predicted = self.model(predicted, self.bc(predicted, g))
+        return self.value(predicted, g)
 
     @torch.no_grad()
     def predict_and_score(self, s: Tensor, g: Tensor, candidates: Tensor) -> tuple[Tensor, Tensor]:
