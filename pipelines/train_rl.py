@@ -39,6 +39,10 @@ def main(argv=None) -> int:
                    help="anchor of L_ns during RL: V_target(s) (moves with TD) or the demonstration's discounted return")
     p.add_argument("--clip_targets", action="store_true",
                    help="clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does (needs --gamma < 1)")
+    p.add_argument("--mc_mu", type=float, default=0.0,
+                   help="keep mu x L_mc, V's regression on the demonstrations' discounted return (default 0)")
+    p.add_argument("--freeze_value", action="store_true",
+                   help="keep the offline V; only M (and pi_BC with --bc_on_successes) learns from interaction")
     p.add_argument("--bc_on_successes", action="store_true",
                    help="also fit the BC prior to the demonstrations and the agent's episodes that end at the goal"
                         " (self-imitation, not in the paper; needs --around_bc)")
@@ -54,7 +58,8 @@ def main(argv=None) -> int:
                    around_bc=a.around_bc, alpha=a.alpha, n_collect=a.n_collect, n_inner=a.n_inner,
                    batch_size=a.batch_size, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes, n_envs=a.n_envs,
                    gamma=a.gamma, bootstrap_time_limit=a.bootstrap_time_limit, ns_mu=a.ns_mu, ns_anchor=a.ns_anchor,
-                   clip_targets=a.clip_targets, bc_on_successes=a.bc_on_successes, her_k=a.her_k, seed=a.seed,
+                   clip_targets=a.clip_targets, mc_mu=a.mc_mu, freeze_value=a.freeze_value,
+                   bc_on_successes=a.bc_on_successes, her_k=a.her_k, seed=a.seed,
                    dataset_root=a.dataset_root)
     from vins_lerobot.atomic import Busy, exclusive
 

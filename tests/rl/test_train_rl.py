@@ -103,8 +103,22 @@ def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints
     torch.manual_seed(0)
     target_anchor = rl_update(policy, optimizer, batch, demo_batch=batch, ns_mu=1.0)["ns_loss"]
     torch.manual_seed(0)
-    far_below = rl_update(policy, optimizer, batch, demo_batch={**batch, "mc_return": torch.full((8,), -1e3)}, ns_mu=1.0)
+    far_below = rl_update(policy, optimizer, batch, demo_batch={**batch, "ns_anchor": torch.full((8,), -1e3)},
+                          ns_mu=1.0)
     assert far_below["ns_loss"] > 100 * target_anchor
+    # --mc_mu: V's regression on the demonstrations' return, beside TD (and without L_ns).
+    with torch.no_grad():
+        expected = torch.mean((policy.value(batch["s"], batch["g"]) + 3.0) ** 2).item()
+    logs = rl_update(policy, optimizer, batch, demo_batch={**batch, "mc_return": torch.full((8,), -3.0)}, mc_mu=0.5)
+    assert logs["mc_loss"] == pytest.approx(expected) and "ns_loss" not in logs
+    # --freeze_value: M steps, V (and its target) do not.
+    value_before = [p.detach().clone() for p in [*policy.value.parameters(), *policy.value_target.parameters()]]
+    model_before = [p.detach().clone() for p in policy.model.parameters()]
+    logs = rl_update(policy, make_optimizer(policy, train_value=False), batch, train_value=False)
+    assert set(logs) == {"model_loss"}
+    assert all(torch.equal(a, b) for a, b in zip(
+        value_before, [*policy.value.parameters(), *policy.value_target.parameters()], strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(model_before, policy.model.parameters(), strict=True))
     bc_before = [p.detach().clone() for p in policy.bc.parameters()]
     with torch.no_grad():
         expected = torch.mean((policy.bc(batch["s"], batch["g"]) - batch["a"]) ** 2).item()

@@ -89,13 +89,14 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
 
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]
-    vins = ("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2 + ("vins_rl_her",) * 2 + ("vins_rl_paper",) * 2
+    vins = (("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2 + ("vins_rl_her",) * 2 + ("vins_rl_model_only",) * 2
+            + ("vins_rl_paper",) * 2)
     each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("rlpd",) * 2 + vins] * 2 + [vins]
     assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]
     assert {(j.task, j.method, j.seed) for j in jobs} == (
         {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos", "rlpd") for s in range(2)}
-        | {(t, m, s) for t in ("push", "pick") for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_her", "vins_rl_paper")
-           for s in range(3)})
+        | {(t, m, s) for t in ("push", "pick") for s in range(3)
+           for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_her", "vins_rl_model_only", "vins_rl_paper")})
     long = plan_rl(tmp_path, seeds=1, env_steps=100, eval_freq=100, eval_episodes=2, baseline_env_steps=300)
     assert {(j.method in ("sac_her", "sac_her_demos", "rlpd"), j.env_steps) for j in long} == {(True, 300), (False, 100)}
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])

@@ -38,7 +38,7 @@ def flag(field: str) -> str:
 
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                  "bc_on_successes", "her_k")
+                  "bc_on_successes", "her_k", "mc_mu", "freeze_value")
 
 
 class RLError(ValueError):
@@ -64,6 +64,12 @@ class RLConfig:
     ns_mu: float = 0.0  # > 0 keeps mu x L_ns on demonstration states (the paper uses none in the RL phase)
     ns_anchor: str = "target"  # L_ns anchored to V_target(s), or to the demonstration's return ("mc_return")
     clip_targets: bool = False  # clip TD targets and L_ns anchors to [-1 / (1 - gamma), 0], as HER does
+    # > 0 keeps mu x L_mc, V's regression on the demonstrations' discounted return, which the offline profile trains
+    # V with (mc_value_weight) and TD alone lets drift (not in the paper)
+    mc_mu: float = 0.0
+    # V stays the offline one and only M (and pi_BC with bc_on_successes) learns from interaction (not in the paper):
+    # on Push, V's TD updates lost points from the standard-profile start where M's alone gained (docs/rl.md)
+    freeze_value: bool = False
     # Self-imitation (not in the paper): pi_BC also fits the demonstrations and the agent's episodes that end at
     # the goal, so the search around BC starts from what has worked; needs around_bc.
     bc_on_successes: bool = False
@@ -91,8 +97,9 @@ def validate(cfg: RLConfig) -> tuple:
             raise RLError(f"{flag(name)} must be positive, got {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
-    if not math.isfinite(cfg.ns_mu) or cfg.ns_mu < 0:
-        raise RLError(f"--ns_mu must be a number >= 0, got {cfg.ns_mu}")
+    for name in ("ns_mu", "mc_mu"):
+        if not math.isfinite(getattr(cfg, name)) or getattr(cfg, name) < 0:
+            raise RLError(f"--{name} must be a number >= 0, got {getattr(cfg, name)}")
     if cfg.alpha is not None and (not math.isfinite(cfg.alpha) or cfg.alpha <= 0):
         raise RLError(f"--alpha must be a search radius > 0, got {cfg.alpha}")
     if cfg.ns_anchor == "mc_return" and cfg.ns_mu <= 0:
@@ -106,6 +113,9 @@ def validate(cfg: RLConfig) -> tuple:
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.bc_on_successes and not cfg.around_bc:
         raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
+    if cfg.freeze_value and (cfg.ns_mu > 0 or cfg.mc_mu > 0 or cfg.her_k > 0):
+        raise RLError("--freeze_value keeps V as it is, so --ns_mu, --mc_mu and --her_k (which train V) do nothing:"
+                      " drop them or --freeze_value")
     if cfg.her_k < 0:
         raise RLError(f"--her_k must be >= 0 (relabelled copies of each transition), got {cfg.her_k}")
     try:
@@ -179,18 +189,28 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
 
 def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
               ns_mu: float = 0.0, v_min: float | None = None,
-              bc_batch: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+              bc_batch: dict[str, torch.Tensor] | None = None, mc_mu: float = 0.0,
+              train_value: bool = True) -> dict[str, float]:
     """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M.
-    With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states; with v_min, the TD targets
-    and L_ns anchors are clipped to [v_min, 0]; with bc_batch, pi_BC takes an L_bc step on it."""
+    With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states (anchored to their return where
+    demo_batch has "ns_anchor"); with mc_mu > 0, mu x L_mc on their return ("mc_return"); with v_min, the TD
+    targets and L_ns anchors are clipped to [v_min, 0]; with bc_batch, pi_BC takes an L_bc step on it. Without
+    train_value (--freeze_value), V takes no step at all."""
     from vins_lerobot.policies.vins import losses
 
-    _, l_td = policy.value_and_td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"], v_min)
-    l_ns = (policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("mc_return"), v_min=v_min)
-            if ns_mu > 0 else None)
-    l_value = losses.value_loss(l_td, l_ns, ns_mu)
     l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
-    loss = l_value + l_model
+    loss, l_td, l_ns, l_mc = l_model, None, None, None
+    if train_value:
+        _, l_td = policy.value_and_td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"],
+                                           v_min)
+        l_ns = (policy.ns_loss(demo_batch["s"], demo_batch["g"], anchor=demo_batch.get("ns_anchor"), v_min=v_min)
+                if ns_mu > 0 else None)
+        l_value = losses.value_loss(l_td, l_ns, ns_mu)
+        if mc_mu > 0:
+            v_demo = policy.value(demo_batch["s"], demo_batch["g"])
+            l_mc = losses.monte_carlo_value_loss(v_demo, demo_batch["mc_return"])
+            l_value = l_value + mc_mu * l_mc
+        loss = loss + l_value
     l_bc = None
     if bc_batch is not None:
         l_bc = losses.bc_loss(policy.bc(bc_batch["s"], bc_batch["g"]), bc_batch["a_label"])
@@ -198,9 +218,10 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
-    policy.update()
-    logs = {"td_loss": l_td.item(), "model_loss": l_model.item()}
-    for name, value in (("ns_loss", l_ns), ("bc_loss", l_bc)):
+    if train_value:
+        policy.update()
+    logs = {"model_loss": l_model.item()}
+    for name, value in (("td_loss", l_td), ("ns_loss", l_ns), ("mc_loss", l_mc), ("bc_loss", l_bc)):
         if value is not None:
             logs[name] = value.item()
     return logs
@@ -354,11 +375,13 @@ def episode_seeds(root: Path, task, eval_episodes: int, env_steps: int, seed: in
     return eval_seeds, evaluation_seeds(n_episodes, exclude | set(eval_seeds), stream=RL_SEED_STREAM + seed)
 
 
-def make_optimizer(policy, train_bc: bool = False):
-    """Adam on V and M at the checkpoint's learning rates; with train_bc, on pi_BC too (at its lr)."""
+def make_optimizer(policy, train_bc: bool = False, train_value: bool = True):
+    """Adam on V and M at the checkpoint's learning rates (on M alone without train_value); with train_bc, on pi_BC
+    too (at its lr)."""
     c = policy.config
-    groups = [{"params": list(policy.value.parameters()), "lr": c.value_lr},
-              {"params": list(policy.model.parameters()), "lr": c.model_lr}]
+    groups = [{"params": list(policy.model.parameters()), "lr": c.model_lr}]
+    if train_value:
+        groups.insert(0, {"params": list(policy.value.parameters()), "lr": c.value_lr})
     if train_bc:
         groups.append({"params": list(policy.bc.parameters()), "lr": c.lr})
     return torch.optim.Adam(groups)
@@ -387,7 +410,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             overrides["gamma"] = cfg.gamma
         policy, pre, post = load_policy(cfg.policy_path, overrides)
         torch.manual_seed(cfg.seed)
-    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes)
+    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes, train_value=not cfg.freeze_value)
     if resuming:
         step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps * (1 + cfg.her_k), log,
                                                       done=lambda step: step * (1 + cfg.her_k))
@@ -397,7 +420,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps * (1 + cfg.her_k), demos["s"].shape[1], demos["g"].shape[1],
                               demos["a"].shape[1])
         buffer.add(**demos)
-    if cfg.ns_anchor == "mc_return":
+    if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0:
         demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["mc_return"]
     else:
         demo_returns = None
@@ -428,11 +451,15 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             start = time.perf_counter()
             imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
             for _ in range(cfg.n_inner):
-                demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if cfg.ns_mu > 0 else None
+                on_demos = cfg.ns_mu > 0 or cfg.mc_mu > 0
+                demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if on_demos else None
                 if demo_returns is not None:
                     demo_batch["mc_return"] = demo_returns[demo_batch["index"]]
+                    if cfg.ns_anchor == "mc_return":
+                        demo_batch["ns_anchor"] = demo_batch["mc_return"]
                 bc_batch = buffer.sample(cfg.batch_size, among=imitate) if imitate is not None else None
-                logs = rl_update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min, bc_batch)
+                logs = rl_update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min,
+                                 bc_batch, cfg.mc_mu, train_value=not cfg.freeze_value)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
             run_updates += cfg.n_inner

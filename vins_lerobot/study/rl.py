@@ -18,7 +18,8 @@ from vins_lerobot.study.settings import QUICK, STANDARD, Profile
 RL_TASKS = ("push", "pick")
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
 RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation",
-              "VINS+RL + HER goal relabelling": "vins_rl_her", "VINS+RL, the paper's Algorithm 3": "vins_rl_paper",
+              "VINS+RL + HER goal relabelling": "vins_rl_her", "VINS+RL, V frozen (M learns)": "vins_rl_model_only",
+              "VINS+RL, the paper's Algorithm 3": "vins_rl_paper",
               "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
@@ -34,8 +35,11 @@ VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamm
 # The same, plus an extension beyond the paper: pi_BC also learns from the agent's episodes that end at the goal.
 # And the paper's own Algorithm 3 (train_rl.py's defaults: TD only, M updated, the search around a = 0 with alpha 1).
 # HER's relabelling (4 future goals a transition) gives the goal-conditioned V the agent's own failures as successes.
+# V frozen: the search around BC with the offline V, only M learning (from the standard start, V's updates lost
+# points on Push where M's alone gained; docs/rl.md).
 VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_self_imitation": {**VINS_RL_OPTIONS, "bc_on_successes": True},
-                    "vins_rl_her": {**VINS_RL_OPTIONS, "her_k": 4}, "vins_rl_paper": {}}
+                    "vins_rl_her": {**VINS_RL_OPTIONS, "her_k": 4},
+                    "vins_rl_model_only": {"around_bc": True, "freeze_value": True}, "vins_rl_paper": {}}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
