@@ -44,7 +44,11 @@ def _end_import_helpers() -> None:
     """Kill the processes an import started (pyGLFW's library probe): left behind, they print a BrokenPipeError
     traceback after our last line. Linux lists a process's children under /proc; elsewhere there is nothing to do."""
     for children in Path("/proc/self/task").glob("*/children"):
-        for pid in children.read_text().split():
+        try:
+            pids = children.read_text().split()
+        except OSError:  # a thread that ended meanwhile
+            continue
+        for pid in pids:
             try:
                 os.kill(int(pid), signal.SIGKILL)
             except (ProcessLookupError, PermissionError):

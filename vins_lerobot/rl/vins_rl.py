@@ -68,7 +68,7 @@ class RLConfig:
     # V with (mc_value_weight) and TD alone lets drift (not in the paper)
     mc_mu: float = 0.0
     # V stays the offline one and only M (and pi_BC with bc_on_successes) learns from interaction (not in the paper):
-    # on Push, V's TD updates lost points from the standard-profile start where M's alone gained (docs/rl.md)
+    # on Push, V's TD updates lost points from the standard-profile start, where with V frozen it held (docs/rl.md)
     freeze_value: bool = False
     # Self-imitation (not in the paper): pi_BC also fits the demonstrations and the agent's episodes that end at
     # the goal, so the search around BC starts from what has worked; needs around_bc.

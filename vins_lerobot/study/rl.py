@@ -36,7 +36,7 @@ VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamm
 # And the paper's own Algorithm 3 (train_rl.py's defaults: TD only, M updated, the search around a = 0 with alpha 1).
 # HER's relabelling (4 future goals a transition) gives the goal-conditioned V the agent's own failures as successes.
 # V frozen: the search around BC with the offline V, only M learning (from the standard start, V's updates lost
-# points on Push where M's alone gained; docs/rl.md).
+# points on Push, where with V frozen it held its start; docs/rl.md).
 VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_self_imitation": {**VINS_RL_OPTIONS, "bc_on_successes": True},
                     "vins_rl_her": {**VINS_RL_OPTIONS, "her_k": 4},
                     "vins_rl_model_only": {"around_bc": True, "freeze_value": True}, "vins_rl_paper": {}}
