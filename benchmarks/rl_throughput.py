@@ -69,7 +69,8 @@ def main() -> None:
     bare = bare_rate(task, 5000)
     with tempfile.TemporaryDirectory() as tmp:
         variants = (("paper (TD only, around 0)", {}), ("study (VINS_RL_OPTIONS)", VINS_RL_OPTIONS),
-                    ("study + BC self-imitation", VINS_RL_VARIANTS["vins_rl_self_imitation"]))
+                    ("study + BC self-imitation", VINS_RL_VARIANTS["vins_rl_self_imitation"]),
+                    ("V frozen (M learns)", VINS_RL_VARIANTS["vins_rl_model_only"]))
         overall_rates = {}
         for i, (name, options) in enumerate(variants):
             cfg = RLConfig(policy_path=a.vins, output_dir=Path(tmp) / str(i), task=a.env,
