@@ -28,7 +28,7 @@ def raise_interrupted(signum, frame):
     _received.append(signum)
     if _kept and _in_import(frame):  # an import may swallow the exception (a bare except); it writes nothing
         _end_import_helpers()
-        _exit_interrupted(128 + signum)
+        _exit_interrupted(128 + signum, in_import=True)
     raise Interrupted(128 + signum)
 
 
@@ -36,7 +36,7 @@ def raise_keyboard_interrupt(signum, frame):
     _received.append(signum)
     if _kept and _in_import(frame):
         _end_import_helpers()
-        _exit_interrupted(128 + signum)
+        _exit_interrupted(128 + signum, in_import=True)
     raise KeyboardInterrupt
 
 
@@ -63,13 +63,14 @@ def _in_import(frame) -> bool:
     return False
 
 
-def _exit_interrupted(code: int):
+def _exit_interrupted(code: int, in_import: bool = False):
     kept = _kept[-1]() if callable(_kept[-1]) else _kept[-1]
-    # sys.__stderr__: an import inside contextlib.redirect_stderr would swallow the line
-    print(f"\ninterrupted: {kept}", file=sys.__stderr__ or sys.stderr)  # \n: a progress bar may hold the line
+    # Inside an import, sys.stderr may be a contextlib.redirect_stderr that would swallow the line.
+    stream = (sys.__stderr__ or sys.stderr) if in_import else sys.stderr
+    print(f"\ninterrupted: {kept}", file=stream)  # \n: a progress bar may hold the line
     sys.stdout.flush()
     sys.stderr.flush()
-    (sys.__stderr__ or sys.stderr).flush()
+    stream.flush()
     release_named_semaphores()
     from vins_lerobot.atomic import drop_locks
 

@@ -51,10 +51,10 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
             "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
     result = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "14 RL jobs, 0 already done" in result.stdout
+    assert "16 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
     for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL + HER goal relabelling",
-                   "VINS+RL, the paper's Algorithm 3", "SAC + HER",
+                   "VINS+RL, V frozen (M learns)", "VINS+RL, the paper's Algorithm 3", "SAC + HER",
                    "SAC + HER + demos + BC",
                    "RLPD-style SAC (LeRobot)"):
         assert has_row(table, method, "1")
@@ -64,11 +64,13 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     si = json.loads((tmp_path / "rl/raw/push/vins_rl_self_imitation/seed0.json").read_text())["options"]
     assert si["bc_on_successes"] is True and {**si, "bc_on_successes": False} != si
     assert json.loads((tmp_path / "rl/raw/push/vins_rl_paper/seed0.json").read_text())["options"] == {}
-    # The three VINS+RL rows of a seed start from one offline vins run, trained once and marked finished.
+    frozen = json.loads((tmp_path / "rl/raw/push/vins_rl_model_only/seed0.json").read_text())["options"]
+    assert frozen == {"around_bc": True, "freeze_value": True}
+    # The VINS+RL rows of a seed start from one offline vins run, trained once and marked finished.
     start = json.loads((tmp_path / "rl/runs/push/offline_vins/seed0.finished.json").read_text())
     assert start["steps"] == 20 and start["checkpoint"] == "last"
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "14 RL jobs, 14 already done" in again.stdout
+    assert again.returncode == 0 and "16 RL jobs, 16 already done" in again.stdout
     # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
     path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
     r = json.loads(path.read_text())
