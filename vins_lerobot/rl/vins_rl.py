@@ -450,8 +450,8 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
             imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
+            on_demos = cfg.ns_mu > 0 or cfg.mc_mu > 0
             for _ in range(cfg.n_inner):
-                on_demos = cfg.ns_mu > 0 or cfg.mc_mu > 0
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if on_demos else None
                 if demo_returns is not None:
                     demo_batch["mc_return"] = demo_returns[demo_batch["index"]]

@@ -264,10 +264,10 @@ class VinsPolicy(StatePolicy):
     def score_candidates(self, s: Tensor, g: Tensor, candidates: Tensor) -> Tensor:
         """V(M(s, a)) for every candidate, in one batched pass: (B, k); with search_horizon H > 1, V of the state
         M reaches after the candidate and H - 1 steps of pi_BC."""
-        predicted, scores = self.predict_and_score(s, g, candidates)
         if self.config.search_horizon == 1:
-            return scores
+            return self.predict_and_score(s, g, candidates)[1]
         b, k, _ = candidates.shape
+        predicted = self.model(s[:, None].expand(b, k, s.shape[-1]), candidates)  # V only of the last state
         g = g[:, None].expand(b, k, g.shape[-1])
         for _ in range(self.config.search_horizon - 1):
             predicted = self.model(predicted, self.bc(predicted, g))
