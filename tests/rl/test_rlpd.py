@@ -74,7 +74,7 @@ def test_a_run_checkpoints_and_a_resumed_run_ends_with_the_same_weights(push_dem
     assert resumed["env_steps_this_run"] == 100 and resumed["curve"] == straight["curve"]
     a, b = (load_file(str(tmp_path / d / "checkpoints/last/pretrained_model/model.safetensors")) for d in "ab")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    with pytest.raises(RLError, match=r"other options \(utd_ratio\)"):
+    with pytest.raises(RLError, match=r"other options \(--utd_ratio 1 -> 2\)"):
         train_rlpd(RLPDConfig(push_demos.out, tmp_path / "b", env_steps=300, eval_freq=100, utd_ratio=2, **TINY))
 
 
@@ -112,4 +112,4 @@ def test_the_cli_trains_checkpoints_and_reports_its_rates(push_demos, tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     assert "update steps/s" in run.stdout and (out / "checkpoints/last/pretrained_model/model.safetensors").is_file()
     again = subprocess.run(args[:-2] + ["--num_critics", "2"], capture_output=True, text=True, timeout=600)
-    assert again.returncode == 2 and "other options (num_critics)" in again.stderr.strip().splitlines()[-1]
+    assert again.returncode == 2 and "other options (--num_critics 4 -> 2)" in again.stderr.strip().splitlines()[-1]

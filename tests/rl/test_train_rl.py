@@ -274,7 +274,7 @@ def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_pa
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
-                                  "negative_her_k"])
+                                  "negative_her_k", "frozen_value_with_td_options"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -291,6 +291,9 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "clip_without_discount": (trained_checkpoints["vins"], ["--clip_targets"], "--clip_targets needs --gamma < 1"),
         "self_imitation_around_zero": (trained_checkpoints["vins"], ["--bc_on_successes"], "needs --around_bc"),
         "negative_her_k": (trained_checkpoints["vins"], ["--her_k", "-1"], "--her_k must be >= 0"),
+        "frozen_value_with_td_options": (trained_checkpoints["vins"], ["--freeze_value", "--gamma", "0.98",
+                                                                       "--bootstrap_time_limit", "--clip_targets"],
+                                         "so --gamma, --bootstrap_time_limit, --clip_targets (which only train V)"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

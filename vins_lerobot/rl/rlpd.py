@@ -13,7 +13,6 @@ VINS+RL's do, and a killed run resumes from the last one.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,10 +24,10 @@ from vins_lerobot.data.features import OBS_GOAL as OBS_ENV_STATE  # LeRobot's en
 from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.rl.buffer import ReplayBuffer
 from vins_lerobot.rl.vins_rl import (
-    OPTIONS_FILE,
     RLError,
     episode_seeds,
     evaluate_now,
+    refuse_other_options,
     resume_state,
     save,
     write_curve,
@@ -90,7 +89,12 @@ def validate(cfg: RLPDConfig):
                       f" between batches of whole episodes), got {cfg.eval_freq}")
     if cfg.env_steps % cfg.eval_freq:
         raise RLError(f"--env_steps must be a multiple of --eval_freq ({cfg.eval_freq}), got {cfg.env_steps}")
+    refuse_other_options(Path(cfg.output_dir), resume_options(cfg, task), RLPDConfig)
     return task, root
+
+
+def resume_options(cfg: RLPDConfig, task) -> dict:
+    return {**{k: getattr(cfg, k) for k in RESUME_OPTIONS}, "task": task.name}
 
 
 def sac_policy(cfg: RLPDConfig, root: Path):
@@ -213,13 +217,7 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     task, root = validate(cfg)
     output_dir = Path(cfg.output_dir)
     last = output_dir / "checkpoints" / "last"
-    options = {**{k: getattr(cfg, k) for k in RESUME_OPTIONS}, "task": task.name}
-    if last.is_dir():  # refused before anything is built
-        stored = json.loads((last / "training_state" / OPTIONS_FILE).read_text())
-        if stored != options:
-            changed = sorted(k for k in options if stored.get(k) != options[k])
-            raise RLError(f"{output_dir} holds a run with other options ({', '.join(changed)}): pass the same ones to"
-                          " resume it, or another --output_dir")
+    options = resume_options(cfg, task)
     torch.manual_seed(cfg.seed)
     policy, pre, post = sac_policy(cfg, root)
     optimizers = make_optimizers(policy)

@@ -106,6 +106,12 @@ def validate(cfg: RLConfig) -> tuple:
         raise RLError("--ns_anchor mc_return anchors the L_ns term, which --ns_mu 0 turns off; pass --ns_mu (e.g. 1)")
     if cfg.ns_anchor not in NS_ANCHORS:
         raise RLError(f"--ns_anchor must be one of {NS_ANCHORS}, got {cfg.ns_anchor!r}")
+    value_options = {"--ns_mu": cfg.ns_mu > 0, "--mc_mu": cfg.mc_mu > 0, "--her_k": cfg.her_k > 0,
+                     "--gamma": cfg.gamma is not None, "--bootstrap_time_limit": cfg.bootstrap_time_limit,
+                     "--clip_targets": cfg.clip_targets}
+    if cfg.freeze_value and (given := [name for name, on in value_options.items() if on]):
+        raise RLError(f"--freeze_value keeps V as it is, so {', '.join(given)} (which only train V) do nothing:"
+                      " drop them or --freeze_value")
     if cfg.bootstrap_time_limit and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--bootstrap_time_limit needs --gamma < 1 (with gamma = 1 a state that never reaches the goal"
                       " has no finite value); e.g. --gamma 0.98")
@@ -113,9 +119,6 @@ def validate(cfg: RLConfig) -> tuple:
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.bc_on_successes and not cfg.around_bc:
         raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
-    if cfg.freeze_value and (cfg.ns_mu > 0 or cfg.mc_mu > 0 or cfg.her_k > 0):
-        raise RLError("--freeze_value keeps V as it is, so --ns_mu, --mc_mu and --her_k (which train V) do nothing:"
-                      " drop them or --freeze_value")
     if cfg.her_k < 0:
         raise RLError(f"--her_k must be >= 0 (relabelled copies of each transition), got {cfg.her_k}")
     try:
@@ -152,16 +155,23 @@ def validate(cfg: RLConfig) -> tuple:
 
     if reason := unwritable(out / "checkpoints"):  # creates --output_dir only, empty
         raise RLError(f"--output_dir {out} cannot be written ({reason}); choose another --output_dir")
-    saved = out / "checkpoints" / "last" / "training_state" / OPTIONS_FILE
-    if saved.is_file():
-        before, now = json.loads(saved.read_text()), resume_options(cfg, task)
-        defaults = {k: f.default for k, f in RLConfig.__dataclass_fields__.items()}  # options newer than the run
-        changed = [f"{flag(k)} {before.get(k, defaults[k])} -> {now[k]}" for k in RESUME_OPTIONS
-                   if before.get(k, defaults[k]) != now[k]]
-        if changed:
-            raise RLError(f"--output_dir {out} holds a run started with other options ({', '.join(changed)});"
-                          " resume it with the same options, or pick a new folder")
+    refuse_other_options(out, resume_options(cfg, task), RLConfig)
     return task, Path(root)
+
+
+def refuse_other_options(out: Path, now: dict, config_class) -> None:
+    """Refuse to resume the run in `out` with options other than those it started with (`now`, by field);
+    an option newer than the run counts as the config class's default."""
+    saved = out / "checkpoints" / "last" / "training_state" / OPTIONS_FILE
+    if not saved.is_file():
+        return
+    before = json.loads(saved.read_text())
+    defaults = {k: f.default for k, f in config_class.__dataclass_fields__.items()}
+    changed = [f"{flag(k)} {before.get(k, defaults.get(k))} -> {v}" for k, v in now.items()
+               if before.get(k, defaults.get(k)) != v]
+    if changed:
+        raise RLError(f"--output_dir {out} holds a run started with other options ({', '.join(changed)});"
+                      " resume it with the same options, or pick a new folder")
 
 
 def resume_options(cfg: RLConfig, task) -> dict:

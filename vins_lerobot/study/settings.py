@@ -26,8 +26,10 @@ METHODS = {
     "VINS, search margin 0.1": ("vins", {"search_margin": 0.1}, False),
 }
 # Meta-World only (study/metaworld.py): VINS searching a smaller radius around BC's action, chosen on validation
-# seeds of push-v3 and pick-place-v3, where the default radius's search followed V's noise (docs/evaluation-and-study.md).
-METAWORLD_EXTRA_METHODS = {"VINS, search radius 0.03": ("vins", {"alpha": 0.03}, False)}
+# seeds of push-v3 and pick-place-v3, where the default radius's search followed V's noise (docs/evaluation-and-study.md);
+# and VINS with 50 candidates, whose search costs less than a simulator step on every task (benchmarks/).
+METAWORLD_EXTRA_METHODS = {"VINS, search radius 0.03": ("vins", {"alpha": 0.03}, False),
+                           "VINS, k = 50": ("vins", {"n_candidates": 50}, False)}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"
 PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)
