@@ -24,21 +24,26 @@ def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
     assert {j.variant for j in jobs[:4 * METAWORLD_PROFILE.seeds]} == {"bc", "vins"}
     assert jobs[4 * METAWORLD_PROFILE.seeds].variant == "vins_no_ns"
     assert all(j.regime == "clean" for j in jobs[:len(jobs) // 2])  # the clean table fills first
-    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS", "VINS, search radius 0.03"] and jobs[-1].methods() == [
-        "VINS w/o negative sampling"]
+    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS", "VINS, search radius 0.03", "VINS, k = 50"]
+    assert jobs[-1].methods() == ["VINS w/o negative sampling"]
     assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
 
 
 def test_the_table_has_a_row_a_task_and_the_mean_over_tasks():
     ones, zeros = np.ones(4), np.zeros(4)
     cell = lambda a, b: {"success": {0: a, 1: b}, "final_success": {0: zeros, 1: zeros}}  # noqa: E731
-    table = {("clean", task, m): cell(ones, ones if m == "BC" else zeros) for task in ("reach-v3", "push-v3")
-             for m in METAWORLD_METHODS}
+    table = {("clean", task, m): cell(ones, ones if m in ("BC", "VINS, k = 50") else zeros)
+             for task in ("reach-v3", "push-v3") for m in METAWORLD_METHODS}
     text = "\n".join(regime_markdown(table, "clean", ["reach-v3", "push-v3", "door-open-v3"]))
-    # BC 100%, every VINS row 50%: -50 points on each task, paired over 2 seeds x 4 episodes, and in the mean
-    assert has_row(text, "reach-v3", "2 x 4", "100", "50", "50", "50", "-50.0 [-100.0, +0.0]")
-    assert has_row(text, "push-v3", "2 x 4", "100", "50", "50", "50")
-    assert has_row(text, "**mean over 2 tasks**", "", "100", "50", "50", "50")
+    # BC and k = 50 100%, the other VINS rows 50%: VINS and the radius -50 points against BC, k = 50 +50 against
+    # VINS, on each task paired over 2 seeds x 4 episodes, and in the mean
+    header = next(line for line in text.splitlines() if line.startswith("| task"))
+    assert "VINS - BC" in header and "VINS, search radius 0.03 - BC" in header and "VINS, k = 50 - VINS" in header
+    none = "no detectable difference"
+    assert has_row(text, "reach-v3", "2 x 4", "100", "50", "50", "50", "100", "-50.0 [-100.0, +0.0]", none,
+                   "-50.0 [-100.0, +0.0]", none, "+50.0 [+0.0, +100.0]")
+    assert has_row(text, "push-v3", "2 x 4", "100", "50", "50", "50", "100")
+    assert has_row(text, "**mean over 2 tasks**", "", "100", "50", "50", "50", "100")
     assert not has_row(text, "door-open-v3") and "No finished" not in text
     assert regime_markdown(table, "noisy", ["reach-v3"]) == ["No finished noisy jobs yet."]
 

@@ -24,8 +24,9 @@ from vins_lerobot.study.stats import difference, mean_of_differences
 METAWORLD_TASKS = MT10 + HARD
 METAWORLD_DEMOS = 10
 METAWORLD_VARIANTS = ("bc", "vins", "vins_no_ns")
-METAWORLD_METHODS = [*CURVE_METHODS, *METAWORLD_EXTRA_METHODS]  # BC, VINS, VINS w/o NS, VINS with a smaller radius
-COMPARED = ["VINS", *METAWORLD_EXTRA_METHODS]  # each - BC, paired
+METAWORLD_METHODS = [*CURVE_METHODS, *METAWORLD_EXTRA_METHODS]  # BC, VINS, VINS w/o NS, VINS's search variants
+# (method, baseline), paired: VINS and the smaller radius against BC; 50 candidates against the default 200.
+COMPARED = [("VINS", "BC"), ("VINS, search radius 0.03", "BC"), ("VINS, k = 50", "VINS")]
 # Meta-World's protocol: 50 evaluation episodes a task and seed. 5,000 steps are 256 passes over the 5,000 frames
 # of 10 demonstrations; the stopping rule validates twice on 10 episodes of 500 steps.
 METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval_episodes=10, perturb_seeds=0,
@@ -80,33 +81,34 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
         return [f"No finished {regime} jobs yet."]
     lines = []
     for measure, label in MEASURES.items():
-        lines += [f"**Success {label}** (%, mean over training seeds; each - BC paired, 95% interval)", ""]
+        lines += [f"**Success {label}** (%, mean over training seeds; each difference paired by seed and episode,"
+                  " 95% interval)", ""]
         body = []
-        diffs: dict[str, dict[str, np.ndarray]] = {m: {} for m in COMPARED}  # method -> task -> (seeds, episodes)
+        diffs: dict[tuple, dict[str, np.ndarray]] = {pair: {} for pair in COMPARED}  # -> task -> (seeds, episodes)
         for task in rows:
-            bc = table[(regime, task, methods[0])]
             cells, size = [], ""
-            for m in COMPARED:
-                other = table.get((regime, task, m))
-                d = difference(other[measure], bc[measure]) if other else None
+            for m, base in COMPARED:
+                other, reference = table.get((regime, task, m)), table.get((regime, task, base))
+                d = difference(other[measure], reference[measure]) if other and reference else None
                 if d is None:
                     cells += ["", ""]
                     continue
                 size = size or f"{d.n_seeds} x {d.n_episodes}"
-                common = sorted(set(other[measure]) & set(bc[measure]))
-                diffs[m][task] = np.stack([other[measure][s][:d.n_episodes] - bc[measure][s][:d.n_episodes]
-                                           for s in common])
+                common = sorted(set(other[measure]) & set(reference[measure]))
+                n = d.n_episodes
+                diffs[(m, base)][task] = np.stack([other[measure][s][:n] - reference[measure][s][:n] for s in common])
                 cells += [d.cell(), d.verdict]
             rates = [_rate(table.get((regime, task, m)), measure) for m in methods]
             body.append([task, size, *rates, *cells])
-        complete = [t for t in rows if all(t in diffs[m] for m in COMPARED)]  # the mean compares like with like
+        complete = [t for t in rows if all(t in diffs[pair] for pair in COMPARED)]  # the mean compares like with like
         if len(complete) > 1:
             avg = [f"{np.mean([rate(table[(regime, t, m)], measure) for t in complete]):.0f}"
                    if all((regime, t, m) in table for t in complete) else "" for m in methods]  # like with like
-            means = [mean_of_differences([diffs[m][t] for t in complete]) for m in COMPARED]
+            means = [mean_of_differences([diffs[pair][t] for t in complete]) for pair in COMPARED]
             cells = [x for d in means for x in (d.cell(), d.verdict)]
             body.append([f"**mean over {len(complete)} tasks**", "", *avg, *cells])
-        header = ["task", "seeds x episodes", *methods, *(x for m in COMPARED for x in (f"{m} - BC", "verdict"))]
+        compared = (x for m, base in COMPARED for x in (f"{m} - {base}", "verdict"))
+        header = ["task", "seeds x episodes", *methods, *compared]
         lines += markdown_table(header, body) + [""]
     return lines
 
