@@ -1,6 +1,7 @@
 """The study runs through the local pool and through Ray with identical results, resumes, reports crashes."""
 
 import json
+import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -145,6 +146,17 @@ def test_cli_resumes_without_redoing_jobs_and_writes_every_table(tmp_path):
     after = json.loads(path.read_text())
     assert after["methods"]["VINS w/o BC (a0 = 0)"]["episodes"] == before["methods"]["VINS w/o BC (a0 = 0)"]["episodes"]
     assert after["methods"]["VINS"] == before["methods"]["VINS"] and list(after["added_methods"]) == ["VINS w/o BC (a0 = 0)"]
+    # With its checkpoint gone, the job is trained again (the same weights: the same losses and chosen step), and
+    # still only the added method is evaluated.
+    path.write_text(json.dumps(dropped))
+    shutil.rmtree(tmp_path / "runs/push_3_clean/vins/seed1")
+    retrained = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert retrained.returncode == 0 and "13 jobs, 12 already done" in retrained.stdout, retrained.stderr[-2000:]
+    again = json.loads(path.read_text())
+    assert again["methods"]["VINS w/o BC (a0 = 0)"]["episodes"] == before["methods"]["VINS w/o BC (a0 = 0)"]["episodes"]
+    assert again["methods"]["VINS"] == before["methods"]["VINS"] and again["git_commit"] == before["git_commit"]
+    assert list(again["added_methods"]) == ["VINS w/o BC (a0 = 0)"]  # merged into the result, not a new one
+    assert again["seconds"]["training"] > before["seconds"]["training"]  # the retraining is counted
     # A run of a part (here: without the curves) shares the whole profile's finished jobs.
     part = subprocess.run([*args, "--demo_counts"], capture_output=True, text=True, timeout=300)
     assert part.returncode == 0 and "7 jobs, 7 already done" in part.stdout, part.stderr[-2000:]

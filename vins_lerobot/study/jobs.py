@@ -251,36 +251,33 @@ def run_job(job: Job) -> dict:
     """Train one variant with one seed (the expert: none), evaluate its methods, write the job's raw result.
 
     A finished result that lacks some of the job's methods (a method added to the study since) gets only those
-    evaluated, on its own checkpoint when that is still there; otherwise the job is trained again."""
+    evaluated, on its own checkpoint. A checkpoint no longer on disk is trained again first: on the CPU the same
+    seed gives the same weights, so when the retrained run's losses and chosen step match the result's, only
+    the added methods are evaluated; otherwise every method is, and the result is replaced."""
     profile = Profile(**job.profile)
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
     run_dir = job.run_dir
     previous = json.loads(job.result_path.read_text()) if job.result_path.exists() else None
-    if previous is not None and job.variant != "expert":
-        checkpoint = Path(next(iter(previous["methods"].values()))["policy_path"]) if previous["methods"] else None
-        if checkpoint is not None and (checkpoint / "model.safetensors").is_file():
+    seconds = {"training": 0.0, "validation and checkpoints": 0.0}
+    trained, checkpoint = None, None
+    if job.variant == "expert":
+        shutil.rmtree(run_dir, ignore_errors=True)
+    else:
+        if previous is not None and previous["methods"]:
+            checkpoint = Path(next(iter(previous["methods"].values()))["policy_path"])
+        if checkpoint is None or not (checkpoint / "model.safetensors").is_file():
+            trained, checkpoint, seconds = train_job(job, profile, data, run_dir)
+        if previous is not None and (trained is None or (trained.best_step, trained.last_logs)
+                                     == (previous["best_step"], previous["train_losses"])):
             todo = missing_methods(job)
-            methods, perturbed, seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, todo)
+            methods, perturbed, eval_seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, todo)
             previous["methods"].update(methods)
             previous.setdefault("perturbed", {}).update(perturbed)
-            for part, value in seconds.items():
+            for part, value in {**seconds, **eval_seconds}.items():  # retraining is work this result cost too
                 previous["seconds"][part] = previous["seconds"].get(part, 0.0) + value
             previous.setdefault("added_methods", {}).update({m: git_commit() for m in todo})
             write_json(job.result_path, previous)
             return previous
-    seconds = {"training": 0.0, "validation and checkpoints": 0.0}
-    trained, checkpoint = None, None
-    start = time.perf_counter()
-    if job.variant != "expert":
-        policy_type, fields = {**VARIANTS, **PEER_VARIANTS}[job.variant]
-        batch_size = PEER_BATCH_SIZES.get(job.variant, profile.batch_size)
-        trained = train_policy(data, run_dir, policy_type, fields, replace(profile, batch_size=batch_size), job.seed)
-        chosen = "best" if trained.best_step is not None else "last"
-        checkpoint = run_dir / "checkpoints" / chosen / "pretrained_model"
-        seconds["training"] = trained.seconds
-        seconds["validation and checkpoints"] = time.perf_counter() - start - trained.seconds
-    else:
-        shutil.rmtree(run_dir, ignore_errors=True)
     methods, perturbed, eval_seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, job.methods())
     result = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "git_commit": git_commit(),
               "train_seconds": trained.seconds if trained else 0.0,
@@ -290,6 +287,17 @@ def run_job(job: Job) -> dict:
               "methods": methods, "perturbed": perturbed}
     write_json(job.result_path, result)
     return result
+
+
+def train_job(job: Job, profile: Profile, data: Path, run_dir: Path):
+    """Train the job's variant by the stopping rule: the result, its chosen checkpoint and the seconds spent."""
+    start = time.perf_counter()
+    policy_type, fields = {**VARIANTS, **PEER_VARIANTS}[job.variant]
+    batch_size = PEER_BATCH_SIZES.get(job.variant, profile.batch_size)
+    trained = train_policy(data, run_dir, policy_type, fields, replace(profile, batch_size=batch_size), job.seed)
+    checkpoint = run_dir / "checkpoints" / ("best" if trained.best_step is not None else "last") / "pretrained_model"
+    return trained, checkpoint, {"training": trained.seconds,
+                                 "validation and checkpoints": time.perf_counter() - start - trained.seconds}
 
 
 def git_commit() -> str:
