@@ -3,8 +3,8 @@
     python benchmarks/metaworld_step.py [--task push-v3] [--steps 200] [--rounds 7]
 
 Rows: one env step of the task (MuJoCo, 5 substeps), and one select_action of bc and of vins at its default
-search (k = 200 candidates through M and V) and at each `--k`, on one observation and on a batch of 10 (the
-evaluator's lockstep envs), per observation. The rows are timed in interleaved rounds, so a change in machine load hits every row
+search on Meta-World (the preset's k = 50 candidates through M and V) and at each `--k`, on one observation and
+on a batch of 10 (the evaluator's lockstep envs), per observation. The rows are timed in interleaved rounds, so a change in machine load hits every row
 alike; each row's ratio to the env step is taken within a round, and the median round and the range are
 printed. The networks are freshly initialised on a small dataset of the task: their cost does not depend on
 the weights. Target: vins per observation <= the env step, in the evaluator's batch.
@@ -32,7 +32,8 @@ def main() -> None:
     p.add_argument("--task", default="push-v3")
     p.add_argument("--steps", type=int, default=200, help="env steps timed per round (select_action: half as many)")
     p.add_argument("--rounds", type=int, default=7, help="interleaved rounds; the median and range are printed")
-    p.add_argument("--k", type=int, nargs="*", default=[50], help="vins rows with fewer search candidates too")
+    p.add_argument("--k", type=int, nargs="*", default=[200], help="vins rows at other numbers of candidates (the"
+                   " paper's 200 by default)")
     a = p.parse_args()
     if a.steps < 2 or a.rounds < 1 or any(k < 1 for k in a.k):
         p.error(f"--steps must be >= 2, --rounds and every --k >= 1, got {a.steps}, {a.rounds} and {a.k}")
@@ -44,6 +45,7 @@ def main() -> None:
     from vins_lerobot.envs.tasks import get_task, make_env
     from vins_lerobot.eval.rollout import observation_batch
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
+    from vins_lerobot.policies.presets import METAWORLD_N_CANDIDATES
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
     torch.set_num_threads(1)
@@ -63,9 +65,10 @@ def main() -> None:
         make_demos(DemoConfig(task=task.env_id, n=1, out=root), progress=False)
         meta = LeRobotDataset(f"local/{root.name}", root=root).meta
         configs = [("bc", BcConfig()), ("vins", VinsConfig())]
-        configs += [(f"vins k={k}", VinsConfig(n_candidates=k)) for k in a.k if k != VinsConfig.n_candidates]
+        configs += [(f"vins k={k}", VinsConfig(n_candidates=k)) for k in a.k if k != METAWORLD_N_CANDIDATES]
         for name, cfg in configs:
             policy = make_policy(cfg, ds_meta=meta).eval()
+            name = f"vins k={cfg.n_candidates}" if name == "vins" else name  # the preset's, now resolved
             pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
             for n in (1, 10):
                 batch = pre(observation_batch(task, [obs] * n))

@@ -28,7 +28,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors  # no
 from vins_lerobot.cli import ArgumentParser  # noqa: E402
 from vins_lerobot.envs.fetch import get_task, make_env  # noqa: E402
 from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
-from vins_lerobot.policies.vins.configuration_vins import VinsConfig  # noqa: E402
+from vins_lerobot.policies.vins.configuration_vins import DEFAULT_N_CANDIDATES, VinsConfig  # noqa: E402
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
 
 PAPER_LITERAL = {"ns_anchor": "target", "clip_targets": False, "mc_value_weight": 0.0}
@@ -96,7 +96,7 @@ def main() -> None:
     print(f"  pipelines/train.py   {pipeline:8.1f} steps/s")
     print(f"  paper-literal V      {paper:8.1f} steps/s   bounded/paper  = {pipeline / paper:5.2f}  (target >= 0.95)")
     print(f"  bare PyTorch loop    {bare:8.1f} steps/s   pipeline/bare  = {pipeline / bare:5.2f}  (target >= 0.8)")
-    print(f"vins select_action at k={VinsConfig().n_candidates}: {latency:.2f} ms a call (target <= 2 ms)")
+    print(f"vins select_action at k={DEFAULT_N_CANDIDATES}: {latency:.2f} ms a call (target <= 2 ms)")
 
 
 if __name__ == "__main__":

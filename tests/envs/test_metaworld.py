@@ -78,6 +78,7 @@ def test_bc_and_vins_train_on_metaworld_and_evaluate_on_fresh_goals(reach_demos,
         if policy_type == "vins":
             assert c.horizon == EPISODE_STEPS and c.v_min < -EPISODE_STEPS / 2
             assert "goal_x" in c.value_state_names and c.perturb_state_names == ["hand_x", "hand_y", "hand_z"]
+            assert c.n_candidates == 50  # the preset keeps the search under the simulator step
         summary = evaluate(EvalRequest(checkpoint, n_episodes=2, workers=1, out_dir=tmp_path / f"eval_{policy_type}"),
                            progress=False)
         assert summary["env_id"] == "metaworld/reach-v3" and summary["n_episodes"] == 2

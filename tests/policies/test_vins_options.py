@@ -90,3 +90,14 @@ def test_bad_search_options_are_refused(trained_checkpoints):
         VinsConfig(search_margin=-1.0)
     with pytest.raises(ValueError, match="search_horizon must be >= 1"):
         VinsConfig(search_horizon=0)
+
+
+def test_the_search_takes_the_papers_k_unless_the_preset_or_the_user_says_otherwise(trained_checkpoints):
+    from vins_lerobot.policies.vins.configuration_vins import DEFAULT_N_CANDIDATES, VinsConfig
+
+    assert VinsConfig().n_candidates is None  # resolved when the policy is built from the dataset
+    fetch, _, _ = load_policy(trained_checkpoints["vins"])  # Fetch's preset leaves k to the paper
+    assert fetch.config.n_candidates == DEFAULT_N_CANDIDATES == 200
+    assert load_policy(trained_checkpoints["vins"], {"n_candidates": 8})[0].config.n_candidates == 8
+    with pytest.raises(ValueError, match="n_candidates must be >= 1"):
+        VinsConfig(n_candidates=0)

@@ -1,5 +1,6 @@
 """The Meta-World table: its plan, the mean over tasks with its interval, and the CLI end to end."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -76,5 +77,9 @@ def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
     assert (tmp_path / "out/metaworld.png").is_file()
     raw = sorted((tmp_path / "out/metaworld/raw").glob("*/*/seed*.json"))
     assert len(raw) == 6
+    # The study's VINS searches the paper's 200 candidates; the preset's 50 is its own row on the same checkpoint.
+    vins = json.loads((tmp_path / "out/metaworld/raw/metaworld_reach-v3_10_clean/vins/seed0.json").read_text())
+    config = json.loads((Path(vins["methods"]["VINS"]["policy_path"]) / "config.json").read_text())
+    assert config["n_candidates"] == 200 and vins["methods"]["VINS, k = 50"]["overrides"] == {"n_candidates": 50}
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "6 Meta-World jobs, 6 already done" in again.stdout

@@ -26,6 +26,9 @@ FETCH_PERTURB_STATE_NAMES = [f"grip_pos_{c}" for c in _XYZ]
 METAWORLD_VALUE_STATE_NAMES = [*(f"hand_{c}" for c in _XYZ), "gripper_opening", *(f"object1_{c}" for c in _XYZ),
                                *(f"object2_{c}" for c in _XYZ), *(f"goal_{c}" for c in _XYZ)]
 METAWORLD_PERTURB_STATE_NAMES = [f"hand_{c}" for c in _XYZ]
+# A Meta-World step costs about 1-3 ms: 50 candidates keep the search under it on every task measured, where the
+# paper's 200 cost up to 2.4x the step (benchmarks/metaworld_step.py); results/metaworld.md compares the two.
+METAWORLD_N_CANDIDATES = 50
 
 PRESETS: dict[str, dict] = {
     "fetch": {
@@ -42,6 +45,7 @@ PRESETS: dict[str, dict] = {
         "action_names": FETCH_ACTION_NAMES,  # the same dx, dy, dz, gripper
         "value_state_names": METAWORLD_VALUE_STATE_NAMES,
         "perturb_state_names": METAWORLD_PERTURB_STATE_NAMES,
+        "n_candidates": METAWORLD_N_CANDIDATES,
     },
 }
 

@@ -27,6 +27,7 @@ from vins_lerobot.study.settings import (
     EXPERT,
     MARGIN_METHOD,
     METAWORLD_EXTRA_METHODS,
+    METAWORLD_VINS_FIELDS,
     METHODS,
     PAPER_DATASETS,
     PEER_BATCH_SIZES,
@@ -293,6 +294,8 @@ def train_job(job: Job, profile: Profile, data: Path, run_dir: Path):
     """Train the job's variant by the stopping rule: the result, its chosen checkpoint and the seconds spent."""
     start = time.perf_counter()
     policy_type, fields = {**VARIANTS, **PEER_VARIANTS}[job.variant]
+    if job.part == "metaworld" and policy_type == "vins":
+        fields = {**fields, **METAWORLD_VINS_FIELDS}
     batch_size = PEER_BATCH_SIZES.get(job.variant, profile.batch_size)
     trained = train_policy(data, run_dir, policy_type, fields, replace(profile, batch_size=batch_size), job.seed)
     checkpoint = run_dir / "checkpoints" / ("best" if trained.best_step is not None else "last") / "pretrained_model"

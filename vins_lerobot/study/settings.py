@@ -30,6 +30,9 @@ METHODS = {
 # and VINS with 50 candidates, whose search costs less than a simulator step on every task (benchmarks/).
 METAWORLD_EXTRA_METHODS = {"VINS, search radius 0.03": ("vins", {"alpha": 0.03}, False),
                            "VINS, k = 50": ("vins", {"n_candidates": 50}, False)}
+# The Meta-World study's vins variants train, validate and search with the paper's k = 200 (DEFAULT_N_CANDIDATES);
+# the Meta-World preset's own 50 is the "VINS, k = 50" row, on the same checkpoints.
+METAWORLD_VINS_FIELDS = {"n_candidates": 200}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"
 PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)

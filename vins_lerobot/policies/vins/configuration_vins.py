@@ -8,6 +8,7 @@ from vins_lerobot.policies.common import StatePolicyConfig
 from vins_lerobot.policies.transitions import REWARD_SOURCES
 
 NS_ANCHORS = ("target", "mc_return")
+DEFAULT_N_CANDIDATES = 200  # the paper's k
 
 
 @PreTrainedConfig.register_subclass("vins")
@@ -78,7 +79,7 @@ class VinsConfig(StatePolicyConfig):
     model_state_names: list[str] | None = None
     # Induced policy (random shooting around a0).
     use_bc_prior: bool = True  # a0 = pi_BC(s) ("option 1"); false: a0 = 0 (the "w/o BC" ablation)
-    n_candidates: int = 200  # k
+    n_candidates: int | None = None  # k (None: the task preset's, or the paper's DEFAULT_N_CANDIDATES)
     alpha: float = 0.1  # search radius around a0, in action units
     candidate_seed: int = 0  # seeds the candidates at every reset(), so rollouts are reproducible
     # Open choices of the search (eval-time; the defaults are the paper's): the action dims it perturbs
@@ -99,6 +100,11 @@ class VinsConfig(StatePolicyConfig):
         if unknown:
             raise ValueError(f"search_action_names must be a non-empty subset of {self.action_names}, got"
                              f" {self.search_action_names}")
+
+    def resolve_inputs(self, dataset_meta=None) -> None:
+        super().resolve_inputs(dataset_meta)
+        if self.n_candidates is None:  # neither given nor set by the task preset
+            self.n_candidates = DEFAULT_N_CANDIDATES
 
     def _discounted_steps(self) -> float:
         """sum_{t < horizon} gamma^t: what a reward of 1 every step sums to."""
@@ -136,7 +142,7 @@ class VinsConfig(StatePolicyConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.n_candidates < 1:
+        if self.n_candidates is not None and self.n_candidates < 1:
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
         if self.search_action_names == []:
             raise ValueError("search_action_names must name some action dims (None: all of them), got []")
