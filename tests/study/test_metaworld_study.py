@@ -83,3 +83,12 @@ def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
     assert config["n_candidates"] == 200 and vins["methods"]["VINS, k = 50"]["overrides"] == {"n_candidates": 50}
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "6 Meta-World jobs, 6 already done" in again.stdout
+
+
+def test_the_studys_ks_are_the_presets():
+    from vins_lerobot.policies.presets import DEFAULT_N_CANDIDATES, METAWORLD_N_CANDIDATES
+    from vins_lerobot.study.settings import METAWORLD_EXTRA_METHODS, METAWORLD_PRESET_SEARCH, METAWORLD_VINS_FIELDS
+
+    assert METAWORLD_VINS_FIELDS == {"n_candidates": DEFAULT_N_CANDIDATES}
+    assert METAWORLD_EXTRA_METHODS[METAWORLD_PRESET_SEARCH][1] == {"n_candidates": METAWORLD_N_CANDIDATES}
+    assert METAWORLD_PRESET_SEARCH == f"VINS, k = {METAWORLD_N_CANDIDATES}"

@@ -8,6 +8,7 @@ imports an env.
 from __future__ import annotations
 
 _XYZ = ("x", "y", "z")
+DEFAULT_N_CANDIDATES = 200  # the paper's k, the search's size where no preset sets one
 
 # Fetch (gymnasium-robotics; `pipelines/make_demos.py --env reach|push|pick` writes robot_type "fetch").
 FETCH_ACTION_NAMES = ["dx", "dy", "dz", "gripper"]

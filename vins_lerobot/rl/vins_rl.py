@@ -451,6 +451,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             log(f"env steps 0: success {curve[-1]['success_rate']:.1%}")
         bar = tqdm(total=cfg.env_steps, initial=step, unit="env step", desc="VINS+RL", disable=not progress,
                    dynamic_ncols=True)
+        on_demos = cfg.ns_mu > 0 or cfg.mc_mu > 0  # V's terms on the demonstration states
         while step < cfg.env_steps:
             start = time.perf_counter()
             for i in range(0, cfg.n_collect, cfg.n_envs * task.episode_steps):
@@ -460,7 +461,6 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
             imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
-            on_demos = cfg.ns_mu > 0 or cfg.mc_mu > 0
             for _ in range(cfg.n_inner):
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if on_demos else None
                 if demo_returns is not None:

@@ -18,7 +18,7 @@ from vins_lerobot.envs.metaworld import HARD, MT10
 from vins_lerobot.study.jobs import Job
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.records import outcome_array
-from vins_lerobot.study.settings import CURVE_METHODS, METAWORLD_EXTRA_METHODS, Profile
+from vins_lerobot.study.settings import CURVE_METHODS, METAWORLD_EXTRA_METHODS, METAWORLD_PRESET_SEARCH, Profile
 from vins_lerobot.study.stats import difference, mean_of_differences
 
 METAWORLD_TASKS = MT10 + HARD
@@ -26,7 +26,7 @@ METAWORLD_DEMOS = 10
 METAWORLD_VARIANTS = ("bc", "vins", "vins_no_ns")
 METAWORLD_METHODS = [*CURVE_METHODS, *METAWORLD_EXTRA_METHODS]  # BC, VINS, VINS w/o NS, VINS's search variants
 # (method, baseline), paired: VINS and the smaller radius against BC; 50 candidates against the default 200.
-COMPARED = [("VINS", "BC"), ("VINS, search radius 0.03", "BC"), ("VINS, k = 50", "VINS")]
+COMPARED = [("VINS", "BC"), ("VINS, search radius 0.03", "BC"), (METAWORLD_PRESET_SEARCH, "VINS")]
 # Meta-World's protocol: 50 evaluation episodes a task and seed. 5,000 steps are 256 passes over the 5,000 frames
 # of 10 demonstrations; the stopping rule validates twice on 10 episodes of 500 steps.
 METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval_episodes=10, perturb_seeds=0,

@@ -28,10 +28,13 @@ METHODS = {
 # Meta-World only (study/metaworld.py): VINS searching a smaller radius around BC's action, chosen on validation
 # seeds of push-v3 and pick-place-v3, where the default radius's search followed V's noise (docs/evaluation-and-study.md);
 # and VINS with 50 candidates, whose search costs less than a simulator step on every task (benchmarks/).
+# The k's are presets.py's METAWORLD_N_CANDIDATES and DEFAULT_N_CANDIDATES, spelled out (a test checks they agree):
+# importing the policies here would load LeRobot before reproduce.py can refuse a bad flag.
+METAWORLD_PRESET_SEARCH = "VINS, k = 50"
 METAWORLD_EXTRA_METHODS = {"VINS, search radius 0.03": ("vins", {"alpha": 0.03}, False),
-                           "VINS, k = 50": ("vins", {"n_candidates": 50}, False)}
-# The Meta-World study's vins variants train, validate and search with the paper's k = 200 (DEFAULT_N_CANDIDATES);
-# the Meta-World preset's own 50 is the "VINS, k = 50" row, on the same checkpoints.
+                           METAWORLD_PRESET_SEARCH: ("vins", {"n_candidates": 50}, False)}
+# The Meta-World study's vins variants train, validate and search with the paper's k = 200; the preset's own k is the
+# METAWORLD_PRESET_SEARCH row, on the same checkpoints.
 METAWORLD_VINS_FIELDS = {"n_candidates": 200}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"

@@ -5,10 +5,10 @@ from dataclasses import dataclass
 from lerobot.configs.policies import PreTrainedConfig
 
 from vins_lerobot.policies.common import StatePolicyConfig
+from vins_lerobot.policies.presets import DEFAULT_N_CANDIDATES
 from vins_lerobot.policies.transitions import REWARD_SOURCES
 
 NS_ANCHORS = ("target", "mc_return")
-DEFAULT_N_CANDIDATES = 200  # the paper's k
 
 
 @PreTrainedConfig.register_subclass("vins")
