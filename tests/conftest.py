@@ -44,12 +44,15 @@ def train_config():
 
 @pytest.fixture(scope="session")
 def trained_checkpoints(push_demos, tmp_path_factory):
-    """A bc and a vins checkpoint trained briefly on the shared Push dataset."""
+    """A bc and a vins checkpoint trained briefly on the shared Push dataset (the vins one always searches, so the
+    tests of the search have one to look at)."""
     from vins_lerobot.training.in_memory import train
 
     root = tmp_path_factory.mktemp("ckpt")
     paths = {}
     for policy_type in ("bc", "vins"):
-        result = train(small_train_config(policy_type, push_demos.out, root / policy_type, steps=200), progress=False)
+        fields = {"search": "on"} if policy_type == "vins" else {}
+        result = train(small_train_config(policy_type, push_demos.out, root / policy_type, steps=200, **fields),
+                       progress=False)
         paths[policy_type] = result.output_dir / "checkpoints" / "last" / "pretrained_model"
     return paths

@@ -60,8 +60,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
 
     a_bc = policy.bc(s, g)
     policy.reset()
-    chosen = torch.cat([policy.select_action(c.observation(s[i:i + 512], g[i:i + 512]))
-                        for i in range(0, len(s), 512)])
+    chosen = torch.cat([policy.search_actions(s[i:i + 512], g[i:i + 512]) for i in range(0, len(s), 512)])
     v_expert = policy.value(policy.model(s, a_expert), g)
     v_bc = policy.value(policy.model(s, a_bc), g)
     return {
@@ -81,11 +80,13 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
         "action_distance_to_expert": {"vins": float((chosen - a_expert).norm(dim=-1).mean()),
                                       "bc": float((a_bc - a_expert).norm(dim=-1).mean())},
         "terminal_frames": int(demos.done.sum()),
+        "search": {"mode": c.search, "searches": c.searches, "reason": c.search_reason},
     }
 
 
 def format_report(r: dict) -> str:
     v, ns, act = r["value_vs_mc_return"], r["value_on_perturbed_vs_ns_target"], r["action_distance_to_expert"]
+    acts_by = "the search" if r["search"]["searches"] else "BC's action"
     lines = [
         f"held-out expert transitions: {r['frames']} frames of {r['dataset']}",
         f"V vs Monte-Carlo return: MAE {v['mae']:.2f} steps, bias {v['bias']:+.2f} (mean V {v['mean_v']:.2f},"
@@ -98,6 +99,7 @@ def format_report(r: dict) -> str:
         "model one-step RMSE per dim group (normalised / raw units):",
         *[f"  {k:16s} {e['rmse_normalised']:.3f} / {e['rmse_raw']:.5f}" for k, e in r["model_one_step_error"].items()],
         f"ranking accuracy P[V(M(s, a_expert)) > V(M(s, a_BC))]: {r['ranking_accuracy']:.3f}",
-        f"mean distance to the expert's action: VINS {act['vins']:.4f}, BC {act['bc']:.4f}",
+        f"mean distance to the expert's action: the search {act['vins']:.4f}, BC {act['bc']:.4f}",
+        f"the checkpoint acts by {acts_by} (search={r['search']['mode']}): {r['search']['reason'] or 'no choice recorded'}",
     ]
     return "\n".join(lines)

@@ -102,12 +102,10 @@ class LearningCurve:
         try:
             if self._envs is None:
                 self._envs = [make_env(self.task) for _ in range(BATCH_ENVS)]
-            records = []
-            for i in range(0, len(self.seeds), BATCH_ENVS):
-                batch = self.seeds[i:i + BATCH_ENVS]
-                records += run_episodes(policy, preprocessor, postprocessor, self.task, batch, envs=self._envs)
-            row = {"step": step, "success_rate": float(np.mean([r.success for r in records])),
-                   "final_success_rate": float(np.mean([r.final_success for r in records]))}
+            if getattr(policy.config, "search", None) == "auto":
+                row = {"step": step, **self.choose_search(step, policy, preprocessor, postprocessor)}
+            else:
+                row = {"step": step, **self.success(policy, preprocessor, postprocessor)}
             report = self.value(policy)
             if report is not None:
                 row.update(value_mean=report.mean_v, value_bias=report.bias, value_min=report.min_v,
@@ -122,6 +120,35 @@ class LearningCurve:
         self.rows = [r for r in self.rows if r["step"] < step] + [row]
         self.write()
         return row
+
+    def success(self, policy, preprocessor, postprocessor) -> dict:
+        """The policy's success on the validation episodes: at any step, and held at the last step."""
+        records = []
+        for i in range(0, len(self.seeds), BATCH_ENVS):
+            batch = self.seeds[i:i + BATCH_ENVS]
+            records += run_episodes(policy, preprocessor, postprocessor, self.task, batch, envs=self._envs)
+        return {"success_rate": float(np.mean([r.success for r in records])),
+                "final_success_rate": float(np.mean([r.final_success for r in records]))}
+
+    def choose_search(self, step: int, policy, preprocessor, postprocessor) -> dict:
+        """search=auto: roll out the search and BC's own action on the same validation episodes and keep the search
+        only if it scores higher (both measures summed); the row's success is the chosen one's."""
+        scores = {}
+        for searches in (True, False):
+            policy.config.search_chosen = searches
+            scores[searches] = self.success(policy, preprocessor, postprocessor)
+        total = {k: v["success_rate"] + v["final_success_rate"] for k, v in scores.items()}
+        chosen = total[True] > total[False]
+        on, off = scores[True], scores[False]
+        verdict = "the search" if chosen else "BC's action"
+        policy.set_search_choice(chosen, (
+            f"validation at step {step} on {len(self.seeds)} episodes (any step / held at the end): the search"
+            f" {100 * on['success_rate']:.0f}% / {100 * on['final_success_rate']:.0f}%, BC's action"
+            f" {100 * off['success_rate']:.0f}% / {100 * off['final_success_rate']:.0f}%:"
+            f" {verdict}"))
+        return {**scores[chosen], "search_chosen": float(chosen),
+                "search_success_rate": on["success_rate"], "search_final_success_rate": on["final_success_rate"],
+                "prior_success_rate": off["success_rate"], "prior_final_success_rate": off["final_success_rate"]}
 
     def close(self) -> None:
         for env in self._envs or []:

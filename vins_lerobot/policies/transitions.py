@@ -109,6 +109,7 @@ class DatasetTransitions(nn.Module):
         goal = normalised[goal_key].reshape(n, -1).float() if goal_key else torch.zeros(n, 0)
         self.register_buffer("goal", goal, persistent=False)
         self.register_buffer("row_of_index", row_of_index, persistent=False)
+        self.register_buffer("episode", episode, persistent=False)
         self.register_buffer("next_row", torch.where(last, torch.arange(n), torch.arange(n) + 1), persistent=False)
         self.register_buffer("real_next", ~last, persistent=False)
         done = torch.as_tensor(columns[DONE].reshape(-1), dtype=torch.bool) if DONE in columns else last

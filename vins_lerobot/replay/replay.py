@@ -158,7 +158,7 @@ def vins_step(policy, batch: dict) -> tuple[torch.Tensor, dict]:
     s, g = c.state(batch), c.goal(batch)
     candidates = policy.candidates(s, g)  # (1, k, m)
     predicted, values = policy.predict_and_score(s, g, candidates)  # normalised next states and their V
-    best = int(policy.choose(values)[0])
+    best = int(policy.choose(values)[0]) if c.searches else 0  # candidate 0 is a0: BC's own action
     return candidates[:, best], {"value_s": float(policy.value(s, g)[0]), "predicted": predicted[0],
                                  "values": values[0].numpy(), "chosen": best}
 

@@ -413,7 +413,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     if resuming:
         policy, pre, post = load_policy(last / "pretrained_model")
     else:
-        overrides = {"use_bc_prior": cfg.around_bc}
+        overrides = {"use_bc_prior": cfg.around_bc, "search": "on"}  # Algorithm 3 acts by the search, whatever VINS chose
         if cfg.alpha is not None or not cfg.around_bc:
             overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
         if cfg.gamma is not None:

@@ -293,6 +293,8 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
+    if cfg.eval_freq > 0 and validation is not None and getattr(cfg.policy, "search_holdout", 0) is None:
+        cfg.policy.search_holdout = 0.0  # vins: the validation episodes choose the search, so V and M see every episode
     policy = make_policy(cfg.policy, ds_meta=dataset.meta)
     if cfg.policy.pretrained_path:  # resuming or fine-tuning: keep the checkpoint's normalisation
         preprocessor, postprocessor = make_pre_post_processors(cfg.policy, pretrained_path=cfg.policy.pretrained_path)

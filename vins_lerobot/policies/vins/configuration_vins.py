@@ -9,6 +9,10 @@ from vins_lerobot.policies.presets import DEFAULT_N_CANDIDATES
 from vins_lerobot.policies.transitions import REWARD_SOURCES
 
 NS_ANCHORS = ("target", "mc_return")
+# "auto": the search or BC's own action, whichever the data shows better (below); "on": always the search (the
+# paper); "off": always BC's action, a0 = pi_BC(s).
+SEARCH_MODES = ("auto", "on", "off")
+DEFAULT_SEARCH_HOLDOUT = 0.2  # the share of episodes V and M leave out, to choose the search on, without an env
 
 
 @PreTrainedConfig.register_subclass("vins")
@@ -91,6 +95,23 @@ class VinsConfig(StatePolicyConfig):
     # step, then pi_BC acts in M for the remaining search_horizon - 1, and the candidate is scored by V of the last
     # predicted state (the constant -1 a step is the same for every candidate).
     search_horizon: int = 1
+    # Whether to search at all (SEARCH_MODES). The paper's one-step search undid a good BC wherever V through M could
+    # not rank next states (Meta-World, clean Pick): "auto" keeps BC's action there.
+    search: str = "auto"
+    # The share of demonstration episodes V and M leave out, on which `search=auto` is chosen when no validation env
+    # is known (BC trains on every episode). None: DEFAULT_SEARCH_HOLDOUT, or 0 where the trainer validates on an env.
+    search_holdout: float | None = None
+    # What `search=auto` chose (True: the search, False: BC's action; None: not chosen yet, which searches, as
+    # checkpoints from before the choice existed did) and the one line saying why; written when a checkpoint is.
+    search_chosen: bool | None = None
+    search_reason: str | None = None
+
+    @property
+    def searches(self) -> bool:
+        """Whether select_action searches (True) or takes a0 = pi_BC(s) (False)."""
+        if self.search == "auto":
+            return self.search_chosen is not False
+        return self.search == "on"
 
     def check_search_action_names(self) -> None:
         """search_action_names must be action dims, once the action's names are known (read from the dataset)."""
@@ -151,6 +172,10 @@ class VinsConfig(StatePolicyConfig):
             raise ValueError(f"value_lr and model_lr must be > 0, got {self.value_lr} and {self.model_lr}")
         if not self.search_margin >= 0:
             raise ValueError(f"search_margin must be >= 0, got {self.search_margin}")
+        if self.search not in SEARCH_MODES:
+            raise ValueError(f"search must be one of {SEARCH_MODES}, got {self.search!r}")
+        if self.search_holdout is not None and not 0 <= self.search_holdout < 1:
+            raise ValueError(f"search_holdout must be a share of episodes in [0, 1), got {self.search_holdout}")
         if self.search_horizon < 1:
             raise ValueError(f"search_horizon must be >= 1 (1: the paper's one-step search), got {self.search_horizon}")
         if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight) < 0:

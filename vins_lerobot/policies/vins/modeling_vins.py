@@ -18,7 +18,9 @@ from vins_lerobot.policies.common import (
 )
 from vins_lerobot.policies.transitions import INDEX, REWARD, DatasetTransitions
 from vins_lerobot.policies.vins import losses
-from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+from vins_lerobot.policies.vins.configuration_vins import DEFAULT_SEARCH_HOLDOUT, VinsConfig
+
+HELDOUT_BLOCK = 25  # consecutive held-out frames per block of the search check's interval (frames correlate)
 
 
 class DynamicsModel(nn.Module):
@@ -62,6 +64,18 @@ class Transitions(NamedTuple):
     terminal: Tensor  # no bootstrap from s' (the episode ended, or s' is padding)
     real_next: Tensor  # s' is a real frame of the episode
     mc_return: Tensor | None  # G(s), where a loss needs it
+    value_rows: Tensor  # the frames V and M train on (False: an episode held out to choose the search on)
+
+
+def heldout_episodes(episode: Tensor, share: float) -> Tensor:
+    """A mask of the frames of round(share x episodes) episodes spread evenly over the dataset (at least one where
+    share > 0, never every episode): the ones V and M leave out."""
+    episodes = torch.unique(episode)
+    n_held = min(len(episodes) - 1, max(1, round(share * len(episodes)))) if share > 0 else 0
+    if n_held <= 0:
+        return torch.zeros_like(episode, dtype=torch.bool)
+    picks = episodes[((torch.arange(n_held) + 0.5) * len(episodes) / n_held).long()]
+    return torch.isin(episode, picks)
 
 
 def _indices(names: list[str] | None, all_names: list[str], what: str) -> list[int]:
@@ -94,6 +108,11 @@ class VinsPolicy(StatePolicy):
         self.value_target = copy.deepcopy(self.value).requires_grad_(False)
         perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
         self.register_buffer("perturb_indices", torch.tensor(perturb_idx, dtype=torch.long), persistent=False)
+        if self.demos is not None and c.search_holdout is None:
+            c.search_holdout = DEFAULT_SEARCH_HOLDOUT
+        share = c.search_holdout if c.search == "auto" and self.demos is not None else 0.0
+        self.heldout = None if self.demos is None else heldout_episodes(self.demos.episode, share)
+        self._search_validated = False  # True once validation episodes chose the search (the trainer's env)
         self._generator = torch.Generator()
         self.reset()
 
@@ -131,6 +150,10 @@ class VinsPolicy(StatePolicy):
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         t = self.transitions(batch)
         l_bc = losses.bc_loss(self.bc(t.s, t.g), batch[ACTION])
+        if not t.value_rows.all():  # V and M leave the held-out episodes out; BC learns from every frame
+            if not t.value_rows.any():
+                return l_bc, {"bc_loss": l_bc.item()}
+            t = Transitions(*(x if x is None else x[t.value_rows] for x in t))
         l_model = self.model_loss(t.s, t.a_exec, t.s_next, mask=t.real_next)
         l_value, logs = self.value_losses(t)
         return l_bc + l_model + l_value, {"bc_loss": l_bc.item(), "model_loss": l_model.item(), **logs}
@@ -154,7 +177,7 @@ class VinsPolicy(StatePolicy):
         # What the env executed drives s', where the dataset records it; otherwise the label.
         a_exec = demos.executed_action[rows] if demos.executed_action is not None else batch[ACTION]
         mc_return = demos.mc_return[rows] if c.needs_mc_return else None
-        return Transitions(s, a_exec, demos.reward[rows], s_next, g, terminal, real_next, mc_return)
+        return Transitions(s, a_exec, demos.reward[rows], s_next, g, terminal, real_next, mc_return, ~self.heldout[rows])
 
     def value_losses(self, t: Transitions) -> tuple[Tensor, dict]:
         """V's whole loss on a minibatch's transitions: L_td (+ mu L_ns, + the weighted L_mc), and its logs."""
@@ -232,10 +255,57 @@ class VinsPolicy(StatePolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         c = self.config
         s, g = c.state(batch), c.goal(batch)
-        candidates = self.candidates(s, g)  # (B, k, m)
+        if not c.searches:
+            return self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
+        return self.search_actions(s, g)
+
+    @torch.no_grad()
+    def search_actions(self, s: Tensor, g: Tensor, generator: torch.Generator | None = None) -> Tensor:
+        """The search's action for each state, (B, m): the chosen candidate around a0."""
+        candidates = self.candidates(s, g, generator)  # (B, k, m)
         scores = self.score_candidates(s, g, candidates)  # (B, k)
         best = self.choose(scores)
         return candidates[torch.arange(len(best), device=best.device), best]
+
+    # Choosing the search (search=auto).
+    def set_search_choice(self, chosen: bool, reason: str, validated: bool = True) -> None:
+        """Record what search=auto chose and why; validation episodes' choice stands over the held-out check's."""
+        self.config.search_chosen, self.config.search_reason = chosen, reason
+        self._search_validated = self._search_validated or validated
+
+    @torch.no_grad()
+    def heldout_search_check(self) -> tuple[bool, str]:
+        """Whether the search moves BC's action closer to the expert's on the demonstration episodes V and M left
+        out: the mean change of ||a - a_expert|| (normalised action units) must be below 0 with a 95% bound, its
+        interval over blocks of consecutive frames. Otherwise BC's action is kept."""
+        c, demos = self.config, self.demos
+        rows = torch.nonzero(self.heldout).flatten()
+        if len(rows) < 2 * HELDOUT_BLOCK:
+            return False, (f"too few held-out demonstration frames to check the search on ({len(rows)}; search_holdout"
+                           f"={c.search_holdout:g} of {len(demos.episode_lengths)} episodes): BC's action")
+        s, g, a_expert = demos.state[rows], demos.goal[rows], demos.action[rows]
+        generator = torch.Generator().manual_seed(c.candidate_seed)
+        a0 = self.bc(s, g)
+        searched = torch.cat([self.search_actions(s[i:i + 512], g[i:i + 512], generator)
+                              for i in range(0, len(rows), 512)])
+        change = (searched - a_expert).norm(dim=-1) - (a0 - a_expert).norm(dim=-1)
+        n_blocks = len(change) // HELDOUT_BLOCK
+        blocks = change[:n_blocks * HELDOUT_BLOCK].reshape(n_blocks, HELDOUT_BLOCK).mean(dim=1)
+        mean, half = float(change.mean()), 1.96 * float(blocks.std()) / n_blocks ** 0.5
+        ranking = float((self.value(self.model(s, a_expert), g) > self.value(self.model(s, a0), g)).float().mean())
+        chosen = mean + half < 0
+        n_episodes = len(torch.unique(demos.episode[rows]))
+        verdict = "the search" if chosen else "BC's action"
+        return chosen, (f"held-out demonstrations ({n_episodes} episodes, {len(rows)} frames V and M did not train on):"
+                        f" the search changes the distance to the expert's action by {mean:+.4f} [{mean - half:+.4f},"
+                        f" {mean + half:+.4f}]; V(M) ranks the expert's action above BC's in {100 * ranking:.0f}%:"
+                        f" {verdict}")
+
+    def _save_pretrained(self, save_directory) -> None:
+        """Choose the search (search=auto) on the held-out episodes unless validation episodes chose it."""
+        if self.config.search == "auto" and self.demos is not None and not self._search_validated:
+            self.set_search_choice(*self.heldout_search_check(), validated=False)
+        super()._save_pretrained(save_directory)
 
     def choose(self, scores: Tensor) -> Tensor:
         """The index of the candidate the induced policy takes, (B,): the highest V, unless it beats a0's
@@ -248,12 +318,12 @@ class VinsPolicy(StatePolicy):
         return best
 
     @torch.no_grad()
-    def candidates(self, s: Tensor, g: Tensor) -> Tensor:
+    def candidates(self, s: Tensor, g: Tensor, generator: torch.Generator | None = None) -> Tensor:
         """a0 + alpha * xi_i, xi_i ~ U[-1, 1]^m (zero on dims outside search_action_names), clipped to the action
         box; candidate 0 is a0 itself."""
         c = self.config
         a0 = self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
-        xi = torch.rand(s.shape[0], c.n_candidates, c.action_dim, generator=self._generator) * 2 - 1
+        xi = torch.rand(s.shape[0], c.n_candidates, c.action_dim, generator=generator or self._generator) * 2 - 1
         if c.search_action_names is not None:  # the other dims keep a0's value
             xi = xi * torch.tensor([n in c.search_action_names for n in c.action_names], dtype=xi.dtype)
         cands = (a0[:, None] + c.alpha * xi.to(s.device)).clamp(-1.0, 1.0)
