@@ -433,7 +433,14 @@ def tables_part(a, profile, datasets) -> Part:
 
 def metaworld_part(a, p) -> Part:
     from vins_lerobot.envs.metaworld import task_names
-    from vins_lerobot.study.jobs import git_commit, make_study_datasets, missing_methods, run_job, stale_results
+    from vins_lerobot.study.jobs import (
+        finished_result,
+        git_commit,
+        make_study_datasets,
+        missing_methods,
+        run_job,
+        stale_results,
+    )
     from vins_lerobot.study.metaworld import (
         METAWORLD_DEMOS,
         METAWORLD_PROFILE,
@@ -463,7 +470,7 @@ def metaworld_part(a, p) -> Part:
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
 
     def write(start: float) -> list[Path]:
-        finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
+        finished = [r for r in map(finished_result, jobs) if r is not None]
         core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
         header = (f"# Meta-World: BC vs VINS from {METAWORLD_DEMOS} demonstrations a task\n\nWritten by"
                   f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"

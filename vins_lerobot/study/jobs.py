@@ -27,7 +27,7 @@ from vins_lerobot.study.settings import (
     EXPERT,
     MARGIN_METHOD,
     METAWORLD_EXTRA_METHODS,
-    METAWORLD_VINS_FIELDS,
+    METAWORLD_EXTRA_VARIANTS,
     METHODS,
     PAPER_DATASETS,
     PEER_BATCH_SIZES,
@@ -240,12 +240,31 @@ def train_policy(data: Path, run_dir: Path, policy_type: str, fields: dict, prof
     return train(cfg, progress=False, stop_at_ceiling=True, validation=dataset_validation(data))
 
 
+def is_vins(job: Job) -> bool:
+    return {**VARIANTS, **PEER_VARIANTS, **METAWORLD_EXTRA_VARIANTS}.get(job.variant, ("",))[0] == "vins"
+
+
+def finished_result(job: Job) -> dict | None:
+    """The job's finished result, or None: none written, or a vins one from before search=auto existed (it records
+    no search choice, and its "VINS" searched always)."""
+    if not job.result_path.exists():
+        return None
+    result = json.loads(job.result_path.read_text())
+    return None if is_vins(job) and "search" not in result else result
+
+
+def search_record(checkpoint: Path) -> dict:
+    """What a vins checkpoint's search=auto chose, and why (from its config.json)."""
+    config = json.loads((Path(checkpoint) / "config.json").read_text())
+    return {k: config.get(k) for k in ("search", "search_chosen", "search_reason")}
+
+
 def missing_methods(job: Job) -> list[str]:
     """The job's methods its finished result lacks (all of them when there is no result)."""
-    if not job.result_path.exists():
+    result = finished_result(job)
+    if result is None:
         return job.methods()
-    done = json.loads(job.result_path.read_text())["methods"]
-    return [m for m in job.methods() if m not in done]
+    return [m for m in job.methods() if m not in result["methods"]]
 
 
 def run_job(job: Job) -> dict:
@@ -258,7 +277,7 @@ def run_job(job: Job) -> dict:
     profile = Profile(**job.profile)
     data = dataset_path(Path(job.root), job.task, job.n_demos, job.regime)
     run_dir = job.run_dir
-    previous = json.loads(job.result_path.read_text()) if job.result_path.exists() else None
+    previous = finished_result(job)
     seconds = {"training": 0.0, "validation and checkpoints": 0.0}
     trained, checkpoint = None, None
     if job.variant == "expert":
@@ -286,6 +305,8 @@ def run_job(job: Job) -> dict:
               "best_step": trained.best_step if trained else None, "trained_steps": trained.steps if trained else 0,
               "seconds": {**seconds, **eval_seconds},
               "methods": methods, "perturbed": perturbed}
+    if is_vins(job):
+        result["search"] = search_record(checkpoint)
     write_json(job.result_path, result)
     return result
 
@@ -293,9 +314,7 @@ def run_job(job: Job) -> dict:
 def train_job(job: Job, profile: Profile, data: Path, run_dir: Path):
     """Train the job's variant by the stopping rule: the result, its chosen checkpoint and the seconds spent."""
     start = time.perf_counter()
-    policy_type, fields = {**VARIANTS, **PEER_VARIANTS}[job.variant]
-    if job.part == "metaworld" and policy_type == "vins":
-        fields = {**fields, **METAWORLD_VINS_FIELDS}
+    policy_type, fields = {**VARIANTS, **PEER_VARIANTS, **METAWORLD_EXTRA_VARIANTS}[job.variant]
     batch_size = PEER_BATCH_SIZES.get(job.variant, profile.batch_size)
     trained = train_policy(data, run_dir, policy_type, fields, replace(profile, batch_size=batch_size), job.seed)
     checkpoint = run_dir / "checkpoints" / ("best" if trained.best_step is not None else "last") / "pretrained_model"

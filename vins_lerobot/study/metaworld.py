@@ -18,15 +18,16 @@ from vins_lerobot.envs.metaworld import HARD, MT10
 from vins_lerobot.study.jobs import Job
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.records import outcome_array
-from vins_lerobot.study.settings import CURVE_METHODS, METAWORLD_EXTRA_METHODS, METAWORLD_PRESET_SEARCH, Profile
+from vins_lerobot.study.settings import METAWORLD_PAPER, METAWORLD_SEARCH_ALWAYS, Profile
 from vins_lerobot.study.stats import difference, mean_of_differences
 
 METAWORLD_TASKS = MT10 + HARD
 METAWORLD_DEMOS = 10
-METAWORLD_VARIANTS = ("bc", "vins", "vins_no_ns")
-METAWORLD_METHODS = [*CURVE_METHODS, *METAWORLD_EXTRA_METHODS]  # BC, VINS, VINS w/o NS, VINS's search variants
-# (method, baseline), paired: VINS and the smaller radius against BC; 50 candidates against the default 200.
-COMPARED = [("VINS", "BC"), ("VINS, search radius 0.03", "BC"), (METAWORLD_PRESET_SEARCH, "VINS")]
+METAWORLD_VARIANTS = ("bc", "vins", "vins_always", "vins_no_ns", "vins_paper")
+NO_NS = "VINS w/o negative sampling"
+METAWORLD_METHODS = ["BC", "VINS", METAWORLD_SEARCH_ALWAYS, NO_NS, METAWORLD_PAPER]
+# (method, baseline), paired: each VINS against BC; the ablation against the VINS it ablates.
+COMPARED = [("VINS", "BC"), (METAWORLD_SEARCH_ALWAYS, "BC"), (METAWORLD_PAPER, "BC"), (NO_NS, "VINS")]
 # Meta-World's protocol: 50 evaluation episodes a task and seed. 5,000 steps are 256 passes over the 5,000 frames
 # of 10 demonstrations; the stopping rule validates twice on 10 episodes of 500 steps.
 METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval_episodes=10, perturb_seeds=0,
@@ -35,12 +36,13 @@ METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval
 
 def plan_metaworld(root: Path, tasks: list[str], regimes: list[str], profile: Profile,
                    n_demos: int = METAWORLD_DEMOS) -> list[Job]:
-    """Regime by regime (clean first), BC and VINS before the ablation, seed by seed, every task: a partial run
-    covers every task's headline comparison, then its intervals, before it adds the ablation."""
+    """BC and VINS first, then the search that is always on, the ablation and the paper's VINS; each regime by regime
+    (clean first), seed by seed, every task: a partial run covers every task's headline comparison in both regimes,
+    then its intervals, before it adds the other rows."""
     p = asdict(profile)
-    groups = [("bc", "vins"), ("vins_no_ns",)]
+    groups = [("bc", "vins"), ("vins_always",), ("vins_no_ns",), ("vins_paper",)]
     return [Job(f"metaworld/{task}", n_demos, regime, variant, seed, str(root), p, part="metaworld")
-            for regime in regimes for group in groups for seed in range(profile.seeds) for task in tasks
+            for group in groups for regime in regimes for seed in range(profile.seeds) for task in tasks
             for variant in group]
 
 
@@ -49,11 +51,20 @@ def load_metaworld_results(root: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((Path(root) / "raw").glob("metaworld_*/*/seed*.json"))]
 
 
+SEARCHES = "VINS searches"  # the column counting the seeds whose search=auto chose the search
+
+
 def collect(root: Path) -> dict:
-    """(regime, task, method) -> {measure: {seed: per-episode 0/1 array}}."""
+    """(regime, task, method) -> {measure: {seed: per-episode 0/1 array}}; (regime, task, SEARCHES) -> {seed: whether
+    the default VINS searches}."""
     table: dict = {}
     for r in load_metaworld_results(root):
         job = r["job"]
+        if job["variant"] == "vins" and "search" not in r:
+            continue  # a VINS from before search=auto: not the default's row
+        if job["variant"] == "vins":
+            table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), SEARCHES), {})[job["seed"]] = (
+                r["search"]["search_chosen"] is not False)
         for method, summary in r["methods"].items():
             cell = table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), method),
                                     {"success": {}, "final_success": {}})
@@ -99,16 +110,22 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
                 diffs[(m, base)][task] = np.stack([other[measure][s][:n] - reference[measure][s][:n] for s in common])
                 cells += [d.cell(), d.verdict]
             rates = [_rate(table.get((regime, task, m)), measure) for m in methods]
-            body.append([task, size, *rates, *cells])
-        complete = [t for t in rows if all(t in diffs[pair] for pair in COMPARED)]  # the mean compares like with like
+            searches = table.get((regime, task, SEARCHES), {})
+            body.append([task, size, f"{sum(searches.values())} of {len(searches)}" if searches else "", *rates, *cells])
+        complete = [t for t in rows if t in diffs[COMPARED[0]]]  # the headline's tasks; each mean compares like with like
         if len(complete) > 1:
             avg = [f"{np.mean([rate(table[(regime, t, m)], measure) for t in complete]):.0f}"
-                   if all((regime, t, m) in table for t in complete) else "" for m in methods]  # like with like
-            means = [mean_of_differences([diffs[pair][t] for t in complete]) for pair in COMPARED]
-            cells = [x for d in means for x in (d.cell(), d.verdict)]
-            body.append([f"**mean over {len(complete)} tasks**", "", *avg, *cells])
+                   if all((regime, t, m) in table for t in complete) else "" for m in methods]
+            cells = []
+            for pair in COMPARED:
+                if all(t in diffs[pair] for t in complete):
+                    d = mean_of_differences([diffs[pair][t] for t in complete])
+                    cells += [d.cell(), d.verdict]
+                else:  # a row still running: no mean over fewer tasks than the headline's
+                    cells += ["", ""]
+            body.append([f"**mean over {len(complete)} tasks**", "", "", *avg, *cells])
         compared = (x for m, base in COMPARED for x in (f"{m} - {base}", "verdict"))
-        header = ["task", "seeds x episodes", *methods, *compared]
+        header = ["task", "seeds x episodes", f"{SEARCHES} (seeds)", *methods, *compared]
         lines += markdown_table(header, body) + [""]
     return lines
 

@@ -13,29 +13,34 @@ VARIANTS = {  # what is trained: policy type and config fields
     "vins": ("vins", {}),
     "vins_no_ns": ("vins", {"negative_sampling": False}),
 }
+# Every row but "VINS" measures the search itself, so it searches whatever search=auto chose for the checkpoint.
+SEARCH = {"search": "on"}
 # method -> (variant, eval-time overrides, oracle model); "K_ORACLE" is replaced by the profile's value.
 METHODS = {
     "BC": ("bc", {}, False),
     "VINS": ("vins", {}, False),
-    "VINS w/o BC (a0 = 0)": ("vins", {"use_bc_prior": False, "alpha": 1.0}, False),
-    "VINS w/ oracle model w/o BC": ("vins", {"use_bc_prior": False, "alpha": 1.0, "n_candidates": "K_ORACLE"}, True),
-    "VINS w/ oracle model": ("vins", {"n_candidates": "K_ORACLE"}, True),
+    "VINS w/o BC (a0 = 0)": ("vins", {**SEARCH, "use_bc_prior": False, "alpha": 1.0}, False),
+    "VINS w/ oracle model w/o BC": ("vins", {**SEARCH, "use_bc_prior": False, "alpha": 1.0, "n_candidates": "K_ORACLE"},
+                                    True),
+    "VINS w/ oracle model": ("vins", {**SEARCH, "n_candidates": "K_ORACLE"}, True),
     "VINS w/o negative sampling": ("vins_no_ns", {}, False),
     # Beyond the paper: a0 is kept unless a candidate's V beats it by 0.1 step (chosen on validation seeds,
     # docs/evaluation-and-study.md: the plain argmax leaves the goal once reached where BC is near perfect).
-    "VINS, search margin 0.1": ("vins", {"search_margin": 0.1}, False),
+    "VINS, search margin 0.1": ("vins", {**SEARCH, "search_margin": 0.1}, False),
 }
-# Meta-World only (study/metaworld.py): VINS searching a smaller radius around BC's action, chosen on validation
-# seeds of push-v3 and pick-place-v3, where the default radius's search followed V's noise (docs/evaluation-and-study.md);
-# and VINS with 50 candidates, whose search costs less than a simulator step on every task (benchmarks/).
+# Meta-World (study/metaworld.py): the default VINS (search=auto) and its ablation without negative sampling, against
+# the search the default used to take everywhere (search=on, trained and validated with the paper's k = 200 and
+# acting with the preset's k = 50) and the paper-literal VINS (its value losses unbounded, k = 200, always searching).
 # The k's are presets.py's METAWORLD_N_CANDIDATES and DEFAULT_N_CANDIDATES, spelled out (a test checks they agree):
 # importing the policies here would load LeRobot before reproduce.py can refuse a bad flag.
-METAWORLD_PRESET_SEARCH = "VINS, k = 50"
-METAWORLD_EXTRA_METHODS = {"VINS, search radius 0.03": ("vins", {"alpha": 0.03}, False),
-                           METAWORLD_PRESET_SEARCH: ("vins", {"n_candidates": 50}, False)}
-# The Meta-World study's vins variants train, validate and search with the paper's k = 200; the preset's own k is the
-# METAWORLD_PRESET_SEARCH row, on the same checkpoints.
-METAWORLD_VINS_FIELDS = {"n_candidates": 200}
+METAWORLD_SEARCH_ALWAYS = "VINS, search always on"
+METAWORLD_PAPER = "VINS (paper)"
+METAWORLD_EXTRA_VARIANTS = {
+    "vins_always": ("vins", {**SEARCH, "n_candidates": 200}),
+    "vins_paper": ("vins", {**SEARCH, "n_candidates": 200, "clip_targets": False, "mc_value_weight": 0.0}),
+}
+METAWORLD_EXTRA_METHODS = {METAWORLD_SEARCH_ALWAYS: ("vins_always", {"n_candidates": 50}, False),
+                           METAWORLD_PAPER: ("vins_paper", {}, False)}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"
 PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)

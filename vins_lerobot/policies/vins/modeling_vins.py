@@ -99,13 +99,22 @@ class VinsPolicy(StatePolicy):
         self.demos = None if dataset_meta is None else self.dataset_transitions(config, dataset_meta, dataset_stats)
         state_names = config.state_names
         c = config
+        # pi_BC is built first, so a seed gives it bc's initial weights. With search=auto, M, V and the negative
+        # samples draw from streams of their own: pi_BC then sees exactly bc's minibatches and learns bc's weights,
+        # so a refused search acts as bc itself. search=on keeps the one stream its published runs used.
         self.bc = BCActor(c.state_dim, c.goal_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers)
-        model_idx = None if c.model_state_names is None else _indices(c.model_state_names, state_names, "model_state_names")
-        self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers, model_idx)
-        value_idx = _indices(c.value_state_names, state_names, "value_state_names")
-        c.check_search_action_names()
-        self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
+        own_streams = c.search == "auto"
+        with torch.random.fork_rng(devices=[], enabled=own_streams):
+            if own_streams:
+                torch.manual_seed(torch.initial_seed() + 1)
+            model_idx = None if c.model_state_names is None else _indices(c.model_state_names, state_names,
+                                                                           "model_state_names")
+            self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers, model_idx)
+            value_idx = _indices(c.value_state_names, state_names, "value_state_names")
+            c.check_search_action_names()
+            self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
         self.value_target = copy.deepcopy(self.value).requires_grad_(False)
+        self._noise = torch.Generator().manual_seed(torch.initial_seed() + 2) if own_streams else None
         perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
         self.register_buffer("perturb_indices", torch.tensor(perturb_idx, dtype=torch.long), persistent=False)
         if self.demos is not None and c.search_holdout is None:
@@ -229,7 +238,7 @@ class VinsPolicy(StatePolicy):
 
     def interpolate(self, s, s_next, g, r, terminal, real_next, mc_return):
         """Append s_b = s + b (s' - s), b ~ U[0, 1], to the value batch: s_b is worth (1 - b) r + V(s')."""
-        b = torch.rand(s.shape[0], 1, device=s.device, dtype=s.dtype) * real_next[:, None]  # b = 0 past the end
+        b = torch.rand(s.shape[0], 1, generator=self._noise, dtype=s.dtype).to(s.device) * real_next[:, None]  # 0 past the end
         s_b = s + b * (s_next - s)
         cat = torch.cat
         mc_return_b = None if mc_return is None else cat([mc_return.reshape(-1), mc_return.reshape(-1) - b[:, 0] * r])  # G_t - b r_t
@@ -239,7 +248,8 @@ class VinsPolicy(StatePolicy):
     def perturb(self, s: Tensor) -> tuple[Tensor, Tensor]:
         """s~ = s + sigma * N(0, I) on the perturbed dims; returns s~ and ||s - s~||."""
         idx = self.perturb_indices
-        noise = self.config.perturb_sigma * torch.randn(s.shape[0], len(idx), device=s.device, dtype=s.dtype)
+        noise = self.config.perturb_sigma * torch.randn(s.shape[0], len(idx), generator=self._noise,
+                                                        dtype=s.dtype).to(s.device)
         s_tilde = s.clone()
         s_tilde[:, idx] += noise
         return s_tilde, torch.linalg.vector_norm(noise, dim=-1)
