@@ -31,6 +31,9 @@ from vins_lerobot.seeds import VALIDATION_SEED_STREAM, evaluation_seeds
 
 CURVE_CSV = "learning_curve.csv"
 CURVE_PNG = "learning_curve.png"
+# The least gain (mean of success at any step and held, as a fraction) by which the search must beat BC's own action on
+# the validation episodes to be kept: a tie, or a win by noise alone, keeps BC's action.
+SEARCH_MIN_GAIN = 0.025
 HELDOUT_FRAMES = 1000  # V is checked on this many held-out expert frames: 20 Fetch episodes, 2 of Meta-World
 
 
@@ -132,13 +135,14 @@ class LearningCurve:
 
     def choose_search(self, step: int, policy, preprocessor, postprocessor) -> dict:
         """search=auto: roll out the search and BC's own action on the same validation episodes and keep the search
-        only if it scores higher (both measures summed); the row's success is the chosen one's."""
+        only if it scores higher on the mean of both measures, by one episode of the two (two outcomes) and by
+        SEARCH_MIN_GAIN at least; the row's success is the chosen one's."""
         scores = {}
         for searches in (True, False):
             policy.config.search_chosen = searches
             scores[searches] = self.success(policy, preprocessor, postprocessor)
-        total = {k: v["success_rate"] + v["final_success_rate"] for k, v in scores.items()}
-        chosen = total[True] > total[False]
+        mean = {k: (v["success_rate"] + v["final_success_rate"]) / 2 for k, v in scores.items()}
+        chosen = mean[True] - mean[False] >= max(1 / len(self.seeds), SEARCH_MIN_GAIN) - 1e-9
         on, off = scores[True], scores[False]
         verdict = "the search" if chosen else "BC's action"
         policy.set_search_choice(chosen, (
