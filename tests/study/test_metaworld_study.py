@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from tests.study.markdown_rows import has_row
-from vins_lerobot.study.metaworld import METAWORLD_METHODS, METAWORLD_PROFILE, plan_metaworld, regime_markdown
+from vins_lerobot.study.metaworld import (
+    METAWORLD_METHODS,
+    METAWORLD_PROFILE,
+    SEARCHES,
+    plan_metaworld,
+    regime_markdown,
+)
 from vins_lerobot.study.stats import bootstrap_mean, mean_of_differences
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -17,34 +23,41 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
     jobs = plan_metaworld(tmp_path, ["reach-v3", "push-v3"], ["clean", "noisy"], METAWORLD_PROFILE)
-    assert len(jobs) == 2 * 2 * 3 * METAWORLD_PROFILE.seeds
+    seeds = METAWORLD_PROFILE.seeds
+    assert len(jobs) == 2 * 2 * 5 * seeds
     first = jobs[:4]
     assert {j.task for j in first} == {"metaworld/reach-v3", "metaworld/push-v3"} and {j.seed for j in first} == {0}
     assert [j.variant for j in first] == ["bc", "vins", "bc", "vins"]
-    # BC vs VINS at every seed before the ablation
-    assert {j.variant for j in jobs[:4 * METAWORLD_PROFILE.seeds]} == {"bc", "vins"}
-    assert jobs[4 * METAWORLD_PROFILE.seeds].variant == "vins_no_ns"
-    assert all(j.regime == "clean" for j in jobs[:len(jobs) // 2])  # the clean table fills first
-    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS", "VINS, search radius 0.03", "VINS, k = 50"]
-    assert jobs[-1].methods() == ["VINS w/o negative sampling"]
+    # BC vs VINS at every seed, clean then noisy, before any other row
+    headline = jobs[:2 * 4 * seeds]
+    assert {j.variant for j in headline} == {"bc", "vins"} and [j.regime for j in headline[::4 * seeds]] == ["clean", "noisy"]
+    assert [j.variant for j in jobs[2 * 4 * seeds::2 * 2 * seeds]] == ["vins_always", "vins_no_ns", "vins_paper"]
+    assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS"]
+    by_variant = {j.variant: j.methods() for j in jobs}
+    assert by_variant["vins_always"] == ["VINS, search always on"] and by_variant["vins_paper"] == ["VINS (paper)"]
+    assert by_variant["vins_no_ns"] == ["VINS w/o negative sampling"]
     assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
 
 
-def test_the_table_has_a_row_a_task_and_the_mean_over_tasks():
+def test_the_table_has_a_row_a_task_the_mean_over_tasks_and_what_the_default_chose():
     ones, zeros = np.ones(4), np.zeros(4)
     cell = lambda a, b: {"success": {0: a, 1: b}, "final_success": {0: zeros, 1: zeros}}  # noqa: E731
-    table = {("clean", task, m): cell(ones, ones if m in ("BC", "VINS, k = 50") else zeros)
-             for task in ("reach-v3", "push-v3") for m in METAWORLD_METHODS}
+    table = {("clean", task, m): cell(ones, ones if m in ("BC", "VINS") else zeros)
+             for task in ("reach-v3", "push-v3") for m in METAWORLD_METHODS if m != "VINS (paper)"}
+    table[("clean", "reach-v3", SEARCHES)] = {0: True, 1: False}
+    table[("clean", "push-v3", SEARCHES)] = {0: False, 1: False}
     text = "\n".join(regime_markdown(table, "clean", ["reach-v3", "push-v3", "door-open-v3"]))
-    # BC and k = 50 100%, the other VINS rows 50%: VINS and the radius -50 points against BC, k = 50 +50 against
-    # VINS, on each task paired over 2 seeds x 4 episodes, and in the mean
+    # BC and VINS 100%, the search always on and w/o NS 50%: level, -50 against BC, -50 against VINS, on each task
+    # paired over 2 seeds x 4 episodes, and in the mean; the paper's row has not run, so it has no mean
     header = next(line for line in text.splitlines() if line.startswith("| task"))
-    assert "VINS - BC" in header and "VINS, search radius 0.03 - BC" in header and "VINS, k = 50 - VINS" in header
+    assert "VINS - BC" in header and "VINS, search always on - BC" in header and "VINS (paper) - BC" in header
+    assert "VINS w/o negative sampling - VINS" in header and "VINS searches (seeds)" in header
     none = "no detectable difference"
-    assert has_row(text, "reach-v3", "2 x 4", "100", "50", "50", "50", "100", "-50.0 [-100.0, +0.0]", none,
-                   "-50.0 [-100.0, +0.0]", none, "+50.0 [+0.0, +100.0]")
-    assert has_row(text, "push-v3", "2 x 4", "100", "50", "50", "50", "100")
-    assert has_row(text, "**mean over 2 tasks**", "", "100", "50", "50", "50", "100")
+    assert has_row(text, "reach-v3", "2 x 4", "1 of 2", "100", "100", "50", "50", "", "+0.0 [+0.0, +0.0]", none,
+                   "-50.0 [-100.0, +0.0]", none, "", "", "-50.0 [-100.0, +0.0]", none)
+    assert has_row(text, "push-v3", "2 x 4", "0 of 2", "100", "100", "50", "50", "")
+    assert has_row(text, "**mean over 2 tasks**", "", "", "100", "100", "50", "50", "", "+0.0 [+0.0, +0.0]", none,
+                   "-50.0 [-100.0, +0.0]", none, "", "", "-50.0 [-100.0, +0.0]", none)
     assert not has_row(text, "door-open-v3") and "No finished" not in text
     assert regime_markdown(table, "noisy", ["reach-v3"]) == ["No finished noisy jobs yet."]
 
@@ -76,19 +89,27 @@ def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
     assert has_row(table, "reach-v3", "2 x 2") and "core-hours" in table and "git commit" in table
     assert (tmp_path / "out/metaworld.png").is_file()
     raw = sorted((tmp_path / "out/metaworld/raw").glob("*/*/seed*.json"))
-    assert len(raw) == 6
-    # The study's VINS searches the paper's 200 candidates; the preset's 50 is its own row on the same checkpoint.
+    assert len(raw) == 10
+    # The default VINS searches the preset's 50 candidates where it searches, and records what it chose and why; the
+    # paper's VINS and the search always on train with the paper's 200 and always search.
     vins = json.loads((tmp_path / "out/metaworld/raw/metaworld_reach-v3_10_clean/vins/seed0.json").read_text())
     config = json.loads((Path(vins["methods"]["VINS"]["policy_path"]) / "config.json").read_text())
-    assert config["n_candidates"] == 200 and vins["methods"]["VINS, k = 50"]["overrides"] == {"n_candidates": 50}
+    assert config["n_candidates"] == 50 and config["search"] == "auto" and vins["search"]["search_reason"]
+    assert vins["search"]["search_reason"].startswith("validation at step 10 on 1 episodes")
+    always = json.loads((tmp_path / "out/metaworld/raw/metaworld_reach-v3_10_clean/vins_always/seed0.json").read_text())
+    config = json.loads((Path(always["methods"]["VINS, search always on"]["policy_path"]) / "config.json").read_text())
+    assert config["n_candidates"] == 200 and config["search"] == "on"
+    assert always["methods"]["VINS, search always on"]["overrides"] == {"n_candidates": 50}
+    paper = json.loads((tmp_path / "out/metaworld/raw/metaworld_reach-v3_10_clean/vins_paper/seed0.json").read_text())
+    config = json.loads((Path(paper["methods"]["VINS (paper)"]["policy_path"]) / "config.json").read_text())
+    assert (config["search"], config["clip_targets"], config["mc_value_weight"]) == ("on", False, 0.0)
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
-    assert again.returncode == 0 and "6 Meta-World jobs, 6 already done" in again.stdout
+    assert again.returncode == 0 and "10 Meta-World jobs, 10 already done" in again.stdout
 
 
 def test_the_studys_ks_are_the_presets():
     from vins_lerobot.policies.presets import DEFAULT_N_CANDIDATES, METAWORLD_N_CANDIDATES
-    from vins_lerobot.study.settings import METAWORLD_EXTRA_METHODS, METAWORLD_PRESET_SEARCH, METAWORLD_VINS_FIELDS
+    from vins_lerobot.study.settings import METAWORLD_EXTRA_METHODS, METAWORLD_EXTRA_VARIANTS, METAWORLD_SEARCH_ALWAYS
 
-    assert METAWORLD_VINS_FIELDS == {"n_candidates": DEFAULT_N_CANDIDATES}
-    assert METAWORLD_EXTRA_METHODS[METAWORLD_PRESET_SEARCH][1] == {"n_candidates": METAWORLD_N_CANDIDATES}
-    assert METAWORLD_PRESET_SEARCH == f"VINS, k = {METAWORLD_N_CANDIDATES}"
+    assert {v[1]["n_candidates"] for v in METAWORLD_EXTRA_VARIANTS.values()} == {DEFAULT_N_CANDIDATES}
+    assert METAWORLD_EXTRA_METHODS[METAWORLD_SEARCH_ALWAYS][1] == {"n_candidates": METAWORLD_N_CANDIDATES}

@@ -65,7 +65,8 @@ def test_a_learning_curve_records_validation_success_and_v_s_bias_without_changi
     with_curve = train_config("vins", push_demos.out, tmp_path / "curve", steps=40)
     with_curve.eval_freq, with_curve.eval = 20, EvalConfig(n_episodes=3, batch_size=3)
     curved = train(with_curve, progress=False, validation=dataset_validation(push_demos.out))
-    plain = train(train_config("vins", push_demos.out, tmp_path / "plain", steps=40), progress=False)
+    # search_holdout=0: V and M see every episode, as where validation episodes choose the search
+    plain = train(train_config("vins", push_demos.out, tmp_path / "plain", steps=40, search_holdout=0.0), progress=False)
     a, b = curved.policy.state_dict(), plain.policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)  # evaluating leaves the training RNG streams untouched
 
