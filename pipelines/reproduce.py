@@ -9,6 +9,8 @@
     python pipelines/reproduce.py curves                     # learning curves, Push 100 and Pick 100 (results/curves/)
     python pipelines/reproduce.py rl                         # VINS+RL against SAC + HER baselines (results/rl_*)
     python pipelines/reproduce.py metaworld                  # 14 Meta-World tasks (results/metaworld.md)
+    python pipelines/reproduce.py foreign                    # the same data as a user would write it, no env
+                                                             # (results/foreign.md)
     python pipelines/reproduce.py all                        # every part in turn
 
 `reproduce.py PART --help` lists a part's flags. With no part, `reproduce.py` runs `tables`; the older part flags
@@ -285,6 +287,9 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
                   " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",
                   ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps", "eval_freq",
                    "eval_episodes")),
+    "foreign": ("BC and VINS with no policy flags and no env on the Meta-World demonstrations saved as a user would"
+                " write them (generic names, stopping at success; --seeds 3, --trials 50; results/foreign.md)",
+                ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials")),
     "all": ("every part above in turn, each with its defaults", ()),
 }
 LEGACY_FLAGS = {"--rl": "rl", "--curves": "curves", "--peers": "peers", "--metaworld": "metaworld"}
@@ -369,7 +374,57 @@ def part_of(a, sub, part: str) -> Part:
         return rl_part(a, sub)
     if part == "metaworld":
         return metaworld_part(a, sub)
+    if part == "foreign":
+        return foreign_part(a, sub)
     return tables_or_peers_part(a, sub, part)
+
+
+def foreign_part(a, p) -> Part:
+    from vins_lerobot.study.foreign import make_foreign_datasets, plan_foreign, run_foreign_job, write_foreign
+    from vins_lerobot.study.jobs import git_commit
+
+    tasks = metaworld_tasks(a, p)
+    seeds = 3 if a.seeds is None else a.seeds
+    trials = 50 if a.trials is None else a.trials
+    if seeds < 2 or trials < 1:
+        p.error(f"--seeds {seeds} --trials {trials}: a 95% interval over training seeds needs --seeds >= 2 and"
+                " --trials >= 1")
+    work, out = (a.work_dir or a.out), a.out
+    jobs = plan_foreign(work / "foreign", work / "metaworld", tasks, a.regimes, seeds, trials)
+
+    def write(start: float) -> list[Path]:
+        finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
+        core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
+        header = ("# A dataset written by someone else: BC and VINS with no policy flags and no env\n\nWritten by"
+                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"
+                  f" jobs finished under {work / 'foreign' / 'raw'} ({core_hours:.1f} core-hours by the jobs' own"
+                  " timings). The Meta-World study's 10 demonstrations a task (seed 0, clean and `--noise 0.2`)"
+                  " re-saved with `LeRobotDataset.create`: one `observation.state` without names (the env's state"
+                  " features concatenated), the action label, no robot type, no reward or success column, each"
+                  " episode cut at its first success. `bc` and `vins` train on it with no policy flags for"
+                  f" {jobs[0].steps} steps (the last checkpoint: no env is known, so nothing validates), {seeds}"
+                  f" training seeds x {trials} evaluation episodes of 500 steps on the Meta-World study's evaluation"
+                  " seeds.")
+        return write_foreign(work / "foreign", out, header, tasks, tuple(a.regimes))
+
+    return Part("foreign-dataset ", jobs, run_foreign_job, lambda j: not j.result_path.exists(),
+                lambda: make_foreign_datasets(jobs), write, (work / "foreign" / "raw", out / "foreign" / "raw"),
+                tables_only=a.tables_only,
+                report=lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items())
+                + (" (the search)" if r.get("search", {}).get("search_chosen") else ""))
+
+
+def metaworld_tasks(a, p) -> list[str]:
+    """--metaworld_tasks, each a Meta-World v3 task (the study's 14 by default)."""
+    from vins_lerobot.envs.metaworld import task_names
+    from vins_lerobot.study.metaworld import METAWORLD_TASKS
+
+    tasks = a.metaworld_tasks or METAWORLD_TASKS
+    unknown = sorted(set(tasks) - set(task_names()))
+    if unknown:
+        p.error(f"unknown --metaworld_tasks {unknown}: name Meta-World v3 tasks such as push-v3 (vins_lerobot/envs/"
+                "metaworld.py: task_names() lists them)")
+    return tasks
 
 
 def tables_or_peers_part(a, p, part: str) -> Part:
@@ -432,7 +487,6 @@ def tables_part(a, profile, datasets) -> Part:
 
 
 def metaworld_part(a, p) -> Part:
-    from vins_lerobot.envs.metaworld import task_names
     from vins_lerobot.study.jobs import (
         finished_result,
         git_commit,
@@ -444,17 +498,12 @@ def metaworld_part(a, p) -> Part:
     from vins_lerobot.study.metaworld import (
         METAWORLD_DEMOS,
         METAWORLD_PROFILE,
-        METAWORLD_TASKS,
         plan_metaworld,
         write_metaworld,
     )
     from vins_lerobot.study.tables import time_shares
 
-    tasks = a.metaworld_tasks or METAWORLD_TASKS
-    unknown = sorted(set(tasks) - set(task_names()))
-    if unknown:
-        p.error(f"unknown --metaworld_tasks {unknown}: name Meta-World v3 tasks such as push-v3 (vins_lerobot/envs/"
-                "metaworld.py: task_names() lists them)")
+    tasks = metaworld_tasks(a, p)
     overrides = {k: getattr(a, k) for k in ("seeds", "trials", "steps", "eval_freq", "eval_episodes")
                  if getattr(a, k) is not None}
     profile = replace(METAWORLD_PROFILE, **overrides)

@@ -57,8 +57,13 @@ SEARCHES = "VINS searches"  # the column counting the seeds whose search=auto ch
 def collect(root: Path) -> dict:
     """(regime, task, method) -> {measure: {seed: per-episode 0/1 array}}; (regime, task, SEARCHES) -> {seed: whether
     the default VINS searches}."""
+    return collect_results(load_metaworld_results(root))
+
+
+def collect_results(results: list[dict]) -> dict:
+    """`collect` of a list of job results."""
     table: dict = {}
-    for r in load_metaworld_results(root):
+    for r in results:
         job = r["job"]
         if job["variant"] == "vins" and "search" not in r:
             continue  # a VINS from before search=auto: not the default's row
