@@ -120,6 +120,14 @@ def main(argv=None) -> int:
           f" (95% CI {lo:.1%}-{hi:.1%}) at any step, {summary['final_success_rate']:.1%} ({flo:.1%}-{fhi:.1%})"
           f" at the last; mean return {summary['mean_return']:.2f}; {summary['episodes_per_s']:.1f} episodes/s")
     print("outcomes: " + ", ".join(f"{k} {v}" for k, v in summary["outcomes"].items()))
+    if not a.expert and not a.oracle_model:
+        from vins_lerobot.checkpoints import policy_config
+
+        config = policy_config(a.policy_path, request.overrides)
+        if config.type == "vins":  # what the episodes above acted by
+            acts = "the search" if config.searches else "BC's own action (pi_BC)"
+            why = (config.search_reason or "no choice recorded, so it searches") if config.search == "auto" else "as set"
+            print(f"vins acted by {acts} (search={config.search}: {why})")
     print(f"records: {request.out_dir / 'records.jsonl'}\nsummary: {request.out_dir / 'summary.json'}")
     return 0
 
