@@ -181,3 +181,15 @@ def test_a_goal_named_observation_goal_is_recognised_and_the_rest_is_the_state()
     assert config.goal_key == "observation.goal"
     assert config.state_keys == ["observation.state", "observation.environment_state"] and config.state_dim == 31
     assert policy.actor.net[0].in_features == 31 + 3
+
+
+@pytest.mark.parametrize("policy_type, field", [("vins", "alpha"), ("vins", "ns_lambda"), ("vins", "tau"),
+                                                ("bc", "lr"), ("iql", "lr")])
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_a_non_finite_float_option_is_refused_by_name(policy_type, field, value):
+    from lerobot.configs.policies import PreTrainedConfig
+
+    import vins_lerobot.policies  # noqa: F401
+
+    with pytest.raises(ValueError, match=f"^{field} must be a finite number, got {value}$"):
+        PreTrainedConfig.get_choice_class(policy_type)(**{field: value})

@@ -5,7 +5,8 @@ from __future__ import annotations
 import copy
 import functools
 import logging
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import torch
@@ -98,6 +99,10 @@ class StatePolicyConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        for f in fields(self):  # NaN passes every range check below, and inf most of them
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"{f.name} must be a finite number, got {value}")
         if not isinstance(self.hidden_dim, int) or self.hidden_dim < 1:
             raise ValueError(f"hidden_dim must be a width >= 1, got {self.hidden_dim}")
         if not isinstance(self.n_hidden_layers, int) or self.n_hidden_layers < 0:
