@@ -34,7 +34,8 @@ def test_plan_covers_every_task_of_a_seed_before_the_next_seed(tmp_path):
     assert [j.variant for j in jobs[2 * 4 * seeds::2 * 2 * seeds]] == ["vins_always", "vins_no_ns", "vins_paper"]
     assert jobs[0].methods() == ["BC"] and jobs[1].methods() == ["VINS"]
     by_variant = {j.variant: j.methods() for j in jobs}
-    assert by_variant["vins_always"] == ["VINS, search always on"] and by_variant["vins_paper"] == ["VINS (paper)"]
+    assert by_variant["vins_always"] == ["VINS, search always on", "VINS, search always on, k = 200"]
+    assert by_variant["vins_paper"] == ["VINS (paper)"]
     assert by_variant["vins_no_ns"] == ["VINS w/o negative sampling"]
     assert jobs[0].dataset == "metaworld_reach-v3_10_clean" and jobs[0].perturbations() == []
 
@@ -47,17 +48,19 @@ def test_the_table_has_a_row_a_task_the_mean_over_tasks_and_what_the_default_cho
     table[("clean", "reach-v3", SEARCHES)] = {0: True, 1: False}
     table[("clean", "push-v3", SEARCHES)] = {0: False, 1: False}
     text = "\n".join(regime_markdown(table, "clean", ["reach-v3", "push-v3", "door-open-v3"]))
-    # BC and VINS 100%, the search always on and w/o NS 50%: level, -50 against BC, -50 against VINS, on each task
-    # paired over 2 seeds x 4 episodes, and in the mean; the paper's row has not run, so it has no mean
+    # BC and VINS 100%, the other rows 50%: level, -50 against BC, -50 against VINS, level between the two ks, on each
+    # task paired over 2 seeds x 4 episodes, and in the mean; the paper's row has not run, so it has no mean
     header = next(line for line in text.splitlines() if line.startswith("| task"))
     assert "VINS - BC" in header and "VINS, search always on - BC" in header and "VINS (paper) - BC" in header
     assert "VINS w/o negative sampling - VINS" in header and "VINS searches (seeds)" in header
+    assert "VINS, search always on - VINS, search always on, k = 200" in header
     none = "no detectable difference"
-    assert has_row(text, "reach-v3", "2 x 4", "1 of 2", "100", "100", "50", "50", "", "+0.0 [+0.0, +0.0]", none,
-                   "-50.0 [-100.0, +0.0]", none, "", "", "-50.0 [-100.0, +0.0]", none)
-    assert has_row(text, "push-v3", "2 x 4", "0 of 2", "100", "100", "50", "50", "")
-    assert has_row(text, "**mean over 2 tasks**", "", "", "100", "100", "50", "50", "", "+0.0 [+0.0, +0.0]", none,
-                   "-50.0 [-100.0, +0.0]", none, "", "", "-50.0 [-100.0, +0.0]", none)
+    level, lower = ("+0.0 [+0.0, +0.0]", none), ("-50.0 [-100.0, +0.0]", none)
+    assert has_row(text, "reach-v3", "2 x 4", "1 of 2", "100", "100", "50", "50", "", "50", *level, *lower, "", "",
+                   *lower, *level)
+    assert has_row(text, "push-v3", "2 x 4", "0 of 2", "100", "100", "50", "50", "", "50")
+    assert has_row(text, "**mean over 2 tasks**", "", "", "100", "100", "50", "50", "", "50", *level, *lower, "", "",
+                   *lower, *level)
     assert not has_row(text, "door-open-v3") and "No finished" not in text
     assert regime_markdown(table, "noisy", ["reach-v3"]) == ["No finished noisy jobs yet."]
 

@@ -18,16 +18,18 @@ from vins_lerobot.envs.metaworld import HARD, MT10
 from vins_lerobot.study.jobs import Job
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.records import outcome_array
-from vins_lerobot.study.settings import METAWORLD_PAPER, METAWORLD_SEARCH_ALWAYS, Profile
+from vins_lerobot.study.settings import METAWORLD_PAPER, METAWORLD_SEARCH_ALWAYS, METAWORLD_SEARCH_ALWAYS_200, Profile
 from vins_lerobot.study.stats import difference, mean_of_differences
 
 METAWORLD_TASKS = MT10 + HARD
 METAWORLD_DEMOS = 10
 METAWORLD_VARIANTS = ("bc", "vins", "vins_always", "vins_no_ns", "vins_paper")
 NO_NS = "VINS w/o negative sampling"
-METAWORLD_METHODS = ["BC", "VINS", METAWORLD_SEARCH_ALWAYS, NO_NS, METAWORLD_PAPER]
-# (method, baseline), paired: each VINS against BC; the ablation against the VINS it ablates.
-COMPARED = [("VINS", "BC"), (METAWORLD_SEARCH_ALWAYS, "BC"), (METAWORLD_PAPER, "BC"), (NO_NS, "VINS")]
+METAWORLD_METHODS = ["BC", "VINS", METAWORLD_SEARCH_ALWAYS, NO_NS, METAWORLD_PAPER, METAWORLD_SEARCH_ALWAYS_200]
+# (method, baseline), paired: each VINS against BC; the ablation against the VINS it ablates; the preset's k = 50
+# against the paper's 200 on the same checkpoints.
+COMPARED = [("VINS", "BC"), (METAWORLD_SEARCH_ALWAYS, "BC"), (METAWORLD_PAPER, "BC"), (NO_NS, "VINS"),
+            (METAWORLD_SEARCH_ALWAYS, METAWORLD_SEARCH_ALWAYS_200)]
 # Meta-World's protocol: 50 evaluation episodes a task and seed. 5,000 steps are 256 passes over the 5,000 frames
 # of 10 demonstrations; the stopping rule validates twice on 10 episodes of 500 steps.
 METAWORLD_PROFILE = Profile(seeds=3, trials=50, steps=5000, eval_freq=2500, eval_episodes=10, perturb_seeds=0,

@@ -34,12 +34,14 @@ METHODS = {
 # The k's are presets.py's METAWORLD_N_CANDIDATES and DEFAULT_N_CANDIDATES, spelled out (a test checks they agree):
 # importing the policies here would load LeRobot before reproduce.py can refuse a bad flag.
 METAWORLD_SEARCH_ALWAYS = "VINS, search always on"
+METAWORLD_SEARCH_ALWAYS_200 = "VINS, search always on, k = 200"  # the paper's k, on the same checkpoints
 METAWORLD_PAPER = "VINS (paper)"
 METAWORLD_EXTRA_VARIANTS = {
     "vins_always": ("vins", {**SEARCH, "n_candidates": 200}),
     "vins_paper": ("vins", {**SEARCH, "n_candidates": 200, "clip_targets": False, "mc_value_weight": 0.0}),
 }
 METAWORLD_EXTRA_METHODS = {METAWORLD_SEARCH_ALWAYS: ("vins_always", {"n_candidates": 50}, False),
+                           METAWORLD_SEARCH_ALWAYS_200: ("vins_always", {}, False),
                            METAWORLD_PAPER: ("vins_paper", {}, False)}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"
