@@ -13,6 +13,7 @@ import torch
 
 from vins_lerobot.data.features import ACTION, OBS_ACHIEVED_GOAL, OBS_GOAL, OBS_STATE
 from vins_lerobot.envs.fetch import FetchTask, make_env
+from vins_lerobot.signed import check_signed, sign
 
 BASELINES = ("sac_her", "sac_her_demos")
 
@@ -121,6 +122,7 @@ def evaluate_agent(model, task: FetchTask, seeds: list[int]) -> dict:
 
 
 CHECKPOINT = "checkpoint"  # run_dir/checkpoint/: the agent, its replay buffer and the curve, replaced whole
+PICKLED = ["model.zip", "replay_buffer.pkl"]  # what SB3 unpickles: signed when written, checked before it is read
 
 
 def save_checkpoint(model, curve: list[dict], run_dir: Path) -> None:
@@ -133,6 +135,7 @@ def save_checkpoint(model, curve: list[dict], run_dir: Path) -> None:
         partial.mkdir(parents=True)
         model.save(partial / "model.zip")
         model.save_replay_buffer(partial / "replay_buffer.pkl")
+        sign(partial, PICKLED)  # SB3 reads both back by unpickling: only this machine's own are read
         (partial / "curve.json").write_text(json.dumps(curve))
 
 
@@ -145,6 +148,7 @@ def load_checkpoint(task: FetchTask, cfg: BaselineConfig, run_dir: Path):
         return None, None
     from stable_baselines3.common.save_util import load_from_zip_file
 
+    check_signed(folder, PICKLED)  # before SB3 unpickles anything of it
     model = make_agent(task, cfg)  # the same settings and env (SAC.load cannot rebuild HER's buffer without one)
     data, params, variables = load_from_zip_file(folder / "model.zip", device="cpu")
     model.set_parameters(params, exact_match=True)  # the networks and their optimizers
