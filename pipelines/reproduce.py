@@ -73,6 +73,8 @@ def run_part(a, p, part: Part) -> int:
 
     if stale := part.stale():  # read under the part's lock
         p.error(stale)
+    if a.workers is not None and a.workers < 1:  # evaluate.py's rule: a count of processes, or none for every core
+        p.error(f"--workers must be >= 1 (leave it out for every core), got {a.workers}")
     start = time.time()
     unfinished = [j for j in part.jobs if part.unfinished(j)]
     todo = [] if part.tables_only else unfinished
@@ -107,6 +109,7 @@ def command_line() -> str:
 def rl_part(a, p) -> Part:
     from vins_lerobot.study.jobs import git_commit, make_study_datasets
     from vins_lerobot.study.rl import (
+        RL_EXTRA_KEYS,
         RL_METHODS,
         RL_REGIME,
         RL_TASKS,
@@ -131,6 +134,9 @@ def rl_part(a, p) -> Part:
     if baseline_steps < a.rl_env_steps:
         p.error(f"--rl_baseline_env_steps ({baseline_steps}) must be at least --rl_env_steps ({a.rl_env_steps}): the SAC"
                 " rows are compared with VINS+RL's up to there")
+    unknown = sorted({k for k, _ in a.rl_extra} - set(RL_EXTRA_KEYS))
+    if unknown:
+        p.error(f"unknown --rl_set key {unknown[0]!r}; choose from {', '.join(RL_EXTRA_KEYS)}")
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
                    a.rl_methods, baseline_seeds, baseline_steps)
     meta = (f"written at git commit {git_commit()} by `{command_line()}` from every result in {a.out / 'rl' / 'raw'}"

@@ -196,7 +196,8 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["rl", "--rl_baseline_env_steps", "50000"], "--rl_baseline_env_steps (50000) must be at least --rl_env_steps"),
     (["curves", "--seeds", "0"], "must be positive"),
     # A flag the chosen part does not read is refused, never silently ignored.
-    (["rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl` (only tables, peers, metaworld read it)"),
+    (["rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl` (only tables, peers, metaworld, foreign"
+                                  " read it)"),
     (["rl", "--tables_only"], "--tables_only has no effect with `reproduce.py rl`"),
     (["curves", "--rl"], "--rl has no effect with `reproduce.py curves`: run one part at a time"),
     (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with `reproduce.py tables`"),
@@ -207,6 +208,12 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["metaworld", "--metaworld_tasks", "pushh-v3"], "unknown --metaworld_tasks ['pushh-v3']"),
     (["metaworld", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
     (["metaworld", "--datasets", "push:100"], "--datasets has no effect with `reproduce.py metaworld`"),
+    (["foreign", "--seeds", "1"], "a 95% interval over training seeds needs --seeds >= 2"),
+    (["foreign", "--metaworld_tasks", "pushh-v3"], "unknown --metaworld_tasks ['pushh-v3']"),
+    # A misspelt key is refused, not dropped; a count of workers is one, as evaluate.py's.
+    (["rl", "--rl_set", "n_colect=100"], "unknown --rl_set key 'n_colect'; choose from n_collect"),
+    (["tables", "--workers", "0", "--tables_only"], "--workers must be >= 1 (leave it out for every core), got 0"),
+    (["metaworld", "--workers", "-1"], "--workers must be >= 1 (leave it out for every core), got -1"),
     # The older part flags are aliases of the subcommands, with a deprecation line.
     (["--peers", "--curves"], "--curves has no effect with `reproduce.py peers`: run one part at a time"),
     (["--rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl`"),

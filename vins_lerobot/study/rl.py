@@ -62,6 +62,11 @@ class RLJob:
         return Path(self.root) / "rl" / "raw" / self.task / self.method / f"seed{self.seed}.json"
 
 
+# The keys `reproduce.py rl --rl_set KEY=N` takes: VINS+RL's stages, the SAC rows', the RLPD peer's and the offline start's.
+RL_EXTRA_KEYS = tuple(dict.fromkeys(("n_collect", "n_inner", "n_envs", "batch_size", "bc_steps", "learning_starts",
+                                     "offline_steps", *RLPD_EXTRA)))
+
+
 def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
             extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None,
             baseline_env_steps: int | None = None):
