@@ -178,3 +178,23 @@ def test_set_reads_json_values_and_lists_of_bare_words():
     assert cli.parse_override('search_action_names=["dx","dy"]') == ("search_action_names", ["dx", "dy"])
     assert cli.parse_override("search_action_names=[dx, dy,dz]") == ("search_action_names", ["dx", "dy", "dz"])
     assert cli.parse_override("ns_anchor=target") == ("ns_anchor", "target")
+
+
+def test_the_evaluation_stream_leaves_out_the_checkpoints_own_demonstrations_whatever_dataset_is_named(
+        push_demos, train_config, tmp_path):
+    from vins_lerobot.data.demos import DemoConfig, dataset_seeds, make_demos
+    from vins_lerobot.eval.evaluate import EvalRequest, resolve
+    from vins_lerobot.seeds import EVAL_SEED_STREAM
+    from vins_lerobot.training.in_memory import train
+
+    # demonstrations on the evaluation stream's own first seeds, then a policy trained on them
+    on_stream = make_demos(DemoConfig(task="push", n=3, seed=EVAL_SEED_STREAM, out=tmp_path / "on_stream"),
+                           progress=False).out
+    result = train(train_config("bc", on_stream, tmp_path / "run", steps=2), progress=False)
+    policy_path = result.output_dir / "checkpoints" / "last" / "pretrained_model"
+    trained_on = dataset_seeds(on_stream)
+    for dataset_root in (None, push_demos.out):  # its own record, or another dataset named on the command line
+        _, seeds, _ = resolve(EvalRequest(policy_path, n_episodes=20, dataset_root=dataset_root))
+        assert len(seeds) == 20 and not set(seeds) & trained_on, dataset_root
+    _, seeds, _ = resolve(EvalRequest(policy_path, n_episodes=20, dataset_root=push_demos.out))
+    assert not set(seeds) & dataset_seeds(push_demos.out)

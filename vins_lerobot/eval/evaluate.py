@@ -117,7 +117,13 @@ def resolve(request: EvalRequest):
             request.perturbation.check(task)
         except ValueError as e:
             raise EvalError(str(e)) from None
-    exclude = dataset_seeds(Path(root)) if root is not None else recorded[1] if recorded else set()
+    # Every dataset the checkpoint names is left out of the stream, whatever --dataset.root says.
+    exclude = set(dataset_seeds(Path(root))) if root is not None else set()
+    if recorded:
+        exclude |= set(recorded[1])
+    own = None if request.expert else checkpoint_dataset_root(Path(request.policy_path))
+    if own is not None and (Path(own) / "meta/info.json").is_file() and (root is None or Path(own) != Path(root)):
+        exclude |= set(dataset_seeds(Path(own)))
     return task, evaluation_seeds(request.n_episodes, exclude, request.seed_stream), Path(root) if root else None
 
 
