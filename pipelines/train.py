@@ -74,8 +74,46 @@ def with_defaults(argv: list[str]) -> list[str]:
         last = Path(out) / "checkpoints" / "last"
         relink_last(last)
         check_resumable(last)  # a CheckpointError naming what is missing or damaged
+        check_same_dataset(last / "pretrained_model" / "train_config.json", root)
         extra.append(f"--config_path={last / 'pretrained_model' / 'train_config.json'}")
     return extra + argv
+
+
+def dataset_fingerprint(root: Path) -> str | None:
+    """What tells one dataset from another wherever it lies: its meta/info.json and meta/stats.json (None: neither)."""
+    import hashlib
+
+    parts = [Path(root) / "meta" / name for name in ("info.json", "stats.json")]
+    if not any(p.is_file() for p in parts):
+        return None
+    return hashlib.sha256(b"".join(p.read_bytes() for p in parts if p.is_file())).hexdigest()
+
+
+def check_same_dataset(train_config: Path, root: str | None) -> None:
+    """A resume goes on with the run's own dataset: another --dataset.root (not a copy of it) is refused, naming
+    both, since the checkpoint's normaliser and record of its demonstrations belong to the first."""
+    import json
+
+    from vins_lerobot.checkpoints import CheckpointError
+
+    if not root:
+        return
+    recorded = (json.loads(train_config.read_text()).get("dataset") or {}).get("root")
+    if not recorded or Path(recorded).resolve() == Path(root).resolve():
+        return
+    ours = dataset_fingerprint(Path(recorded))
+    if ours is None:  # the run's dataset has moved: what the checkpoint recorded of its demonstrations must match
+        from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS
+        from vins_lerobot.training.in_memory import demonstration_record
+
+        seeds = train_config.parent / DEMONSTRATION_SEEDS
+        same = not seeds.is_file() or json.loads(seeds.read_text()) == demonstration_record(Path(root))
+    else:
+        same = ours == dataset_fingerprint(Path(root))
+    if not same:
+        raise CheckpointError(f"--resume=true continues a run trained on {recorded}; --dataset.root={root} is another"
+                              " dataset (its meta/info.json and stats.json differ): drop --dataset.root, or train on it"
+                              " into a new --output_dir")
 
 
 def relink_last(last: Path) -> None:

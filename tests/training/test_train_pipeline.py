@@ -98,3 +98,29 @@ def test_the_last_good_checkpoint_is_named_and_linked(push_demos, train_config, 
     finally:
         modeling.VinsPolicy.forward = forward
     assert (tmp_path / "o/checkpoints/last").resolve().name == "000003"
+
+
+def test_a_resume_refuses_another_dataset_naming_both_and_takes_a_copy_of_its_own(push_demos, train_config, tmp_path):
+    import importlib.util
+    import shutil
+
+    from vins_lerobot.checkpoints import CheckpointError
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    spec = importlib.util.spec_from_file_location("train_cli", ROOT / "pipelines" / "train.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    train(train_config("bc", push_demos.out, tmp_path / "run", steps=2), progress=False)
+    other = make_demos(DemoConfig(task="push", n=2, seed=11, out=tmp_path / "other"), progress=False).out
+    copy = shutil.copytree(push_demos.out, tmp_path / "copy")
+    resume = ["--resume=true", f"--output_dir={tmp_path / 'run'}"]
+    with pytest.raises(CheckpointError, match=f"trained on {push_demos.out}; --dataset.root={other} is another dataset"):
+        cli.with_defaults([*resume, f"--dataset.root={other}"])
+    for root in (push_demos.out, copy):  # its own, or a copy of it elsewhere
+        assert any(a.startswith("--config_path=") for a in cli.with_defaults([*resume, f"--dataset.root={root}"]))
+    # The run's dataset moved away: the checkpoint's record of its demonstrations decides.
+    config = tmp_path / "run/checkpoints/last/pretrained_model/train_config.json"
+    config.write_text(json.dumps({**json.loads(config.read_text()), "dataset": {"root": str(tmp_path / "gone")}}))
+    cli.with_defaults([*resume, f"--dataset.root={copy}"])
+    with pytest.raises(CheckpointError, match="is another dataset"):
+        cli.with_defaults([*resume, f"--dataset.root={other}"])
