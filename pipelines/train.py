@@ -68,6 +68,10 @@ def with_defaults(argv: list[str]) -> list[str]:
     if root and _value(argv, "dataset.repo_id") is None:
         extra.append(f"--dataset.repo_id=local/{Path(root).name}")
     out = _value(argv, "output_dir")
+    if resume and not out and _value(argv, "config_path") is None:
+        from vins_lerobot.checkpoints import CheckpointError
+
+        raise CheckpointError("--resume=true continues the run in --output_dir: pass --output_dir=<the run's folder>")
     if resume and out and _value(argv, "config_path") is None:
         from vins_lerobot.checkpoints import check_resumable
 
@@ -75,8 +79,21 @@ def with_defaults(argv: list[str]) -> list[str]:
         relink_last(last)
         check_resumable(last)  # a CheckpointError naming what is missing or damaged
         check_same_dataset(last / "pretrained_model" / "train_config.json", root)
+        check_same_policy_type(last / "pretrained_model" / "train_config.json", _value(argv, "policy.type"))
         extra.append(f"--config_path={last / 'pretrained_model' / 'train_config.json'}")
     return extra + argv
+
+
+def check_same_policy_type(train_config: Path, policy_type: str | None) -> None:
+    """A resume keeps the run's policy type: another --policy.type is refused, naming both."""
+    import json
+
+    from vins_lerobot.checkpoints import CheckpointError
+
+    recorded = (json.loads(train_config.read_text()).get("policy") or {}).get("type")
+    if policy_type and recorded and policy_type != recorded:
+        raise CheckpointError(f"--policy.type={policy_type}: the run being resumed trains {recorded}, and a resume"
+                              " keeps its policy type; drop --policy.type, or train into a new --output_dir")
 
 
 def dataset_fingerprint(root: Path) -> str | None:

@@ -124,3 +124,19 @@ def test_a_resume_refuses_another_dataset_naming_both_and_takes_a_copy_of_its_ow
     cli.with_defaults([*resume, f"--dataset.root={copy}"])
     with pytest.raises(CheckpointError, match="is another dataset"):
         cli.with_defaults([*resume, f"--dataset.root={other}"])
+
+
+def test_a_resume_names_a_missing_output_dir_and_another_policy_type(push_demos, train_config, tmp_path):
+    import importlib.util
+
+    from vins_lerobot.checkpoints import CheckpointError
+
+    spec = importlib.util.spec_from_file_location("train_cli", ROOT / "pipelines" / "train.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    with pytest.raises(CheckpointError, match="^--resume=true continues the run in --output_dir: pass --output_dir="):
+        cli.with_defaults(["--resume=true", f"--dataset.root={push_demos.out}"])
+    train(train_config("vins", push_demos.out, tmp_path / "run", steps=2), progress=False)
+    with pytest.raises(CheckpointError, match="^--policy.type=bc: the run being resumed trains vins"):
+        cli.with_defaults(["--resume=true", f"--output_dir={tmp_path / 'run'}", "--policy.type=bc"])
+    cli.with_defaults(["--resume=true", f"--output_dir={tmp_path / 'run'}", "--policy.type=vins"])
