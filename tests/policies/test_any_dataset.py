@@ -234,3 +234,46 @@ def test_a_run_that_fails_or_is_interrupted_before_writing_leaves_no_output_fold
     with pytest.raises(FileExistsError):
         train(config("bc", tmp_path / "ds", tmp_path / "kept"), progress=False)
     assert (tmp_path / "kept").is_dir()
+
+
+def one_dim_dataset(root, state_dim: int, action_dim: int, goal: bool, action_dtype: str = "float32"):
+    """Random walks with a state, an action and, optionally, a goal of the given sizes."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    features = {"observation.state": {"dtype": "float32", "shape": (state_dim,), "names": None},
+                "action": {"dtype": action_dtype, "shape": (action_dim,), "names": None}}
+    if goal:
+        features["observation.goal"] = {"dtype": "float32", "shape": (2,), "names": None}
+    ds = LeRobotDataset.create("user/small", 10, features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        for _ in range(12):
+            a = rng.normal(size=action_dim)
+            frame = {"observation.state": rng.normal(size=state_dim).astype(np.float32), "task": "x",
+                     "action": (a > 0) if action_dtype == "bool" else a.astype(np.float32)}
+            if goal:
+                frame["observation.goal"] = rng.normal(size=2).astype(np.float32)
+            ds.add_frame(frame)
+        ds.save_episode()
+    ds.finalize()
+    return root
+
+
+@pytest.mark.parametrize("state_dim, action_dim, goal", [(3, 1, False), (1, 2, True), (1, 1, False)])
+def test_one_dim_states_and_actions_train_and_act(tmp_path, state_dim, action_dim, goal):
+    root = one_dim_dataset(tmp_path / "ds", state_dim, action_dim, goal)
+    for policy_type in ("bc", "vins"):
+        result = train(config(policy_type, root, tmp_path / policy_type, steps=10), progress=False)
+        assert result.policy.config.state_dim == state_dim and result.policy.config.action_dim == action_dim
+        observation = {"observation.state": np.zeros(state_dim, np.float32)}
+        if goal:
+            observation["observation.goal"] = np.zeros(2, np.float32)
+        action = act_unbatched(result, observation)
+        assert action.shape == (1, action_dim) and np.isfinite(action).all()
+
+
+def test_a_bool_action_is_refused_in_one_line(tmp_path):
+    root = one_dim_dataset(tmp_path / "ds", 3, 2, False, action_dtype="bool")
+    with pytest.raises(ValueError, match="^the dataset's action is of dtype bool; the bc policy reads and regresses real"):
+        train(config("bc", root, tmp_path / "run"), progress=False)
+    assert not (tmp_path / "run").exists()

@@ -141,6 +141,12 @@ class StatePolicyConfig(PreTrainedConfig):
                                       "ACTION": NormalizationMode(self.action_normalization)}
         self.validate_features()
         features = getattr(dataset_meta, "features", {}) or {}
+        for key in [*self.state_keys, *([self.goal_key] if self.goal_key else []), ACTION]:
+            dtype = (features.get(key) or {}).get("dtype", "float32")
+            if not str(dtype).startswith("float"):  # the normalisers and the losses are continuous
+                raise ValueError(f"the dataset's {key} is of dtype {dtype}; the {self.type} policy reads and regresses"
+                                 " real numbers: store it as float32 (a bool or integer command cast to 0/1 or its"
+                                 " value)")
         if self.state_names is None:
             self.state_names = [n for k in self.state_keys
                                 for n in feature_names(features.get(k), k, self.input_features[k].shape[0])]
