@@ -236,14 +236,17 @@ def test_a_run_that_fails_or_is_interrupted_before_writing_leaves_no_output_fold
     assert (tmp_path / "kept").is_dir()
 
 
-def one_dim_dataset(root, state_dim: int, action_dim: int, goal: bool, action_dtype: str = "float32"):
-    """Random walks with a state, an action and, optionally, a goal of the given sizes."""
+def one_dim_dataset(root, state_dim: int, action_dim: int, goal: bool, action_dtype: str = "float32",
+                    note: bool = False):
+    """Random walks with a state, an action and, optionally, a goal of the given sizes and a text note."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     features = {"observation.state": {"dtype": "float32", "shape": (state_dim,), "names": None},
                 "action": {"dtype": action_dtype, "shape": (action_dim,), "names": None}}
     if goal:
         features["observation.goal"] = {"dtype": "float32", "shape": (2,), "names": None}
+    if note:
+        features["observation.note"] = {"dtype": "string", "shape": (1,), "names": None}
     ds = LeRobotDataset.create("user/small", 10, features, root=root, use_videos=False)
     rng = np.random.default_rng(0)
     for _ in range(4):
@@ -253,6 +256,8 @@ def one_dim_dataset(root, state_dim: int, action_dim: int, goal: bool, action_dt
                      "action": (a > 0) if action_dtype == "bool" else a.astype(np.float32)}
             if goal:
                 frame["observation.goal"] = rng.normal(size=2).astype(np.float32)
+            if note:
+                frame["observation.note"] = "push it gently"
             ds.add_frame(frame)
         ds.save_episode()
     ds.finalize()
@@ -274,6 +279,15 @@ def test_one_dim_states_and_actions_train_and_act(tmp_path, state_dim, action_di
 
 def test_a_bool_action_is_refused_in_one_line(tmp_path):
     root = one_dim_dataset(tmp_path / "ds", 3, 2, False, action_dtype="bool")
-    with pytest.raises(ValueError, match="^the dataset's action is of dtype bool; the bc policy reads and regresses real"):
+    with pytest.raises(ValueError, match="^the dataset.s action is of dtype bool; the bc policy reads and regresses numbers"):
         train(config("bc", root, tmp_path / "run"), progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_text_feature_beside_the_state_is_no_state(tmp_path):
+    root = one_dim_dataset(tmp_path / "ds", 3, 2, False, note=True)
+    for policy_type in ("bc", "vins"):
+        result = train(config(policy_type, root, tmp_path / policy_type, steps=5), progress=False)
+        c = result.policy.config
+        assert c.state_keys == ["observation.state"] and list(c.input_features) == ["observation.state"]
+        assert act_unbatched(result, {"observation.state": np.zeros(3, np.float32)}).shape == (1, 2)

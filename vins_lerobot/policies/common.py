@@ -128,6 +128,9 @@ class StatePolicyConfig(PreTrainedConfig):
 
     def resolve_inputs(self, dataset_meta=None) -> None:
         """State keys, goal, names and the action normalisation, from the preset and the dataset, where unset."""
+        features = getattr(dataset_meta, "features", {}) or {}
+        for key in [k for k in self.input_features if (features.get(k) or {}).get("dtype") == "string"]:
+            del self.input_features[key]  # text beside the state (a note, a language instruction) is no state vector
         if self.state_keys is None:
             self.apply_preset(getattr(dataset_meta, "robot_type", None))
         vectors = self.vector_features
@@ -140,13 +143,11 @@ class StatePolicyConfig(PreTrainedConfig):
         self.normalization_mapping = {**self.normalization_mapping,
                                       "ACTION": NormalizationMode(self.action_normalization)}
         self.validate_features()
-        features = getattr(dataset_meta, "features", {}) or {}
         for key in [*self.state_keys, *([self.goal_key] if self.goal_key else []), ACTION]:
             dtype = (features.get(key) or {}).get("dtype", "float32")
-            if not str(dtype).startswith("float"):  # the normalisers and the losses are continuous
+            if dtype in ("bool", "string"):  # the normalisers and the losses take numbers
                 raise ValueError(f"the dataset's {key} is of dtype {dtype}; the {self.type} policy reads and regresses"
-                                 " real numbers: store it as float32 (a bool or integer command cast to 0/1 or its"
-                                 " value)")
+                                 " numbers: store it as float32 (a bool command as 0/1)")
         if self.state_names is None:
             self.state_names = [n for k in self.state_keys
                                 for n in feature_names(features.get(k), k, self.input_features[k].shape[0])]

@@ -85,8 +85,8 @@ def load_training_tensors(dataset: LeRobotDataset, policy_cfg) -> dict[str, torc
     episode_index = table["episode_index"]
     tensors: dict[str, torch.Tensor] = {}
     for key in dataset.meta.features:
-        if key not in table:
-            continue  # video features are not in the parquet table
+        if key not in table or not isinstance(table[key], torch.Tensor):
+            continue  # video features are not in the parquet table, text is no tensor (and no policy input)
         if table[key].dim() == 1 and tuple(dataset.meta.features[key].get("shape") or ()) == (1,):
             table[key] = table[key][:, None]  # a one-dim vector is stored as a scalar column: (N,) -> (N, 1)
         if key.startswith(OBS_PREFIX) and policy_cfg.observation_delta_indices is not None:
