@@ -40,6 +40,10 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
 
     if (out / "meta" / "info.json").is_file():
         raise EvalError(f"--output_dir {out} is a LeRobot dataset; write the evaluation elsewhere")
+    here = os.path.abspath(os.getcwd())
+    if os.path.commonpath([os.path.abspath(out), here]) == os.path.abspath(out):
+        raise EvalError(f"--output_dir {out} holds the folder this command runs in, and a result is committed by"
+                        " replacing its folder whole: name a subfolder (e.g. --output_dir eval)")
     earlier = [name for name in ("summary.json", "records.jsonl") if (out / name).exists()]
     if earlier and not overwrite:
         raise EvalError(f"--output_dir {out} holds an earlier result ({', '.join(earlier)}); pass --overwrite to replace it"

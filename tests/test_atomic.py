@@ -75,3 +75,25 @@ def test_a_waiting_lock_takes_over_when_the_holder_ends(tmp_path):
     with atomic.exclusive(out, "--out", wait=True):  # waits for the holder, then holds it
         assert (tmp_path / "first").exists()
     os.waitpid(pid, 0)
+
+
+def test_no_run_writes_into_the_filesystem_root_or_replaces_the_folder_it_runs_in(tmp_path, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+
+    from vins_lerobot.atomic import Busy, exclusive
+    from vins_lerobot.eval.evaluate import EvalError
+
+    with pytest.raises(Busy, match="^--output_dir=/ is the filesystem root, which no run writes into"):
+        with exclusive(Path("/"), "--output_dir"):
+            pass
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("evaluate_cli", root / "pipelines" / "evaluate.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    (tmp_path / "sub").mkdir()
+    monkeypatch.chdir(tmp_path / "sub")
+    for out in (Path("."), tmp_path):  # the folder it runs in, or one holding it
+        with pytest.raises(EvalError, match="holds the folder this command runs in"):
+            cli.check_out_dir(out, overwrite=False)
+    cli.check_out_dir(Path("eval"), overwrite=False)

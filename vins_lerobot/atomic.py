@@ -124,6 +124,10 @@ class Busy(FileExistsError):
     """Another live process holds the output; the message names it."""
 
 
+class NoOutputHere(Busy):
+    """The output path is one no run may write (the filesystem root): refused as a busy one is, in one line."""
+
+
 _held: dict[str, int] = {}  # lock file -> depth: a process may take its own lock again (a stage inside a stage)
 _taken_by: dict[str, int] = {}  # lock file -> the pid that took it (a forked worker inherits the parent's)
 
@@ -143,6 +147,8 @@ def exclusive(path: Path, flag: str, what: str | None = None, wait: bool = False
     a killed holder's lock, so none goes stale.
     Where no file can be made beside `path` there is no lock (nor anything to protect: the stage's own check that
     it can write refuses it)."""
+    if not Path(os.path.abspath(path)).name:
+        raise NoOutputHere(f"{flag}={path} is the filesystem root, which no run writes into: choose a folder")
     lock = sibling(Path(os.path.abspath(path)), ".lock")  # abspath: "." has a name
     key = os.path.abspath(lock)
     if key in _held:
