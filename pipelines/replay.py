@@ -61,6 +61,13 @@ def main(argv=None) -> int:
             raise ReplayError(f"--seed must be env reset seeds >= 0, got {a.seed}")
         if a.value_map_every < 1 or a.value_map_size < 2:
             raise ReplayError("--value_map_every must be >= 1 and --value_map_size >= 2")
+        from vins_lerobot.memory import TooLarge, check_fits
+
+        try:  # every grid point's state, V's activations over them and the picture: about 1,000 floats a point
+            check_fits(f"--value_map_size {a.value_map_size}", 1000.0 * a.value_map_size ** 2,
+                       "lower --value_map_size (48 by default)")
+        except TooLarge as e:
+            raise ReplayError(str(e)) from None
         if a.episode is None and a.policy_path is None:
             raise ReplayError("nothing to replay: pass --dataset.root with --episode, or --policy.path")
         if a.episode is not None and a.dataset_root is None:

@@ -107,6 +107,12 @@ class StatePolicyConfig(PreTrainedConfig):
             raise ValueError(f"hidden_dim must be a width >= 1, got {self.hidden_dim}")
         if not isinstance(self.n_hidden_layers, int) or self.n_hidden_layers < 0:
             raise ValueError(f"n_hidden_layers must be >= 0, got {self.n_hidden_layers}")
+        from vins_lerobot.memory import check_fits, mlp_floats
+
+        # Weights, their gradients and Adam's two moments, for each of the policy's networks.
+        check_fits(f"{'an' if self.type[:1] in 'aeiou' else 'a'} {self.type} policy of hidden_dim={self.hidden_dim} and n_hidden_layers={self.n_hidden_layers}",
+                   4 * self.n_networks * mlp_floats(self.hidden_dim, self.n_hidden_layers),
+                   "lower hidden_dim or n_hidden_layers")
         if not isinstance(self.cpu_threads, int) or self.cpu_threads < 0:
             raise ValueError(f"cpu_threads must be a whole number >= 0 (0: torch's own setting), got {self.cpu_threads}")
         if not self.lr > 0 or not self.min_std > 0:
@@ -117,6 +123,8 @@ class StatePolicyConfig(PreTrainedConfig):
         if self.state_key is not None and self.state_keys is None:  # an older checkpoint: every one was Fetch's
             self.state_keys = [self.state_key]
             self.apply_preset("fetch")
+
+    n_networks = 1  # MLPs of hidden_dim x n_hidden_layers the policy holds (sizes its memory check)
 
     def apply_preset(self, robot_type: str | None) -> None:
         """Fill the fields left unset (None) from the task preset of `robot_type`, if there is one."""

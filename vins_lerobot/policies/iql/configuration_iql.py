@@ -25,6 +25,7 @@ class IqlConfig(StatePolicyConfig):
     size of every policy here (2 x 256).
     """
 
+    n_networks = 6  # the actor, two Q's and their targets, V
     expectile: float = 0.7  # tau of the expectile regression of V on Q
     temperature: float = 3.0  # beta of the advantage-weighted actor
     gamma: float = 0.98

@@ -12,6 +12,7 @@ NS_ANCHORS = ("target", "mc_return")
 # "auto": the search or BC's own action, whichever the data shows better (below); "on": always the search (the
 # paper); "off": always BC's action, a0 = pi_BC(s).
 SEARCH_MODES = ("auto", "on", "off")
+SEARCH_BATCH = 10  # states searched at once (the evaluator steps 10 envs together), for the memory check
 DEFAULT_SEARCH_HOLDOUT = 0.2  # the share of episodes V and M leave out, to choose the search on, without an env
 
 
@@ -106,6 +107,8 @@ class VinsConfig(StatePolicyConfig):
     search_chosen: bool | None = None
     search_reason: str | None = None
 
+    n_networks = 4  # pi_BC, M, V and V's target
+
     @property
     def searches(self) -> bool:
         """Whether select_action searches (True) or takes a0 = pi_BC(s) (False)."""
@@ -165,6 +168,13 @@ class VinsConfig(StatePolicyConfig):
         super().__post_init__()
         if self.n_candidates is not None and self.n_candidates < 1:
             raise ValueError(f"n_candidates must be >= 1, got {self.n_candidates}")
+        if self.n_candidates is not None:
+            from vins_lerobot.memory import check_fits
+
+            # M's and V's activations for every candidate of a batch of SEARCH_BATCH states, a few layers alive at once
+            check_fits(f"a search of n_candidates={self.n_candidates} (hidden_dim={self.hidden_dim})",
+                       4.0 * SEARCH_BATCH * self.n_candidates * self.hidden_dim * max(self.search_horizon, 1),
+                       "lower n_candidates")
         if self.search_action_names == []:
             raise ValueError("search_action_names must name some action dims (None: all of them), got []")
         self.check_search_action_names()
