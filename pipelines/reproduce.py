@@ -19,6 +19,7 @@ seed) jobs are not redone; a crashed job is reported and the run exits 1; bad in
 """
 
 import argparse
+import contextlib
 import json
 import shlex
 import sys
@@ -75,6 +76,20 @@ def run_part(a, p, part: Part) -> int:
         p.error(stale)
     if a.workers is not None and a.workers < 1:  # evaluate.py's rule: a count of processes, or none for every core
         p.error(f"--workers must be >= 1 (leave it out for every core), got {a.workers}")
+    if a.ray_address and not part.tables_only:  # connect before any dataset is made
+        try:
+            host, sep, port = a.ray_address.removeprefix("ray://").rpartition(":")
+            if sep and port.isdigit():  # Ray itself waits minutes on a dead address: a plain connect says at once
+                import socket
+
+                socket.create_connection((host, int(port)), timeout=10).close()
+            import ray
+
+            ray.init(address=a.ray_address, ignore_reinit_error=True, log_to_driver=False)
+        except Exception as e:  # Ray raises ConnectionError, ValueError or its own, by cause
+            reason = (str(e).strip().splitlines() or [type(e).__name__])[0]
+            p.error(f"--ray_address {a.ray_address}: cannot connect to a Ray cluster there ({reason}); start one"
+                    " (`ray start --head`) or leave the flag out to run on this machine's cores")
     start = time.time()
     unfinished = [j for j in part.jobs if part.unfinished(j)]
     todo = [] if part.tables_only else unfinished
@@ -367,7 +382,10 @@ def main(argv=None) -> int:
 
     planned = part_of(a, sub, part)  # bad input is refused before anything is written
     try:  # one run a part and --out at a time (each job also locks its own folder)
-        with exclusive(a.out / part, "--out", what=f"`reproduce.py {part}`'s results under {a.out}"):
+        with exclusive(a.out / part, "--out", what=f"`reproduce.py {part}`'s results under {a.out}"), (
+                exclusive(a.work_dir / part, "--work_dir", what=f"`reproduce.py {part}`'s work under {a.work_dir}")
+                if a.work_dir is not None and Path(a.work_dir).resolve() != Path(a.out).resolve()
+                else contextlib.nullcontext()):
             return run_part(a, sub, planned)
     except Busy as e:
         sub.error(str(e))

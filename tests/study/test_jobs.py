@@ -224,3 +224,22 @@ def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(t
     assert proc.returncode == 2
     assert words in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_a_shared_work_dir_and_a_dead_ray_address_are_refused_in_one_line_before_any_work(tmp_path):
+    from vins_lerobot.atomic import exclusive
+
+    base = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "tables", "--quick", "--datasets", "reach:2"]
+    with exclusive(tmp_path / "work" / "tables", "--work_dir"):  # another run working there
+        proc = subprocess.run([*base, "--work_dir", str(tmp_path / "work"), "--out", str(tmp_path / "b")],
+                              capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert "is writing `reproduce.py tables`'s work under" in last and "--work_dir" in last
+    assert not (tmp_path / "work" / "datasets").exists()
+    proc = subprocess.run([*base, "--out", str(tmp_path / "c"), "--ray_address", "127.0.0.1:1"], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "--ray_address 127.0.0.1:1: cannot connect to a Ray cluster there" in proc.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "c" / "datasets").exists()
