@@ -140,3 +140,12 @@ def test_a_resume_names_a_missing_output_dir_and_another_policy_type(push_demos,
     with pytest.raises(CheckpointError, match="^--policy.type=bc: the run being resumed trains vins"):
         cli.with_defaults(["--resume=true", f"--output_dir={tmp_path / 'run'}", "--policy.type=bc"])
     cli.with_defaults(["--resume=true", f"--output_dir={tmp_path / 'run'}", "--policy.type=vins"])
+
+
+def test_a_run_interrupted_before_its_first_write_leaves_no_dead_end(push_demos, train_config, tmp_path):
+    out = tmp_path / "run"
+    (out / "checkpoints" / ".000000.partial").mkdir(parents=True)  # folders only: no checkpoint was written
+    result = train(train_config("bc", push_demos.out, out, steps=2), progress=False)
+    assert (result.output_dir / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+    with pytest.raises(Exception, match="holds an earlier run's checkpoints; pass --resume=true"):
+        train(train_config("bc", push_demos.out, out, steps=2), progress=False)  # a real checkpoint is kept

@@ -245,6 +245,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     if cfg.output_dir is None:
         return train_in_memory(cfg, progress, stop_at_ceiling, validation)
     with exclusive(Path(cfg.output_dir), "--output_dir"):  # one run a folder (a second is refused, naming the first)
+        if not cfg.resume:  # folders and no file: what a run interrupted before its first write leaves, nothing lost
+            remove_if_empty(Path(cfg.output_dir))
         existed = os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
         try:
             return train_in_memory(cfg, progress, stop_at_ceiling, validation)
@@ -279,7 +281,9 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
 
     if cfg.output_dir is not None and (reason := name_too_long(Path(cfg.output_dir))):  # LeRobot's validate stats it
         raise TrainingError(f"--output_dir={cfg.output_dir} cannot be written ({reason}); choose another --output_dir")
-    if cfg.output_dir is not None and not cfg.resume and (Path(cfg.output_dir) / "checkpoints").is_dir():
+    checkpoints = None if cfg.output_dir is None else Path(cfg.output_dir) / "checkpoints"
+    if (not cfg.resume and checkpoints is not None and checkpoints.is_dir()
+            and any(not p.name.startswith(".") for p in checkpoints.iterdir())):  # a hidden one is a save cut short
         raise TrainingError(f"--output_dir={cfg.output_dir} holds an earlier run's checkpoints; pass --resume=true to"
                             " continue it, or choose another --output_dir")
     cfg.validate()
