@@ -245,8 +245,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     if cfg.output_dir is None:
         return train_in_memory(cfg, progress, stop_at_ceiling, validation)
     with exclusive(Path(cfg.output_dir), "--output_dir"):  # one run a folder (a second is refused, naming the first)
-        if not cfg.resume:  # folders and no file: what a run interrupted before its first write leaves, nothing lost
-            remove_if_empty(Path(cfg.output_dir))
+        if not cfg.resume and (Path(cfg.output_dir) / "checkpoints").is_dir():  # what a run interrupted before its
+            remove_if_empty(Path(cfg.output_dir))  # first write leaves (folders, no file): cleared, nothing lost
         existed = os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
         try:
             return train_in_memory(cfg, progress, stop_at_ceiling, validation)
