@@ -122,7 +122,7 @@ def evaluate_agent(model, task: FetchTask, seeds: list[int]) -> dict:
 
 
 CHECKPOINT = "checkpoint"  # run_dir/checkpoint/: the agent, its replay buffer and the curve, replaced whole
-PICKLED = ["model.zip", "replay_buffer.pkl"]  # what SB3 unpickles: signed when written, checked before it is read
+PICKLED = ["model.zip", "replay_buffer.pkl"]  # what SB3 unpickles: signed (HMAC-SHA256) when written, checked before read
 
 
 def save_checkpoint(model, curve: list[dict], run_dir: Path) -> None:
