@@ -83,13 +83,14 @@ def collect_results(results: list[dict]) -> dict:
 MEASURES = {"success": "at any step", "final_success": "held at the last step"}
 
 
-def rate(cell: dict, measure: str) -> float:
-    """The mean over training seeds of each seed's success rate, in %."""
-    return float(np.mean([100 * v.mean() for v in cell[measure].values()]))
+def rate(cell: dict, measure: str, seeds: set | None = None) -> float:
+    """The mean over training seeds (those of `seeds` it has, where given) of each seed's success rate, in %."""
+    values = [v for s, v in cell[measure].items() if seeds is None or s in seeds] or list(cell[measure].values())
+    return float(np.mean([100 * v.mean() for v in values]))
 
 
-def _rate(cell: dict | None, measure: str) -> str:
-    return f"{rate(cell, measure):.0f}" if cell else ""
+def _rate(cell: dict | None, measure: str, seeds: set | None = None) -> str:
+    return f"{rate(cell, measure, seeds):.0f}" if cell else ""
 
 
 def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
@@ -116,12 +117,13 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
                 n = d.n_episodes
                 diffs[(m, base)][task] = np.stack([other[measure][s][:n] - reference[measure][s][:n] for s in common])
                 cells += [d.cell(), d.verdict]
-            rates = [_rate(table.get((regime, task, m)), measure) for m in methods]
+            headline = set(table[(regime, task, methods[1])][measure])  # each rate over VINS's seeds: like with like
+            rates = [_rate(table.get((regime, task, m)), measure, headline) for m in methods]
             searches = table.get((regime, task, SEARCHES), {})
             body.append([task, size, f"{sum(searches.values())} of {len(searches)}" if searches else "", *rates, *cells])
         complete = [t for t in rows if t in diffs[COMPARED[0]]]  # the headline's tasks; each mean compares like with like
         if len(complete) > 1:
-            avg = [f"{np.mean([rate(table[(regime, t, m)], measure) for t in complete]):.0f}"
+            avg = [f"{np.mean([rate(table[(regime, t, m)], measure, set(table[(regime, t, methods[1])][measure])) for t in complete]):.0f}"
                    if all((regime, t, m) in table for t in complete) else "" for m in methods]
             cells = []
             for pair in COMPARED:
