@@ -35,6 +35,7 @@ from vins_lerobot.checkpoints import NON_FINITE_MARK
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
 OBS_PREFIX = "observation."
+NOISE_RNG_STATE = "noise_rng_state.safetensors"  # a policy's own random stream, beside LeRobot's RNG states
 BEST_CHECKPOINT_LINK = "best"  # checkpoints/best: the checkpoint with the highest validation success so far
 
 
@@ -178,6 +179,11 @@ def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, opt
 
     with writing(checkpoint_dir) as partial:
         save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
+        noise = getattr(policy, "_noise", None)  # vins's own random stream (search=auto): resumed as LeRobot's are
+        if noise is not None:
+            from safetensors.torch import save_file
+
+            save_file({"state": noise.get_state()}, str(partial / "training_state" / NOISE_RNG_STATE))
         if demonstrations is not None:  # beside the weights: evaluation leaves these seeds out, dataset or none
             import json
 
@@ -245,7 +251,8 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
     if cfg.output_dir is None:
         return train_in_memory(cfg, progress, stop_at_ceiling, validation)
     with exclusive(Path(cfg.output_dir), "--output_dir"):  # one run a folder (a second is refused, naming the first)
-        if not cfg.resume and (Path(cfg.output_dir) / "checkpoints").is_dir():  # what a run interrupted before its
+        if (not cfg.resume and not name_too_long(Path(cfg.output_dir))  # what a run interrupted before its
+                and (Path(cfg.output_dir) / "checkpoints").is_dir()):
             remove_if_empty(Path(cfg.output_dir))  # first write leaves (folders, no file): cleared, nothing lost
         existed = os.path.lexists(cfg.output_dir)  # lexists: no error on a bad name
         try:
@@ -310,6 +317,11 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     step = 0
     if cfg.resume:
         step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
+        noise_state = Path(cfg.checkpoint_path) / "training_state" / NOISE_RNG_STATE
+        if getattr(policy, "_noise", None) is not None and noise_state.is_file():
+            from safetensors.torch import load_file
+
+            policy._noise.set_state(load_file(str(noise_state))["state"])
 
     device = torch.device(cfg.policy.device or "cpu")
     raw = load_training_tensors(dataset, cfg.policy)
