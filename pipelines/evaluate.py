@@ -34,8 +34,12 @@ def parse_value(value: str) -> object:
     return value
 
 
-def check_out_dir(out: Path, overwrite: bool) -> None:
-    """Before any episode: never into a dataset, never over an earlier result without --overwrite, writable."""
+SUMMARY_BYTES, RECORD_BYTES = 4_000, 200  # summary.json, and a line of records.jsonl an episode (150 bytes measured)
+
+
+def check_out_dir(out: Path, overwrite: bool, n_episodes: int) -> None:
+    """Before any episode: never into a dataset, never over an earlier result without --overwrite, writable, with
+    room for the result."""
     from vins_lerobot.eval.evaluate import EvalError
 
     if (out / "meta" / "info.json").is_file():
@@ -53,6 +57,12 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
     reason = unwritable(out / "summary.json")
     if reason:
         raise EvalError(f"--output_dir {out} is not writable ({reason}); choose another --output_dir")
+    from vins_lerobot.disk import NoSpace, check_space
+
+    try:  # an empty probe file fits on a full disk: the result's own size must
+        check_space(out, SUMMARY_BYTES + RECORD_BYTES * n_episodes, f"the result of {n_episodes} episodes", "--output_dir")
+    except NoSpace as e:
+        raise EvalError(str(e)) from None
 
 
 def main(argv=None) -> int:
@@ -111,8 +121,11 @@ def main(argv=None) -> int:
         if os.path.islink(request.out_dir):  # the folder it points to is the one written, and locked
             request.out_dir = request.out_dir.resolve()
         _committed.append(request.out_dir / "summary.json")
+        from vins_lerobot.cli import writes_to
+
+        writes_to(request.out_dir)
         with taken_over(request.out_dir, "--output_dir"):  # one evaluation a folder, held until its result is in
-            check_out_dir(request.out_dir, a.overwrite)
+            check_out_dir(request.out_dir, a.overwrite, a.n_episodes)
             summary = evaluate(request, progress=not a.no_progress)
     except (EvalError, ValueError, Busy) as e:
         p.error(str(e))

@@ -103,6 +103,9 @@ _committed: list[Path] = []  # the file a commit writes last, once main knows it
 def main(argv=None) -> int:
     parser, cfg = parse_args(argv)
     try:
+        from vins_lerobot.cli import writes_to
+
+        writes_to(Path("datasets") if cfg.defaults else cfg.resolved_out())
         if not cfg.defaults:
             _committed.append(cfg.resolved_out() / "meta" / "info.json")
         if cfg.defaults:

@@ -514,10 +514,11 @@ def metaworld_part(a, p) -> Part:
     from vins_lerobot.study.jobs import (
         finished_result,
         git_commit,
+        make_heldout_datasets,
         make_study_datasets,
-        missing_methods,
         run_job,
         stale_results,
+        unfinished,
     )
     from vins_lerobot.study.metaworld import (
         METAWORLD_DEMOS,
@@ -541,6 +542,7 @@ def metaworld_part(a, p) -> Part:
     def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
+        make_heldout_datasets(work, [f"metaworld/{t}" for t in tasks])
 
     def write(start: float) -> list[Path]:
         finished = [r for r in map(finished_result, jobs) if r is not None]
@@ -557,7 +559,7 @@ def metaworld_part(a, p) -> Part:
         print_time_shares(time_shares(finished), time.time() - start)
         return paths
 
-    return Part("Meta-World ", jobs, run_job, missing_methods, make_datasets, write, (work / "raw", out / "raw"),
+    return Part("Meta-World ", jobs, run_job, unfinished, make_datasets, write, (work / "raw", out / "raw"),
                 stale=lambda: stale_line(stale_results(jobs), f"results of another profile than {asdict(profile)}"),
                 about=f"; profile {asdict(profile)}", tables_only=a.tables_only)
 

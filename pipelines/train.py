@@ -181,6 +181,10 @@ def main() -> int:
     from vins_lerobot.atomic import Busy, exclusive
 
     out = _value(undashed(sys.argv[1:]), "output_dir")
+    if out:
+        from vins_lerobot.cli import writes_to
+
+        writes_to(Path(out))
     try:
         with exclusive(Path(out), "--output_dir") if out else contextlib.nullcontext():
             return _main()

@@ -95,5 +95,5 @@ def test_no_run_writes_into_the_filesystem_root_or_replaces_the_folder_it_runs_i
     monkeypatch.chdir(tmp_path / "sub")
     for out in (Path("."), tmp_path):  # the folder it runs in, or one holding it
         with pytest.raises(EvalError, match="holds the folder this command runs in"):
-            cli.check_out_dir(out, overwrite=False)
-    cli.check_out_dir(Path("eval"), overwrite=False)
+            cli.check_out_dir(out, overwrite=False, n_episodes=1)
+    cli.check_out_dir(Path("eval"), overwrite=False, n_episodes=1)

@@ -69,3 +69,48 @@ def test_a_signal_inside_an_import_under_redirect_stderr_that_runs_a_helper_ends
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode == 143, done.stderr
     assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr
+
+
+@pytest.mark.parametrize("how", ["kernel", "safetensors"])
+def test_a_disk_that_fills_up_while_a_stage_writes_ends_in_one_line_naming_the_path(tmp_path, monkeypatch, capsys, how):
+    # the kernel's ENOSPC and safetensors' wording of it are both a full disk
+    import signal
+
+    from vins_lerobot import cli
+
+    def main():
+        cli.writes_to(tmp_path / "out")
+        if how == "kernel":  # /dev/full: every write fails as on a full disk
+            with open("/dev/full", "w") as f:
+                f.write("x")
+            raise AssertionError("/dev/full took the write")
+        raise RuntimeError("Error while serializing: I/O error: No space left on device (os error 28)")
+
+    monkeypatch.setattr(sys, "argv", ["stage.py"])
+    monkeypatch.setattr(cli, "_output", [])
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = cli.run_cli(main, "nothing was written")
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1, err
+    assert err[0].startswith(f"stage.py: error: the disk filled up while writing {tmp_path / 'out'} (")
+    assert "free there now" in err[0] and err[0].endswith("(nothing was written)")
+
+
+def test_a_full_disk_is_read_from_the_exception_or_its_cause():
+    import errno
+
+    from vins_lerobot.disk import is_disk_full
+
+    inner = OSError(errno.ENOSPC, "No space left on device")
+    try:
+        try:
+            raise inner
+        except OSError as e:
+            raise ValueError("could not save") from e
+    except ValueError as outer:
+        assert is_disk_full(outer)
+    assert not is_disk_full(OSError(errno.EACCES, "Permission denied")) and not is_disk_full(ValueError("bad"))

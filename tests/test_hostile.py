@@ -541,15 +541,38 @@ def test_a_sigterm_inside_a_commit_waits_for_it_and_says_the_result_is_in(world,
     assert summary["n_episodes"] == len((out / "records.jsonl").read_text().splitlines()) == 1
 
 
-def _run_cli_in_child(name: str, args: list[str], err_file: Path, signal_in_commit: tuple[str, int]):
+@pytest.mark.parametrize("signum", [15, 2])
+def test_a_signal_inside_a_commit_waits_for_it_while_other_threads_run(tmp_path, signum):
+    # A progress bar's or a pool's thread blocks no signal, so the kernel may hand it the signal: held all the same.
+    from vins_lerobot.data.check import require_complete_dataset
+    from vins_lerobot.data.demos import DemoConfig, make_demos
+
+    out, err_file = tmp_path / "d", tmp_path / "stderr"
+    make_demos(DemoConfig(task="reach", n=1, out=out), progress=False)
+    code = _run_cli_in_child("make_demos", ["--env", "reach", "--n", "2", "--out", str(out), "--overwrite",
+                                            "--no_progress"], err_file, ("vins_lerobot.data.writer", signum),
+                             other_thread=True, committed="nothing was written at the output path")
+    assert code == 128 + signum, err_file.read_text()[-2000:]
+    assert err_file.read_text().strip().splitlines()[-1].startswith("interrupted: the result was committed first")
+    assert json.loads((require_complete_dataset(out) / "meta/info.json").read_text())["total_episodes"] == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "stderr"]  # no copy of the old one left aside
+
+
+def _run_cli_in_child(name: str, args: list[str], err_file: Path, signal_in_commit: tuple[str, int],
+                      other_thread: bool = False, committed: str = "no result was written"):
     """A pipeline under run_cli in a forked child whose stderr goes to `err_file`, sending itself a signal between
-    the two renames of `replace_folder` in the given module; its exit code."""
+    the two renames of `replace_folder` in the given module (with another thread running, where asked: the kernel
+    then hands it the signal); its exit code."""
     import importlib
     import importlib.util
+    import threading
+    import time
 
     pid = os.fork()
     if pid == 0:
         try:
+            if other_thread:
+                threading.Thread(target=time.sleep, args=(600,), daemon=True).start()
             sys.stderr = open(err_file, "w", buffering=1)  # noqa: SIM115  (the child ends in os._exit)
             module, signum = signal_in_commit
             target = importlib.import_module(module)
@@ -572,7 +595,7 @@ def _run_cli_in_child(name: str, args: list[str], err_file: Path, signal_in_comm
             from vins_lerobot.cli import committed_or, run_cli
 
             sys.argv = [name, *args]
-            run_cli(lambda: pipeline.main(args), committed_or("no result was written", pipeline._committed))
+            run_cli(lambda: pipeline.main(args), committed_or(committed, pipeline._committed))
         finally:
             os._exit(1)
     _, status = os.waitpid(pid, 0)
@@ -663,3 +686,22 @@ def test_make_demos_overwrite_through_a_link_replaces_the_folder_it_points_to_an
     assert os.readlink(tmp_path / "link") == "real"
     assert json.loads((real / "meta/info.json").read_text())["total_episodes"] == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+
+
+@pytest.mark.parametrize("name", ["make_demos", "train", "evaluate"])
+def test_a_disk_too_full_for_the_output_is_refused_before_the_work_leaving_nothing(world, tmp_path, monkeypatch,
+                                                                                     capsys, name):
+    # A full disk still takes an empty probe file: the size of what the stage will write is checked instead.
+    import vins_lerobot.disk
+
+    monkeypatch.setattr(vins_lerobot.disk, "free_bytes", lambda path: 1000)
+    out = tmp_path / "out" / "o"
+    args = {"make_demos": ["--env", "push", "--n", "3", "--out", str(out), "--no_progress"],
+            "train": ["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={out}", "--steps=4",
+                      "--eval_freq=0"],
+            "evaluate": [f"--policy.path={world['C']}", "--eval.n_episodes", "2", "--output_dir", str(out),
+                         "--no_progress"]}[name]
+    code, err = run_in_process(name, args, monkeypatch, capsys)
+    last = err.strip().splitlines()[-1]
+    assert code == 2 and f"at {out}, but only 1.0 kB is free there" in last and "free some space" in last, err[-2000:]
+    assert not (tmp_path / "out").exists(), "a refused run left files"

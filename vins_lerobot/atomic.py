@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import signal
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -76,24 +77,39 @@ PARTIAL_TAG = ".partial-"
 @contextlib.contextmanager
 def signals_held() -> Iterator[None]:
     """Ctrl-C and SIGTERM wait until the block ends: a commit of several renames is never cut short by them (a
-    SIGKILL can be, and `recover` puts that right)."""
-    held = {signal.SIGINT, signal.SIGTERM}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    SIGKILL can be, and `recover` puts that right). In the main thread the handlers are swapped for ones that only
+    note the signal, which is raised again after the block: the kernel may hand a process's signal to any of its
+    threads (a progress bar's, a pool's), so masking the main thread alone does not hold it back."""
+    held = (signal.SIGINT, signal.SIGTERM)
+    if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        return
+    caught: list[int] = []
+    handlers = {s: h for s in held if (h := signal.getsignal(s)) is not None}  # None: a handler set outside Python
+    for s in handlers:
+        signal.signal(s, lambda signum, frame: caught.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for s, h in handlers.items():
+            signal.signal(s, h)
+        for s in dict.fromkeys(caught):
+            signal.raise_signal(s)
 
 
 def replace_folder(new: Path, target: Path) -> None:
     """Move the folder `new` to `target`, replacing the folder there: the old one is renamed aside first and
     deleted after, so a kill between the renames leaves it whole beside `target`, for `recover` to put back."""
     backup = sibling(target, f"{REPLACED_TAG}{os.getpid()}")
-    with signals_held():
+    with signals_held():  # the old copy's deletion too: a signal held back is raised as the block ends
         if target.exists():
             os.rename(target, backup)
         os.rename(new, target)
-    shutil.rmtree(backup, ignore_errors=True)
+        shutil.rmtree(backup, ignore_errors=True)
 
 
 def recover(path: Path) -> str | None:
@@ -229,7 +245,8 @@ def _lock(lock: Path, what: str, flag: str, wait: bool = False) -> int | None:
             os.close(fd)
             continue
         os.ftruncate(fd, 0)
-        os.write(fd, str(os.getpid()).encode())
+        with contextlib.suppress(OSError):  # a full disk: the lock holds without the pid, and the stage says why
+            os.write(fd, str(os.getpid()).encode())
         return fd
     return None
 
@@ -244,16 +261,19 @@ def name_too_long(path: Path) -> str | None:
 
 def unwritable(path: Path) -> str | None:
     """Why `path` could not be written (the OS's reason), or None: found by writing and removing its hidden
-    sibling, before any work."""
+    sibling, before any work; the folders made for it are removed too, so a refused run leaves none."""
     if reason := name_too_long(path):
         return reason
     partial = partial_path(path)
+    made = _missing_folders(partial.parent)
     try:
         partial.parent.mkdir(parents=True, exist_ok=True)
         partial.write_text("")
         partial.unlink()
     except OSError as e:
         return e.strerror or e.__class__.__name__
+    finally:
+        _remove_empty(made)
     return None
 
 

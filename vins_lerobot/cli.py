@@ -22,6 +22,12 @@ class Interrupted(BaseException):
 
 _received: list[int] = []  # the signals run_cli's handlers were given
 _kept: list[str | Callable[[], str]] = []  # run_cli's line of what is on disk (or what finds it out)
+_output: list[Path] = []  # the path the stage writes, once main knows it (named when the disk fills up)
+
+
+def writes_to(path: Path) -> None:
+    """Tell run_cli the stage's output path, for the one line it prints if the disk fills up."""
+    _output.append(Path(path))
 
 
 def raise_interrupted(signum, frame):
@@ -81,15 +87,23 @@ def _exit_interrupted(code: int, in_import: bool = False):
 def run_cli(main: Callable[[], int], kept: str | Callable[[], str]) -> int:
     """Run a CLI's `main`; on Ctrl-C (also from a background job, which inherits SIGINT ignored) or SIGTERM,
     print `interrupted: <kept>` (what is on disk now; a function where that depends on how far the run got) and
-    exit 130 / 143 without waiting on library threads.
+    exit 130 / 143 without waiting on library threads. A full disk ends it in one line too (exit 1), once the
+    stage's own cleanup has removed what it was writing.
     A signal inside an import ends the run at once (a library's import may catch any exception, or turn it into
     an ImportError); elsewhere it is raised, so that `finally` blocks clean up on the way out."""
+    from vins_lerobot.disk import disk_full_line, is_disk_full
+
     _kept.append(kept)
     signal.signal(signal.SIGTERM, raise_interrupted)
     signal.signal(signal.SIGINT, raise_keyboard_interrupt)
     try:
         return main()
     except BaseException as e:
+        if isinstance(e, Exception) and not _received and is_disk_full(e):
+            line = disk_full_line(e, _output[-1] if _output else None)
+            print(f"\n{Path(sys.argv[0]).name}: error: {line} ({_kept[-1]() if callable(_kept[-1]) else _kept[-1]})",
+                  file=sys.stderr)
+            return 1
         if not isinstance(e, KeyboardInterrupt | Interrupted) and not _received:
             raise
         _exit_interrupted(e.code if isinstance(e, Interrupted) else 128 + _received[-1] if _received else 130)

@@ -12,6 +12,7 @@ from tests.study.markdown_rows import has_row
 from vins_lerobot.study.metaworld import (
     METAWORLD_METHODS,
     METAWORLD_PROFILE,
+    RANKING,
     SEARCHES,
     plan_metaworld,
     regime_markdown,
@@ -47,6 +48,8 @@ def test_the_table_has_a_row_a_task_the_mean_over_tasks_and_what_the_default_cho
              for task in ("reach-v3", "push-v3") for m in METAWORLD_METHODS if m != "VINS (paper)"}
     table[("clean", "reach-v3", SEARCHES)] = {0: True, 1: False}
     table[("clean", "push-v3", SEARCHES)] = {0: False, 1: False}
+    table[("clean", "reach-v3", RANKING)] = {"vins": {0: 60.0, 1: 40.0}, "vins_paper": {0: 30.0}}
+    table[("clean", "push-v3", RANKING)] = {"vins": {0: 70.0, 1: 70.0}}
     text = "\n".join(regime_markdown(table, "clean", ["reach-v3", "push-v3", "door-open-v3"]))
     # BC and VINS 100%, the other rows 50%: level, -50 against BC, -50 against VINS, level between the two ks, on each
     # task paired over 2 seeds x 4 episodes, and in the mean; the paper's row has not run, so it has no mean
@@ -56,11 +59,15 @@ def test_the_table_has_a_row_a_task_the_mean_over_tasks_and_what_the_default_cho
     assert "VINS, search always on - VINS, search always on, k = 200" in header
     none = "no detectable difference"
     level, lower = ("+0.0 [+0.0, +0.0]", none), ("-50.0 [-100.0, +0.0]", none)
-    assert has_row(text, "reach-v3", "2 x 4", "1 of 2", "100", "100", "50", "50", "", "50", *level, *lower, "", "",
-                   *lower, *level)
-    assert has_row(text, "push-v3", "2 x 4", "0 of 2", "100", "100", "50", "50", "", "50")
-    assert has_row(text, "**mean over 2 tasks**", "", "", "100", "100", "50", "50", "", "50", *level, *lower, "", "",
-                   *lower, *level)
+    assert has_row(text, "reach-v3", "2 x 4", "1 of 2", "50", "100", "100", "50", "50", "", "50", *level, *lower, "",
+                   "", *lower, *level)
+    assert has_row(text, "push-v3", "2 x 4", "0 of 2", "70", "100", "100", "50", "50", "", "50")
+    assert has_row(text, "**mean over 2 tasks**", "", "", "60", "100", "100", "50", "50", "", "50", *level, *lower, "",
+                   "", *lower, *level)
+    # the diagnostic table: each measured V's ranking accuracy, its mean only where every task has one
+    diagnostic = text[text.index(f"**{RANKING}**"):]
+    assert has_row(diagnostic, "reach-v3", "50", "30", "1 of 2") and has_row(diagnostic, "push-v3", "70", "", "0 of 2")
+    assert has_row(diagnostic, "**mean over 2 tasks**", "60", "", "")
     assert not has_row(text, "door-open-v3") and "No finished" not in text
     assert regime_markdown(table, "noisy", ["reach-v3"]) == ["No finished noisy jobs yet."]
 
@@ -106,8 +113,20 @@ def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
     paper = json.loads((tmp_path / "out/metaworld/raw/metaworld_reach-v3_10_clean/vins_paper/seed0.json").read_text())
     config = json.loads((Path(paper["methods"]["VINS (paper)"]["policy_path"]) / "config.json").read_text())
     assert (config["search"], config["clip_targets"], config["mc_value_weight"]) == ("on", False, 0.0)
+    # Each VINS row reports its V's ranking accuracy on the task's held-out expert frames, in the table too.
+    assert {"ranking_accuracy", "dataset", "frames"} <= set(vins["heldout_ranking"])
+    assert 0 <= vins["heldout_ranking"]["ranking_accuracy"] <= 1 and vins["heldout_ranking"]["frames"] > 0
+    assert all("heldout_ranking" in r for r in (always, paper)) and f"**{RANKING}**" in table
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "10 Meta-World jobs, 10 already done" in again.stdout
+    # A finished job without the diagnostic gets it from its checkpoint, neither retrained nor evaluated again.
+    path = tmp_path / "out/metaworld/raw/metaworld_reach-v3_10_clean/vins/seed0.json"
+    path.write_text(json.dumps({k: v for k, v in vins.items() if k != "heldout_ranking"}))
+    third = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert third.returncode == 0 and "10 Meta-World jobs, 9 already done" in third.stdout, third.stderr[-2000:]
+    mended = json.loads(path.read_text())
+    assert mended["heldout_ranking"]["ranking_accuracy"] == vins["heldout_ranking"]["ranking_accuracy"]
+    assert mended["methods"] == vins["methods"] and mended["train_losses"] == vins["train_losses"]
 
 
 def test_the_studys_ks_are_the_presets():

@@ -13,6 +13,7 @@ from vins_lerobot.atomic import Busy, name_too_long, taken_over, unwritable
 from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
+from vins_lerobot.disk import NoSpace, check_space
 from vins_lerobot.envs.tasks import get_task, make_env, make_expert
 from vins_lerobot.seeds import reset_seeds
 
@@ -108,6 +109,25 @@ def validate(cfg: DemoConfig) -> None:
         raise DemoError(f"--out {out} cannot be written ({reason}); choose another --out")
 
 
+META_BYTES = 100_000  # info.json, stats.json, the tasks' and episodes' tables: 100 kB measured on a 1-episode dataset
+
+
+def episode_steps(task) -> int:
+    """The steps of every episode of a task (its time limit: the scripted demonstrations act for all of them)."""
+    from vins_lerobot.envs import fetch, metaworld
+
+    return metaworld.EPISODE_STEPS if task.family == metaworld.FAMILY else fetch.EPISODE_STEPS
+
+
+def dataset_bytes(features: dict, frames: int) -> float:
+    """A lower bound on a dataset's size on disk: 4 bytes a value of every non-video feature a frame (parquet
+    barely compresses simulator floats), LeRobot's five index columns, and the meta files; videos add more."""
+    import math
+
+    values = sum(math.prod(f["shape"]) for f in features.values() if f["dtype"] != "video")
+    return frames * (4 * values + 8 * 5) + META_BYTES
+
+
 def package_versions() -> dict[str, str]:
     versions = {}
     for name in _VERSIONED_PACKAGES:
@@ -135,6 +155,11 @@ def _make_demos(cfg: DemoConfig, progress: bool) -> DemoReport:
     validate(cfg)
     task = get_task(cfg.task)
     out = cfg.resolved_out()
+    try:
+        check_space(out, dataset_bytes(demo_features(task, cfg.video_size if cfg.video else None),
+                                       cfg.n * episode_steps(task)), f"a dataset of {cfg.n} episode{'s' * (cfg.n != 1)}", "--out")
+    except NoSpace as e:
+        raise DemoError(str(e)) from None
     if cfg.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # must be set before the first render
         env = make_env(task, render_mode="rgb_array", width=cfg.video_size, height=cfg.video_size)

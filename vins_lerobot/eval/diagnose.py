@@ -26,15 +26,29 @@ def dim_groups(state_names: list[str]) -> "OrderedDict[str, list[int]]":
     return groups
 
 
-@torch.no_grad()
-def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
+def load_vins_and_demos(policy_path: Path, dataset_root: Path):
+    """The vins policy of a checkpoint and a dataset's transitions in its normalised units."""
     policy, pre, _ = load_policy(policy_path)
     if policy.name != "vins":
         raise ValueError(f"diagnostics need a vins policy (V, M and the BC prior); {policy_path} is '{policy.name}'")
     c = policy.config
-    root = require_complete_dataset(dataset_root)
-    meta = LeRobotDatasetMetadata(f"local/{Path(root).name}", root=root)
-    demos = DatasetTransitions(root, c.state_keys, c.goal_key, pre, c.gamma, c.reward)
+    demos = DatasetTransitions(require_complete_dataset(dataset_root), c.state_keys, c.goal_key, pre, c.gamma, c.reward)
+    return policy, demos
+
+
+@torch.no_grad()
+def ranking_on_dataset(policy_path: Path, dataset_root: Path) -> tuple[float, int]:
+    """`VinsPolicy.expert_ranking` of a checkpoint on every frame of a held-out expert dataset, and the frame count."""
+    policy, demos = load_vins_and_demos(policy_path, dataset_root)
+    return policy.expert_ranking(demos.state, demos.goal, demos.action), len(demos.state)
+
+
+@torch.no_grad()
+def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
+    policy, demos = load_vins_and_demos(policy_path, dataset_root)
+    c = policy.config
+    root = Path(dataset_root)
+    meta = LeRobotDatasetMetadata(f"local/{root.name}", root=root)
     s, g = demos.state, demos.goal
     s_next, real_next = s[demos.next_row], demos.real_next
     a_expert = demos.action
@@ -61,8 +75,6 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
     a_bc = policy.bc(s, g)
     policy.reset()
     chosen = torch.cat([policy.search_actions(s[i:i + 512], g[i:i + 512]) for i in range(0, len(s), 512)])
-    v_expert = policy.value(policy.model(s, a_expert), g)
-    v_bc = policy.value(policy.model(s, a_bc), g)
     return {
         "dataset": str(dataset_root),
         "frames": len(s),
@@ -76,7 +88,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
                                             "mean_drop": float((v - v_tilde).mean()),
                                             "mean_lambda_distance": float((c.ns_lambda * dist).mean())},
         "model_one_step_error": groups,
-        "ranking_accuracy": float((v_expert > v_bc).float().mean()),
+        "ranking_accuracy": policy.expert_ranking(s, g, a_expert, a_bc),
         "action_distance_to_expert": {"vins": float((chosen - a_expert).norm(dim=-1).mean()),
                                       "bc": float((a_bc - a_expert).norm(dim=-1).mean())},
         "terminal_frames": int(demos.done.sum()),

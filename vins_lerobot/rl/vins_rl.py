@@ -153,7 +153,7 @@ def validate(cfg: RLConfig) -> tuple:
         raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
     from vins_lerobot.atomic import unwritable
 
-    if reason := unwritable(out / "checkpoints"):  # creates --output_dir only, empty
+    if reason := unwritable(out / "checkpoints"):
         raise RLError(f"--output_dir {out} cannot be written ({reason}); choose another --output_dir")
     refuse_other_options(out, resume_options(cfg, task), RLConfig)
     return task, Path(root)

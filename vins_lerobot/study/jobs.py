@@ -143,6 +143,25 @@ def make_study_datasets(root: Path, datasets: list[tuple[str, int]], regimes: li
                 make_demos(DemoConfig(task=task, n=n, seed=0, noise=REGIMES[regime], out=out), progress=False)
 
 
+# The diagnostic's held-out expert frames: clean demonstrations of a seed no training set or validation uses.
+HELDOUT_DEMOS, HELDOUT_SEED = 5, 999
+
+
+def heldout_path(root: Path, task: str) -> Path:
+    from vins_lerobot.envs.tasks import get_task
+
+    t = get_task(task)
+    return Path(root) / "datasets" / f"{t.family}_{t.name}_heldout"
+
+
+def make_heldout_datasets(root: Path, tasks: list[str]) -> None:
+    """Each task's held-out expert demonstrations for the ranking diagnostic, made once; existing ones are kept."""
+    for task in tasks:
+        out = heldout_path(root, task)
+        if not out.exists():
+            make_demos(DemoConfig(task=task, n=HELDOUT_DEMOS, seed=HELDOUT_SEED, noise=0.0, out=out), progress=False)
+
+
 def demo_curve_datasets(datasets: list[tuple[str, int]], profile: Profile) -> list[tuple[str, int]]:
     """The demo-count curves' extra datasets: CURVE_TASKS at the profile's counts, minus the tables' own."""
     tasks = [t for t in CURVE_TASKS if any(task == t for task, _ in datasets)]
@@ -259,6 +278,35 @@ def search_record(checkpoint: Path) -> dict:
     return {k: config.get(k) for k in ("search", "search_chosen", "search_reason")}
 
 
+def needs_ranking(job: Job) -> bool:
+    """A Meta-World vins job reports its V through M's ranking accuracy on held-out expert frames."""
+    return job.part == "metaworld" and is_vins(job)
+
+
+def heldout_ranking(job: Job, checkpoint: Path) -> dict:
+    """The diagnostic of a vins checkpoint: P[V(M(s, a_expert)) > V(M(s, pi_BC(s)))] on the task's held-out
+    expert frames, and the seconds it took."""
+    from vins_lerobot.eval.diagnose import ranking_on_dataset
+
+    tic = time.perf_counter()
+    data = heldout_path(Path(job.root), job.task)
+    accuracy, frames = ranking_on_dataset(checkpoint, data)
+    return {"ranking_accuracy": accuracy, "dataset": data.name, "frames": frames,
+            "seconds": time.perf_counter() - tic}
+
+
+def unfinished(job: Job) -> bool:
+    """A job to run: a method or the ranking diagnostic missing (the diagnostic only where the checkpoint it
+    measures is still on disk or the job trains anyway)."""
+    if missing_methods(job):
+        return True
+    result = finished_result(job)
+    if not needs_ranking(job) or "heldout_ranking" in result:
+        return False
+    checkpoint = Path(next(iter(result["methods"].values()))["policy_path"])
+    return (checkpoint / "model.safetensors").is_file()
+
+
 def missing_methods(job: Job) -> list[str]:
     """The job's methods its finished result lacks (all of them when there is no result)."""
     result = finished_result(job)
@@ -293,9 +341,13 @@ def run_job(job: Job) -> dict:
             methods, perturbed, eval_seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, todo)
             previous["methods"].update(methods)
             previous.setdefault("perturbed", {}).update(perturbed)
+            if needs_ranking(job) and "heldout_ranking" not in previous:
+                previous["heldout_ranking"] = heldout_ranking(job, checkpoint)
+                eval_seconds["diagnostic"] = previous["heldout_ranking"]["seconds"]
             for part, value in {**seconds, **eval_seconds}.items():  # retraining is work this result cost too
                 previous["seconds"][part] = previous["seconds"].get(part, 0.0) + value
-            previous.setdefault("added_methods", {}).update({m: git_commit() for m in todo})
+            if todo:
+                previous.setdefault("added_methods", {}).update({m: git_commit() for m in todo})
             write_json(job.result_path, previous)
             return previous
     methods, perturbed, eval_seconds = evaluate_methods(job, profile, checkpoint, data, run_dir, job.methods())
@@ -307,6 +359,9 @@ def run_job(job: Job) -> dict:
               "methods": methods, "perturbed": perturbed}
     if is_vins(job):
         result["search"] = search_record(checkpoint)
+    if needs_ranking(job):
+        result["heldout_ranking"] = heldout_ranking(job, checkpoint)
+        result["seconds"]["diagnostic"] = result["heldout_ranking"]["seconds"]
     write_json(job.result_path, result)
     return result
 

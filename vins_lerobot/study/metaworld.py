@@ -15,7 +15,7 @@ import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.envs.metaworld import HARD, MT10
-from vins_lerobot.study.jobs import Job
+from vins_lerobot.study.jobs import HELDOUT_DEMOS, HELDOUT_SEED, Job
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.records import outcome_array
 from vins_lerobot.study.settings import METAWORLD_PAPER, METAWORLD_SEARCH_ALWAYS, METAWORLD_SEARCH_ALWAYS_200, Profile
@@ -54,6 +54,10 @@ def load_metaworld_results(root: Path) -> list[dict]:
 
 
 SEARCHES = "VINS searches"  # the column counting the seeds whose search=auto chose the search
+RANKING = "V(M) ranks expert > BC"  # the diagnostic column: held-out expert frames, % (study/jobs.py: heldout_ranking)
+# The rows whose V the diagnostic table shows; "search always on" trains its V by the default's objective.
+RANKED_VARIANTS = {"vins": "VINS", "vins_always": METAWORLD_SEARCH_ALWAYS, "vins_no_ns": NO_NS,
+                   "vins_paper": METAWORLD_PAPER}
 
 
 def collect(root: Path) -> dict:
@@ -69,9 +73,12 @@ def collect_results(results: list[dict]) -> dict:
         job = r["job"]
         if job["variant"] == "vins" and "search" not in r:
             continue  # a VINS from before search=auto: not the default's row
+        task = job["task"].removeprefix("metaworld/")
         if job["variant"] == "vins":
-            table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), SEARCHES), {})[job["seed"]] = (
-                r["search"]["search_chosen"] is not False)
+            table.setdefault((job["regime"], task, SEARCHES), {})[job["seed"]] = r["search"]["search_chosen"] is not False
+        if "heldout_ranking" in r:
+            table.setdefault((job["regime"], task, RANKING), {}).setdefault(job["variant"], {})[job["seed"]] = (
+                100 * r["heldout_ranking"]["ranking_accuracy"])
         for method, summary in r["methods"].items():
             cell = table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), method),
                                     {"success": {}, "final_success": {}})
@@ -120,7 +127,8 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
             headline = set(table[(regime, task, methods[1])][measure])  # each rate over VINS's seeds: like with like
             rates = [_rate(table.get((regime, task, m)), measure, headline) for m in methods]
             searches = table.get((regime, task, SEARCHES), {})
-            body.append([task, size, f"{sum(searches.values())} of {len(searches)}" if searches else "", *rates, *cells])
+            body.append([task, size, f"{sum(searches.values())} of {len(searches)}" if searches else "",
+                         _ranking(table, regime, task, "vins"), *rates, *cells])
         complete = [t for t in rows if t in diffs[COMPARED[0]]]  # the headline's tasks; each mean compares like with like
         if len(complete) > 1:
             avg = [f"{np.mean([rate(table[(regime, t, m)], measure, set(table[(regime, t, methods[1])][measure])) for t in complete]):.0f}"
@@ -132,11 +140,35 @@ def regime_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
                     cells += [d.cell(), d.verdict]
                 else:  # a row still running: no mean over fewer tasks than the headline's
                     cells += ["", ""]
-            body.append([f"**mean over {len(complete)} tasks**", "", "", *avg, *cells])
+            body.append([f"**mean over {len(complete)} tasks**", "", "", _ranking(table, regime, None, "vins", complete),
+                         *avg, *cells])
         compared = (x for m, base in COMPARED for x in (f"{m} - {base}", "verdict"))
-        header = ["task", "seeds x episodes", f"{SEARCHES} (seeds)", *methods, *compared]
+        header = ["task", "seeds x episodes", f"{SEARCHES} (seeds)", f"{RANKING} (%, VINS's V)", *methods, *compared]
         lines += markdown_table(header, body) + [""]
-    return lines
+    return lines + ranking_markdown(table, regime, rows)
+
+
+def _ranking(table: dict, regime: str, task: str | None, variant: str, tasks: list[str] | None = None) -> str:
+    """The mean over seeds of a variant's ranking accuracy on one task, or its mean over `tasks` (every one measured)."""
+    cells = [table.get((regime, t, RANKING), {}).get(variant) for t in (tasks or [task])]
+    if not all(cells):
+        return ""
+    return f"{np.mean([np.mean(list(c.values())) for c in cells]):.0f}"
+
+
+def ranking_markdown(table: dict, regime: str, tasks: list[str]) -> list[str]:
+    """The diagnostic table: each VINS row's V through M, P[V(M(s, a_expert)) > V(M(s, pi_BC(s)))] on held-out
+    expert frames, beside whether the default chose the search."""
+    variants = [v for v in RANKED_VARIANTS if any(v in table.get((regime, t, RANKING), {}) for t in tasks)]
+    if not variants:
+        return []
+    body = [[t, *(_ranking(table, regime, t, v) for v in variants),
+             *([f"{sum(s.values())} of {len(s)}"] if (s := table.get((regime, t, SEARCHES))) else [""])] for t in tasks]
+    body.append([f"**mean over {len(tasks)} tasks**", *(_ranking(table, regime, None, v, tasks) for v in variants), ""])
+    return [f"**{RANKING}**: each row's V through its M, P[V(M(s, a_expert)) > V(M(s, pi_BC(s)))] on every frame of"
+            f" {HELDOUT_DEMOS} held-out clean expert demonstrations of the task (make_demos seed {HELDOUT_SEED}; %, mean"
+            " over training seeds; 50 is chance). A mean is left blank until every task has one.", "",
+            *markdown_table(["task", *(RANKED_VARIANTS[v] for v in variants), f"{SEARCHES} (seeds)"], body), ""]
 
 
 def write_metaworld(root: Path, out_dir: Path, header: str, tasks: list[str] = METAWORLD_TASKS,

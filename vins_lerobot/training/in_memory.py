@@ -156,6 +156,42 @@ def check_output_dir_writable(out: Path) -> None:
         raise TrainingError(f"--output_dir={out} is not writable ({e.strerror}); choose another --output_dir") from None
 
 
+CHECKPOINT_EXTRA_BYTES = 64_000  # configs, processors with their stats, RNG states: about 40 kB measured
+
+
+def checkpoint_steps(cfg: TrainPipelineConfig, start: int, validated: bool) -> int:
+    """How many checkpoints a run from step `start` writes: every --save_freq, the last step and each validated one."""
+    import math
+
+    if cfg.steps <= start:
+        return 0
+
+    def multiples(k: int) -> int:  # of k in (start, steps]
+        return cfg.steps // k - start // k
+
+    n = multiples(cfg.save_freq)
+    if validated:
+        n += multiples(cfg.eval_freq) - multiples(math.lcm(cfg.save_freq, cfg.eval_freq))
+    on_grid = cfg.steps % cfg.save_freq == 0 or (validated and cfg.steps % cfg.eval_freq == 0)
+    return n + (not on_grid)
+
+
+def check_checkpoint_space(cfg: TrainPipelineConfig, policy, optimizer, start: int, validated: bool) -> None:
+    """Refuse, before the first step, a run whose checkpoints cannot fit on --output_dir's disk: each holds the
+    weights and the optimizer's state (Adam's two moments a weight it trains)."""
+    from vins_lerobot.disk import NoSpace, check_space
+
+    weights = 4 * sum(p.numel() for p in policy.parameters())
+    optimized = 4 * sum(p.numel() for group in optimizer.param_groups for p in group["params"])
+    moments = 2 if "adam" in type(optimizer).__name__.lower() else 0
+    n = checkpoint_steps(cfg, start, validated)
+    try:
+        check_space(Path(cfg.output_dir), n * (weights + moments * optimized + CHECKPOINT_EXTRA_BYTES),
+                    f"{n} checkpoint{'s' * (n != 1)} of a {cfg.policy.type} policy", "--output_dir")
+    except NoSpace as e:
+        raise TrainingError(str(e)) from None
+
+
 def check_learning_curve_flags(cfg: TrainPipelineConfig) -> None:
     """--eval_freq N evaluates every N steps on the validation seeds (0: never); bad values fail before any work."""
     if cfg.eval_freq < 0:
@@ -322,6 +358,8 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
             from safetensors.torch import load_file
 
             policy._noise.set_state(load_file(str(noise_state))["state"])
+    if cfg.output_dir is not None and cfg.save_checkpoint:
+        check_checkpoint_space(cfg, policy, optimizer, step, validated=cfg.eval_freq > 0 and validation is not None)
 
     device = torch.device(cfg.policy.device or "cpu")
     raw = load_training_tensors(dataset, cfg.policy)

@@ -302,7 +302,7 @@ class VinsPolicy(StatePolicy):
         n_blocks = len(change) // HELDOUT_BLOCK
         blocks = change[:n_blocks * HELDOUT_BLOCK].reshape(n_blocks, HELDOUT_BLOCK).mean(dim=1)
         mean, half = float(change.mean()), 1.96 * float(blocks.std()) / n_blocks ** 0.5
-        ranking = float((self.value(self.model(s, a_expert), g) > self.value(self.model(s, a0), g)).float().mean())
+        ranking = self.expert_ranking(s, g, a_expert, a0)
         chosen = mean + half < 0
         n_episodes = len(torch.unique(demos.episode[rows]))
         verdict = "the search" if chosen else "BC's action"
@@ -310,6 +310,13 @@ class VinsPolicy(StatePolicy):
                         f" the search changes the distance to the expert's action by {mean:+.4f} [{mean - half:+.4f},"
                         f" {mean + half:+.4f}]; V(M) ranks the expert's action above BC's in {100 * ranking:.0f}%:"
                         f" {verdict}")
+
+    @torch.no_grad()
+    def expert_ranking(self, s: Tensor, g: Tensor, a_expert: Tensor, a0: Tensor | None = None) -> float:
+        """P[V(M(s, a_expert)) > V(M(s, a0))], a0 = pi_BC(s): how often V through M ranks the expert's action above
+        BC's, the comparison the search makes."""
+        a0 = self.bc(s, g) if a0 is None else a0
+        return float((self.value(self.model(s, a_expert), g) > self.value(self.model(s, a0), g)).float().mean())
 
     def _save_pretrained(self, save_directory) -> None:
         """Choose the search (search=auto) on the held-out episodes unless validation episodes chose it."""
