@@ -182,6 +182,23 @@ def test_stock_lerobot_eval_runs_a_metaworld_checkpoint(reach_demos, tmp_path, t
 
 
 @pytest.mark.slow
+def test_stock_lerobot_eval_refuses_a_fetch_checkpoint_on_metaworld_in_one_line(push_demos, tmp_path, train_config):
+    from vins_lerobot.training.in_memory import train
+
+    result = train(train_config("vins", push_demos.out, tmp_path / "vins", steps=4), progress=False)
+    checkpoint = result.output_dir / "checkpoints" / "last" / "pretrained_model"
+    run = subprocess.run(
+        [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--env.type=meta_world",
+         "--env.task=push-v3", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'le'}"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path,
+        env={**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"})
+    assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr[-3000:]
+    errors = [line for line in run.stderr.splitlines() if "error" in line.lower()]
+    assert len(errors) == 1 and errors[0].startswith("lerobot-eval: error: the policy takes a 25-dim observation.state"
+                                                     " and this environment or dataset gives a 4-dim one"), errors
+
+
+@pytest.mark.slow
 def test_a_checkpoint_names_its_env_and_evaluates_with_its_dataset_gone(tmp_path, train_config):
     import shutil
 

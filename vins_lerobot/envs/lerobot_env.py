@@ -8,7 +8,10 @@ datasets give it.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
+import weakref
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -24,7 +27,29 @@ GYM_NAMESPACE = "vins_lerobot"
 os.environ.setdefault("MUJOCO_GL", "egl")  # lerobot-eval renders videos; headless needs EGL
 
 
-class LeRobotFetchObservation(gym.ObservationWrapper):
+class ClosedAtExit:
+    """An env that closes itself (its EGL context) at exit once it has rendered: an error that ends a stock
+    lerobot-eval run skips its env.close(), and MuJoCo's renderer then prints EGL tracebacks after the error line.
+    Registered after the first frame, so it runs before MuJoCo's own exit hook (made with the first context)
+    terminates the EGL display."""
+
+    _close_registered = False
+
+    def render(self):
+        frame = self.env.render()
+        if not self._close_registered:
+            self._close_registered = True
+            ref = weakref.ref(self)
+            atexit.register(lambda: (alive := ref()) is not None and _close_quietly(alive))
+        return frame
+
+
+def _close_quietly(env) -> None:
+    with contextlib.suppress(Exception):
+        env.close()
+
+
+class LeRobotFetchObservation(ClosedAtExit, gym.ObservationWrapper):
     """Fetch's dict observation as lerobot-eval's keys: agent_pos (the state) and environment_state (the goal)."""
 
     def __init__(self, env: gym.Env):
@@ -46,7 +71,7 @@ def make_lerobot_fetch_env(task: str, render_mode: str | None = None, **kwargs) 
     return LeRobotFetchObservation(make_env(task, render_mode=render_mode, **kwargs))
 
 
-class LeRobotMetaWorldObservation(gym.Wrapper):
+class LeRobotMetaWorldObservation(ClosedAtExit, gym.Wrapper):
     """Meta-World's 39-dim observation as lerobot-eval's keys (agent_pos: hand and gripper; environment_state: the
     rest, as our datasets store them), and its `info["success"]` as lerobot-eval's `is_success`."""
 

@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode
@@ -356,13 +357,28 @@ def floor_std(stats: dict | None, min_std: float) -> dict | None:
     return floored
 
 
+class FeatureMismatch(ValueError):
+    """An observation whose vectors are not the sizes the policy was trained on: another task's env or dataset."""
+
+
 @dataclass
 @ProcessorStepRegistry.register(name="vins_batch_observations")
 class BatchObservationsStep(ObservationProcessorStep):
     """One unbatched observation gets a batch dim on every vector it holds: LeRobot's own step batches
-    observation.state and observation.environment_state only, and a dataset frame has more (achieved_goal)."""
+    observation.state and observation.environment_state only, and a dataset frame has more (achieved_goal).
+    An observation vector of another size than the policy's (`sizes`, saved with the checkpoint) is refused here,
+    in one line, before the normaliser meets it as a tensor-size error."""
+
+    sizes: dict[str, int] | None = None  # each state feature's size; None in checkpoints saved before the check
 
     def observation(self, observation):
+        for key, size in (self.sizes or {}).items():
+            v = observation.get(key)
+            if isinstance(v, Tensor | np.ndarray) and v.ndim >= 1 and v.shape[-1] != size:
+                raise FeatureMismatch(
+                    f"the policy takes a {size}-dim {key} and this environment or dataset gives a {v.shape[-1]}-dim"
+                    f" one: the policy was trained on another task (its features: {self.sizes}); evaluate it on its"
+                    " own task's env (--env.type / --env.task) or dataset")
         if not any(isinstance(v, Tensor) and v.dim() == 1 for k, v in observation.items()
                    if k.startswith("observation.") and not k.startswith("observation.images")):
             return observation
@@ -370,7 +386,7 @@ class BatchObservationsStep(ObservationProcessorStep):
                 and not k.startswith("observation.images") else v for k, v in observation.items()}
 
     def get_config(self) -> dict[str, Any]:
-        return {}
+        return {"sizes": self.sizes}
 
     def transform_features(self, features):
         return features
@@ -384,7 +400,8 @@ def make_state_goal_processors(
     features = {**config.input_features, **config.output_features}
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
-        BatchObservationsStep(),
+        BatchObservationsStep(sizes={k: int(f.shape[-1]) for k, f in config.input_features.items()
+                                     if f.type in (FeatureType.STATE, FeatureType.ENV) and f.shape}),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),
         NormalizerProcessorStep(features=features, norm_map=config.normalization_mapping, stats=stats,
@@ -406,5 +423,5 @@ def make_state_goal_processors(
     )
 
 
-__all__ = ["FeatureType", "StatePolicyConfig", "check_policy_config", "current", "floor_std",
+__all__ = ["FeatureMismatch", "FeatureType", "StatePolicyConfig", "check_policy_config", "current", "floor_std",
            "make_state_goal_processors", "mlp"]
