@@ -243,3 +243,26 @@ def test_a_shared_work_dir_and_a_dead_ray_address_are_refused_in_one_line_before
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "--ray_address 127.0.0.1:1: cannot connect to a Ray cluster there" in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "c" / "datasets").exists()
+
+
+def test_a_result_renamed_from_another_variant_does_not_take_that_variants_checkpoint(tmp_path):
+    # Meta-World's "search always on" rows were the old default's: their results still name the vins folder, which
+    # holds the new default's checkpoint now; the diagnostic must not measure that one as theirs.
+    from dataclasses import asdict
+
+    from vins_lerobot.study.jobs import Job, own_checkpoint, unfinished
+    from vins_lerobot.study.metaworld import METAWORLD_PROFILE
+
+    always = Job("metaworld/push-v3", 10, "clean", "vins_always", 0, str(tmp_path), asdict(METAWORLD_PROFILE),
+                 part="metaworld")
+    vins = replace(always, variant="vins")
+    for job in (always, vins):
+        (job.run_dir / "checkpoints/best/pretrained_model").mkdir(parents=True)
+        (job.run_dir / "checkpoints/best/pretrained_model/model.safetensors").write_bytes(b"")
+    theirs = str(vins.run_dir / "checkpoints/best/pretrained_model")
+    result = {"methods": {m: {"policy_path": theirs} for m in always.methods()}, "search": {}}
+    always.result_path.parent.mkdir(parents=True)
+    always.result_path.write_text(json.dumps(result))
+    assert own_checkpoint(always, result) is None and not unfinished(always)
+    own = {"methods": {"VINS": {"policy_path": theirs}}, "search": {}}
+    assert own_checkpoint(vins, own) == Path(theirs)

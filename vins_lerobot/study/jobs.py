@@ -11,6 +11,7 @@ with every episode's outcome (for paired differences); finished jobs are skipped
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -301,10 +302,17 @@ def unfinished(job: Job) -> bool:
     if missing_methods(job):
         return True
     result = finished_result(job)
-    if not needs_ranking(job) or "heldout_ranking" in result:
-        return False
+    return needs_ranking(job) and "heldout_ranking" not in result and own_checkpoint(job, result) is not None
+
+
+def own_checkpoint(job: Job, result: dict) -> Path | None:
+    """The checkpoint a finished result was evaluated on, if it is still on disk in the job's own run folder (a
+    result renamed from another variant names that variant's folder, which may hold another checkpoint now)."""
+    if not result["methods"]:
+        return None
     checkpoint = Path(next(iter(result["methods"].values()))["policy_path"])
-    return (checkpoint / "model.safetensors").is_file()
+    inside = Path(os.path.abspath(checkpoint)).is_relative_to(os.path.abspath(job.run_dir))
+    return checkpoint if inside and (checkpoint / "model.safetensors").is_file() else None
 
 
 def missing_methods(job: Job) -> list[str]:
@@ -331,9 +339,9 @@ def run_job(job: Job) -> dict:
     if job.variant == "expert":
         shutil.rmtree(run_dir, ignore_errors=True)
     else:
-        if previous is not None and previous["methods"]:
-            checkpoint = Path(next(iter(previous["methods"].values()))["policy_path"])
-        if checkpoint is None or not (checkpoint / "model.safetensors").is_file():
+        if previous is not None:
+            checkpoint = own_checkpoint(job, previous)
+        if checkpoint is None:
             trained, checkpoint, seconds = train_job(job, profile, data, run_dir)
         if previous is not None and (trained is None or (trained.best_step, trained.last_logs)
                                      == (previous["best_step"], previous["train_losses"])):
