@@ -3,6 +3,7 @@ refused search is bc itself."""
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -120,7 +121,7 @@ def test_with_an_env_the_validation_episodes_choose_and_v_and_m_see_every_episod
 
     from lerobot.configs.default import EvalConfig
 
-    from vins_lerobot.eval.learning_curve import SEARCH_MIN_GAIN, dataset_validation
+    from vins_lerobot.eval.learning_curve import dataset_validation, keeps_search
 
     cfg = train_config("vins", push_demos.out, tmp_path / "run", steps=40)
     cfg.eval_freq, cfg.eval = 20, EvalConfig(n_episodes=4, batch_size=4)
@@ -131,9 +132,27 @@ def test_with_an_env_the_validation_episodes_choose_and_v_and_m_see_every_episod
     for row in rows:
         gain = (row["search_success_rate"] + row["search_final_success_rate"] - row["prior_success_rate"]
                 - row["prior_final_success_rate"]) / 2
-        assert row["search_chosen"] == float(gain >= max(1 / 4, SEARCH_MIN_GAIN) - 1e-9)
+        assert row["search_gain"] == pytest.approx(gain) and row["search_gain_lower"] <= row["search_gain"]
+        assert row["search_chosen"] == float(keeps_search(row["search_gain"], row["search_gain_lower"]))
         kept = "search" if row["search_chosen"] else "prior"
         assert row["success_rate"] == row[f"{kept}_success_rate"]
     config = json.loads((checkpoint(result.output_dir) / "config.json").read_text())
     assert config["search_reason"].startswith("validation at step 40 on 4 episodes")
     assert config["search_chosen"] == bool(rows[-1]["search_chosen"])
+
+
+def test_validation_keeps_the_search_only_beyond_the_episodes_noise():
+    from vins_lerobot.eval.learning_curve import keeps_search, search_gain
+
+    def decide(wins: int, losses: int, n: int) -> bool:
+        on = np.array([1.0] * wins + [0.0] * losses + [0.5] * (n - wins - losses))
+        off = np.array([0.0] * wins + [1.0] * losses + [0.5] * (n - wins - losses))
+        return keeps_search(*search_gain(on, off))
+
+    # 10 episodes: two won outright is within their noise, three is not; one lost among them counts against it
+    assert not decide(2, 0, 10) and decide(3, 0, 10) and not decide(3, 1, 10)
+    # 100 episodes: a 12-point gain (Fetch Push's) is kept, a 4-point one is not
+    assert decide(16, 4, 100) and not decide(6, 2, 100)
+    assert not decide(0, 0, 10) and not decide(1, 0, 1)  # no difference, or a single episode: BC's action
+    gain, lower = search_gain(np.ones(10), np.zeros(10))
+    assert (gain, lower) == (1.0, 1.0)

@@ -37,6 +37,21 @@ SEARCH_MIN_GAIN = 0.025
 HELDOUT_FRAMES = 1000  # V is checked on this many held-out expert frames: 20 Fetch episodes, 2 of Meta-World
 
 
+def search_gain(on: np.ndarray, off: np.ndarray) -> tuple[float, float]:
+    """The search's gain over BC's action on the same episodes (each episode's mean of success at any step and held
+    at the end, search minus prior) and its one-sided 95% lower bound (normal, over the paired episodes)."""
+    d = np.asarray(on, dtype=float) - np.asarray(off, dtype=float)
+    mean = float(d.mean())
+    if len(d) < 2:
+        return mean, -np.inf
+    return mean, mean - 1.645 * float(d.std(ddof=1)) / len(d) ** 0.5
+
+
+def keeps_search(gain: float, lower: float) -> bool:
+    """Validation keeps the search only where it is better than BC's action beyond the episodes' noise."""
+    return lower > 1e-9 and gain >= SEARCH_MIN_GAIN - 1e-9
+
+
 def heldout_expert_episodes(dataset_root: Path, n_episodes: int, exclude: set[int]) -> dict[str, torch.Tensor]:
     """Successful rollouts of the dataset's expert (its task and noise) on validation seeds: the raw observation
     features, reward and episode index of every frame."""
@@ -124,33 +139,37 @@ class LearningCurve:
         self.write()
         return row
 
-    def success(self, policy, preprocessor, postprocessor) -> dict:
-        """The policy's success on the validation episodes: at any step, and held at the last step."""
+    def success(self, policy, preprocessor, postprocessor, outcomes: bool = False) -> dict:
+        """The policy's success on the validation episodes: at any step, and held at the last step (with
+        `outcomes`, each episode's mean of the two, in the seeds' order, under "outcomes")."""
         records = []
         for i in range(0, len(self.seeds), BATCH_ENVS):
             batch = self.seeds[i:i + BATCH_ENVS]
             records += run_episodes(policy, preprocessor, postprocessor, self.task, batch, envs=self._envs)
-        return {"success_rate": float(np.mean([r.success for r in records])),
-                "final_success_rate": float(np.mean([r.final_success for r in records]))}
+        rates = {"success_rate": float(np.mean([r.success for r in records])),
+                 "final_success_rate": float(np.mean([r.final_success for r in records]))}
+        if outcomes:
+            rates["outcomes"] = np.array([(r.success + r.final_success) / 2 for r in records], dtype=float)
+        return rates
 
     def choose_search(self, step: int, policy, preprocessor, postprocessor) -> dict:
-        """search=auto: roll out the search and BC's own action on the same validation episodes and keep the search
-        only if it scores higher on the mean of both measures, by one episode of the two (two outcomes) and by
-        SEARCH_MIN_GAIN at least; the row's success is the chosen one's."""
+        """search=auto: roll out the search and BC's own action on the same validation episodes; keep the search only
+        where its gain (`search_gain`) is above 0 with a one-sided 95% bound and at least SEARCH_MIN_GAIN. The row's
+        success is the chosen one's."""
         scores = {}
         for searches in (True, False):
             policy.config.search_chosen = searches
-            scores[searches] = self.success(policy, preprocessor, postprocessor)
-        mean = {k: (v["success_rate"] + v["final_success_rate"]) / 2 for k, v in scores.items()}
-        chosen = mean[True] - mean[False] >= max(1 / len(self.seeds), SEARCH_MIN_GAIN) - 1e-9
+            scores[searches] = self.success(policy, preprocessor, postprocessor, outcomes=True)
         on, off = scores[True], scores[False]
+        gain, lower = search_gain(on.pop("outcomes"), off.pop("outcomes"))
+        chosen = keeps_search(gain, lower)
         verdict = "the search" if chosen else "BC's action"
         policy.set_search_choice(chosen, (
             f"validation at step {step} on {len(self.seeds)} episodes (any step / held at the end): the search"
             f" {100 * on['success_rate']:.0f}% / {100 * on['final_success_rate']:.0f}%, BC's action"
-            f" {100 * off['success_rate']:.0f}% / {100 * off['final_success_rate']:.0f}%:"
-            f" {verdict}"))
-        return {**scores[chosen], "search_chosen": float(chosen),
+            f" {100 * off['success_rate']:.0f}% / {100 * off['final_success_rate']:.0f}%; the search's gain"
+            f" {100 * gain:+.1f} points, 95% lower bound {100 * lower:+.1f}: {verdict}"))
+        return {**scores[chosen], "search_chosen": float(chosen), "search_gain": gain, "search_gain_lower": lower,
                 "search_success_rate": on["success_rate"], "search_final_success_rate": on["final_success_rate"],
                 "prior_success_rate": off["success_rate"], "prior_final_success_rate": off["final_success_rate"]}
 
