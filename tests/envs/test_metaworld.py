@@ -138,6 +138,7 @@ def test_a_metaworld_object_fixed_to_its_frame_cannot_be_displaced():
     Perturbation("object", 0.05).check(get_task("metaworld/push-v3"))
 
 
+@pytest.mark.slow
 def test_vins_rl_collects_and_learns_on_metaworld_through_the_same_loop(reach_demos, tmp_path, train_config):
     from vins_lerobot.rl.vins_rl import RLConfig, RLError, train_rl, validate
     from vins_lerobot.training.in_memory import train

@@ -35,3 +35,22 @@ def test_diagnose_reports_every_number(trained_checkpoints, tmp_path):
     bad = subprocess.run([sys.executable, str(ROOT / "pipelines/diagnose.py"), f"--policy.path={trained_checkpoints['vins']}",
                           f"--dataset.root={tmp_path / 'nope'}"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "not a LeRobot dataset" in bad.stderr
+
+
+def test_the_ranking_accuracy_is_how_often_v_through_m_puts_the_given_action_above_bcs(push_demos, train_config,
+                                                                                       tmp_path):
+    # Known answers through a real (briefly trained) policy: the search's own choice is ranked at least as high as
+    # a0 (candidate 0 of its argmax) and strictly higher wherever it moved; a0 against itself never is.
+    import torch
+
+    from vins_lerobot.training.in_memory import train
+
+    policy = train(train_config("vins", push_demos.out, tmp_path / "run", steps=2, search="on"), progress=False).policy
+    demos = policy.demos
+    s, g = demos.state[:200], demos.goal[:200]
+    a0 = policy.bc(s, g)
+    chosen = policy.search_actions(s, g, torch.Generator().manual_seed(0))
+    moved = (chosen != a0).any(dim=-1).float().mean().item()
+    assert 0 < moved and policy.expert_ranking(s, g, chosen, a0) == pytest.approx(moved)
+    assert policy.expert_ranking(s, g, a0) == 0.0
+    assert policy.expert_ranking(s, g, chosen) == pytest.approx(moved)  # a0 defaults to pi_BC(s)

@@ -63,17 +63,21 @@ def test_a_search_margin_keeps_a0_unless_a_candidate_is_clearly_better(trained_c
 
 
 def test_a_longer_search_horizon_scores_a_candidate_by_v_after_bc_acts_in_the_model(trained_checkpoints):
-    policy, _, _ = load_policy(trained_checkpoints["vins"], {"search_horizon": 3})
+    # The recursion a horizon of H means: a candidate's score from s is the score, with H - 1, of BC's own action from
+    # the state M predicts for it; with H = 1 it is V(M(s, a)).
+    policies = {h: load_policy(trained_checkpoints["vins"], {"search_horizon": h})[0] for h in (1, 2, 3)}
     torch.manual_seed(0)
-    s, g = torch.randn(2, policy.config.state_dim), torch.randn(2, policy.config.goal_dim)
-    candidates = policy.candidates(s, g)
-    state = policy.model(s[:, None].expand(*candidates.shape[:2], -1), candidates)
-    goal = g[:, None].expand(*candidates.shape[:2], -1)
-    for _ in range(2):
-        state = policy.model(state, policy.bc(state, goal))
-    torch.testing.assert_close(policy.score_candidates(s, g, candidates), policy.value(state, goal))
-    one_step, _, _ = load_policy(trained_checkpoints["vins"])
-    assert not torch.allclose(one_step.score_candidates(s, g, candidates), policy.value(state, goal))
+    s, g = torch.randn(2, policies[1].config.state_dim), torch.randn(2, policies[1].config.goal_dim)
+    candidates = policies[3].candidates(s, g)
+    b, k, _ = candidates.shape
+    s1 = policies[1].model(s[:, None].expand(b, k, -1), candidates).reshape(b * k, -1)
+    g1 = g[:, None].expand(b, k, -1).reshape(b * k, -1)
+    after = policies[1].bc(s1, g1)[:, None]  # BC's action from each predicted state, as a set of one candidate
+    torch.testing.assert_close(policies[1].score_candidates(s, g, candidates), policies[1].value(s1, g1).reshape(b, k))
+    for h in (2, 3):
+        torch.testing.assert_close(policies[h].score_candidates(s, g, candidates),
+                                   policies[h - 1].score_candidates(s1, g1, after).reshape(b, k))
+    assert not torch.allclose(policies[3].score_candidates(s, g, candidates), policies[1].score_candidates(s, g, candidates))
 
 
 def test_bad_search_options_are_refused(trained_checkpoints):

@@ -14,10 +14,15 @@ def test_difference_is_the_mean_over_seeds_of_the_paired_episode_differences():
     assert d.low <= 25.0 <= d.high and d.n_seeds == 2 and d.n_episodes == 4
 
 
-def test_identical_methods_have_a_zero_interval_and_no_detectable_difference():
+def test_wins_and_losses_that_cancel_give_zero_inside_an_interval_and_no_detectable_difference():
     a = {k: (np.arange(50) % 3 == 0).astype(float) for k in range(3)}
-    d = difference(a, a)
-    assert (d.mean, d.low, d.high) == (0.0, 0.0, 0.0) and d.verdict == "no detectable difference"
+    b = {k: v.copy() for k, v in a.items()}
+    for v in b.values():  # each seed: one episode won and one lost against a
+        v[0], v[1] = 1 - v[0], 1 - v[1]
+    d = difference(a, b)
+    assert d.mean == pytest.approx(0.0) and d.low < 0 < d.high and d.verdict == "no detectable difference"
+    level = difference(a, {k: v.copy() for k, v in a.items()})  # the same outcomes: no spread to resample
+    assert (level.mean, level.low, level.high) == (0.0, 0.0, 0.0)
 
 
 def test_verdicts_follow_the_interval_and_need_two_seeds():
@@ -72,4 +77,7 @@ def test_the_bootstrap_interval_covers_a_known_mean_at_its_nominal_rate_and_is_s
         interval = bootstrap_mean(d, n_boot=1000, seed=r)
         hits += interval.low <= 60.0 <= interval.high
     assert 0.93 <= hits / replications <= 0.995  # 95% nominal; ~0.96 measured, +-3 binomial sds around it
-    assert bootstrap_mean(d) == bootstrap_mean(d) != bootstrap_mean(d, seed=1)  # reruns give the same interval
+    np.random.seed(1)  # the interval is the seed's alone, whatever the global RNG holds
+    first = bootstrap_mean(d)
+    np.random.seed(2)
+    assert bootstrap_mean(d.copy()) == first != bootstrap_mean(d, seed=1)
