@@ -105,3 +105,23 @@ def test_the_search_takes_the_papers_k_unless_the_preset_or_the_user_says_otherw
     assert load_policy(trained_checkpoints["vins"], {"n_candidates": 8})[0].config.n_candidates == 8
     with pytest.raises(ValueError, match="n_candidates must be >= 1"):
         VinsConfig(n_candidates=0)
+
+
+@pytest.mark.slow
+def test_negatives_at_the_search_scale_train_v_alone(push_demos, tmp_path, train_config):
+    # With search=auto the negatives draw from V's own stream, so M and pi_BC end bit for bit as without them (M is
+    # trained on the real transitions only) and only V differs.
+    from vins_lerobot.policies.vins.configuration_vins import VinsConfig
+    from vins_lerobot.training.in_memory import train
+
+    runs = {m: train(train_config("vins", push_demos.out, tmp_path / f"m{m}", steps=60, search_holdout=0.0,
+                                  action_ns_margin=m), progress=False) for m in (0.0, 1.0)}
+    assert "action_ns_loss" in runs[1.0].last_logs and "action_ns_loss" not in runs[0.0].last_logs
+    with_it, without = (runs[m].policy.state_dict() for m in (1.0, 0.0))
+    for name in with_it:
+        same = torch.equal(with_it[name], without[name])
+        assert same == (not name.startswith("value")), name  # value. and value_target. differ, nothing else
+    with pytest.raises(ValueError, match="must be >= 0"):
+        VinsConfig(action_ns_margin=-1.0)
+    with pytest.raises(ValueError, match="needs alpha > 0"):
+        VinsConfig(action_ns_margin=1.0, alpha=0.0)

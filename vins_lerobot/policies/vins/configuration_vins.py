@@ -74,6 +74,11 @@ class VinsConfig(StatePolicyConfig):
     # L_mc = (G(s) - V(s))^2 with this weight, holds the level while L_ns keeps its drop relative to V_target.
     # Not in the paper: 0 and clip_targets=false are the paper-literal value function.
     mc_value_weight: float = 1.0
+    # Negatives at the search's scale (not in the paper): V is also trained on the next states the search compares,
+    # V(M(s, a + delta)) -> V_target(M(s, a)) - action_ns_margin ||delta|| / alpha, delta drawn as the search draws its
+    # candidates (radius alpha, the searched dims), a the executed demonstration action, M not trained by it: an
+    # action off the demonstration by the search radius is worth action_ns_margin steps less. 0: off.
+    action_ns_margin: float = 0.0
     # Augmentation the paper mentions: also train V on s_b = s + b (s' - s), b ~ U[0, 1], between consecutive
     # demonstration states, with the interpolated TD target (1 - b) r + gamma V_target(s').
     interpolate_states: bool = False
@@ -188,8 +193,11 @@ class VinsConfig(StatePolicyConfig):
             raise ValueError(f"search_holdout must be a share of episodes in [0, 1), got {self.search_holdout}")
         if self.search_horizon < 1:
             raise ValueError(f"search_horizon must be >= 1 (1: the paper's one-step search), got {self.search_horizon}")
-        if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight) < 0:
-            raise ValueError("alpha, perturb_sigma, ns_lambda, ns_mu and mc_value_weight must be >= 0")
+        if min(self.alpha, self.perturb_sigma, self.ns_lambda, self.ns_mu, self.mc_value_weight,
+               self.action_ns_margin) < 0:
+            raise ValueError("alpha, perturb_sigma, ns_lambda, ns_mu, mc_value_weight and action_ns_margin must be >= 0")
+        if self.action_ns_margin > 0 and self.alpha <= 0:
+            raise ValueError("action_ns_margin draws its negatives at the search radius: it needs alpha > 0")
         if self.ns_anchor not in NS_ANCHORS:
             raise ValueError(f"ns_anchor must be one of {NS_ANCHORS}, got {self.ns_anchor!r}")
         if not 0 < self.tau <= 1:

@@ -43,6 +43,13 @@ def negative_sampling_loss(v_s_tilde: Tensor, anchor: Tensor, dist: Tensor, lam:
     return torch.mean((target.detach() - v_s_tilde) ** 2)
 
 
+def action_negative_sampling_loss(v_m_neg: Tensor, v_target_m: Tensor, margin: Tensor) -> Tensor:
+    """Value, negatives at the search's scale (not in the paper): L_ans = (V_target(M(s, a)) - margin(delta)
+    - V(M(s, a + delta)))^2, the next state M predicts for an action the search might take worth less than the
+    demonstration action's by a margin growing with ||delta||."""
+    return torch.mean(((v_target_m - margin).detach() - v_m_neg) ** 2)
+
+
 def monte_carlo_value_loss(v_s: Tensor, mc_return: Tensor) -> Tensor:
     """Monte-Carlo regression on demonstration states: L_mc = (G(s) - V(s))^2 (not in the paper; an option).
 

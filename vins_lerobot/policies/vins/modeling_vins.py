@@ -207,7 +207,22 @@ class VinsPolicy(StatePolicy):
             l_mc = losses.monte_carlo_value_loss(v_s, mc_return)
             l_value = l_value + c.mc_value_weight * l_mc
             logs["mc_loss"] = l_mc.item()
+        if c.action_ns_margin > 0:
+            l_ans = self.action_ns_loss(t.s, t.a_exec, t.g)
+            l_value = l_value + c.ns_mu * l_ans
+            logs["action_ns_loss"] = l_ans.item()
         return l_value, logs
+
+    def action_ns_loss(self, s: Tensor, a: Tensor, g: Tensor) -> Tensor:
+        """L_ans on the demonstration actions a, each moved as the search moves its candidates (radius alpha)."""
+        c = self.config
+        xi = (torch.rand(a.shape, generator=self._noise, dtype=a.dtype) * 2 - 1) * self.searched_dims()
+        a_neg = (a + c.alpha * xi.to(a.device)).clamp(-1.0, 1.0)
+        with torch.no_grad():  # V learns the ranking; M is trained on the real transitions only
+            m_pos, m_neg = self.model(s, a), self.model(s, a_neg)
+            v_target_m = self.value_target(m_pos, g)
+        margin = c.action_ns_margin * torch.linalg.vector_norm(a_neg - a, dim=-1) / c.alpha
+        return losses.action_negative_sampling_loss(self.value(m_neg, g), v_target_m, margin)
 
     def model_loss(self, s: Tensor, a: Tensor, s_next: Tensor, mask: Tensor | None = None) -> Tensor:
         """L_model on the dims M predicts (all by default)."""
@@ -341,11 +356,16 @@ class VinsPolicy(StatePolicy):
         c = self.config
         a0 = self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
         xi = torch.rand(s.shape[0], c.n_candidates, c.action_dim, generator=generator or self._generator) * 2 - 1
-        if c.search_action_names is not None:  # the other dims keep a0's value
-            xi = xi * torch.tensor([n in c.search_action_names for n in c.action_names], dtype=xi.dtype)
-        cands = (a0[:, None] + c.alpha * xi.to(s.device)).clamp(-1.0, 1.0)
+        cands = (a0[:, None] + c.alpha * (xi * self.searched_dims()).to(s.device)).clamp(-1.0, 1.0)
         cands[:, 0] = a0
         return cands
+
+    def searched_dims(self) -> Tensor:
+        """1 on the action dims the search moves (search_action_names; all by default), 0 where a0's value is kept."""
+        c = self.config
+        if c.search_action_names is None:
+            return torch.ones(c.action_dim)
+        return torch.tensor([float(n in c.search_action_names) for n in c.action_names])
 
     @torch.no_grad()
     def score_candidates(self, s: Tensor, g: Tensor, candidates: Tensor) -> Tensor:
