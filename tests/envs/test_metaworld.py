@@ -166,17 +166,21 @@ def test_the_expert_reference_row_runs_on_metaworld():
     assert get_task("metaworld/reach-v3").episode_steps == EPISODE_STEPS
 
 
+def stock_eval_on_metaworld(checkpoint: Path, task: str, tmp_path: Path) -> subprocess.CompletedProcess:
+    """Stock lerobot-eval of a checkpoint on one episode of a Meta-World task (the plugin's env type)."""
+    return subprocess.run(
+        [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--env.type=meta_world",
+         f"--env.task={task}", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'le'}"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path,
+        env={**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"})
+
+
 @pytest.mark.slow
 def test_stock_lerobot_eval_runs_a_metaworld_checkpoint(reach_demos, tmp_path, train_config):
     from vins_lerobot.training.in_memory import train
 
     result = train(train_config("vins", reach_demos.out, tmp_path / "vins", steps=10), progress=False)
-    checkpoint = result.output_dir / "checkpoints" / "last" / "pretrained_model"
-    run = subprocess.run(
-        [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--env.type=meta_world",
-         "--env.task=reach-v3", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'le'}"],
-        capture_output=True, text=True, timeout=600, cwd=tmp_path,
-        env={**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"})
+    run = stock_eval_on_metaworld(result.output_dir / "checkpoints" / "last" / "pretrained_model", "reach-v3", tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
     info = json.loads((tmp_path / "le/eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
@@ -187,12 +191,7 @@ def test_stock_lerobot_eval_refuses_a_fetch_checkpoint_on_metaworld_in_one_line(
     from vins_lerobot.training.in_memory import train
 
     result = train(train_config("vins", push_demos.out, tmp_path / "vins", steps=4), progress=False)
-    checkpoint = result.output_dir / "checkpoints" / "last" / "pretrained_model"
-    run = subprocess.run(
-        [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--env.type=meta_world",
-         "--env.task=push-v3", "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'le'}"],
-        capture_output=True, text=True, timeout=600, cwd=tmp_path,
-        env={**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"})
+    run = stock_eval_on_metaworld(result.output_dir / "checkpoints" / "last" / "pretrained_model", "push-v3", tmp_path)
     assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr[-3000:]
     errors = [line for line in run.stderr.splitlines() if "error" in line.lower()]
     assert len(errors) == 1 and errors[0].startswith("lerobot-eval: error: the policy takes a 25-dim observation.state"
