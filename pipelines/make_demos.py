@@ -124,4 +124,4 @@ if __name__ == "__main__":
 
     # A kill becomes an exception, so the half-written dataset is removed on the way out (and one a SIGKILL left
     # is removed by the next run on the same --out).
-    sys.exit(run_cli(main, committed_or("nothing was written at the output path", _committed)))
+    sys.exit(run_cli(main, committed_or("nothing was written at the output path", _committed, depth=2)))

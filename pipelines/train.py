@@ -18,6 +18,7 @@ episodes); training itself is unchanged by them. --eval_freq=0 turns both off.
 
 import contextlib
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -164,15 +165,11 @@ def help_text_only_for_help(argv: list[str]):
 def innermost_message(e: BaseException) -> str:
     """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
     the parser's own wrapping (a config's check, a bad number), on one line."""
+    from vins_lerobot.checkpoints import own_reason
+
     outer = str(e).strip().splitlines()
     field = outer[0].split("`")[1] if outer and outer[0].startswith("`") and outer[0].count("`") >= 2 else None
-    cause, reason = e, None
-    while cause is not None:
-        if not type(cause).__module__.startswith("draccus") and str(cause).strip():
-            reason = str(cause).strip().splitlines()[-1]
-            break
-        cause = cause.__cause__ or cause.__context__
-    reason = reason or (outer[0] if outer else type(e).__name__)
+    reason = own_reason(e) or (outer[0] if outer else type(e).__name__)
     return f"--{field}: {reason}" if field and not reason.startswith("`") else reason
 
 
@@ -182,9 +179,12 @@ def main() -> int:
 
     out = _value(undashed(sys.argv[1:]), "output_dir")
     if out:
-        from vins_lerobot.cli import writes_to
+        from vins_lerobot.atomic import remove_if_empty
+        from vins_lerobot.cli import on_interrupt, writes_to
 
         writes_to(Path(out))
+        if not os.path.lexists(out):  # a run interrupted before its first file leaves no folder, wherever it was
+            on_interrupt(lambda: remove_if_empty(Path(out)))
     try:
         with exclusive(Path(out), "--output_dir") if out else contextlib.nullcontext():
             return _main()
@@ -237,7 +237,16 @@ def _main() -> int:
     return 0
 
 
+def kept_checkpoints() -> str:
+    """run_cli's line for an interrupted run: what its --output_dir holds now."""
+    out = _value(undashed(sys.argv[1:]), "output_dir")
+    checkpoints = Path(out) / "checkpoints" if out else None
+    if checkpoints is None or not checkpoints.is_dir() or not any(not p.name.startswith(".") for p in checkpoints.iterdir()):
+        return "no checkpoint was written"
+    return "the checkpoints written so far are kept; --resume=true continues from checkpoints/last"
+
+
 if __name__ == "__main__":
     from vins_lerobot.cli import run_cli
 
-    sys.exit(run_cli(main, "the checkpoints written so far are kept; --resume=true continues from checkpoints/last"))
+    sys.exit(run_cli(main, kept_checkpoints))

@@ -551,15 +551,15 @@ def test_a_signal_inside_a_commit_waits_for_it_while_other_threads_run(tmp_path,
     make_demos(DemoConfig(task="reach", n=1, out=out), progress=False)
     code = _run_cli_in_child("make_demos", ["--env", "reach", "--n", "2", "--out", str(out), "--overwrite",
                                             "--no_progress"], err_file, ("vins_lerobot.data.writer", signum),
-                             other_thread=True, committed="nothing was written at the output path")
+                             other_thread=True, committed="nothing was written at the output path", depth=2)
     assert code == 128 + signum, err_file.read_text()[-2000:]
-    assert err_file.read_text().strip().splitlines()[-1].startswith("interrupted: the result was committed first")
+    assert err_file.read_text().strip().splitlines()[-1] == f"interrupted: the result was committed first: {out}"
     assert json.loads((require_complete_dataset(out) / "meta/info.json").read_text())["total_episodes"] == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "stderr"]  # no copy of the old one left aside
 
 
 def _run_cli_in_child(name: str, args: list[str], err_file: Path, signal_in_commit: tuple[str, int],
-                      other_thread: bool = False, committed: str = "no result was written"):
+                      other_thread: bool = False, committed: str = "no result was written", depth: int = 1):
     """A pipeline under run_cli in a forked child whose stderr goes to `err_file`, sending itself a signal between
     the two renames of `replace_folder` in the given module (with another thread running, where asked: the kernel
     then hands it the signal); its exit code."""
@@ -595,7 +595,7 @@ def _run_cli_in_child(name: str, args: list[str], err_file: Path, signal_in_comm
             from vins_lerobot.cli import committed_or, run_cli
 
             sys.argv = [name, *args]
-            run_cli(lambda: pipeline.main(args), committed_or(committed, pipeline._committed))
+            run_cli(lambda: pipeline.main(args), committed_or(committed, pipeline._committed, depth))
         finally:
             os._exit(1)
     _, status = os.waitpid(pid, 0)
@@ -705,3 +705,22 @@ def test_a_disk_too_full_for_the_output_is_refused_before_the_work_leaving_nothi
     last = err.strip().splitlines()[-1]
     assert code == 2 and f"at {out}, but only 1.0 kB is free there" in last and "free some space" in last, err[-2000:]
     assert not (tmp_path / "out").exists(), "a refused run left files"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.1, 0.3])
+def test_a_sigterm_just_after_the_output_folder_appears_leaves_none_and_says_no_checkpoint(world, tmp_path, delay):
+    import signal
+    import time
+
+    out = tmp_path / "o"
+    proc = subprocess.Popen(cli("train") + ["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={out}",
+                                            "--steps=100000", "--eval_freq=0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    while not out.exists() and proc.poll() is None:
+        time.sleep(0.002)
+    time.sleep(delay)  # inside the probe of --output_dir, or the imports and checks after it
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143 and err.strip().splitlines()[-1] == "interrupted: no checkpoint was written", err[-2000:]
+    assert not list(tmp_path.iterdir()), "an interrupted run that wrote no checkpoint left its folder"

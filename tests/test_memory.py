@@ -38,3 +38,20 @@ def test_the_limit_counts_an_address_space_cap():
     capped = int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                                 check=True).stdout)
     assert capped <= 3 << 30 < available_bytes() + (3 << 30) and resource.getrlimit(resource.RLIMIT_AS)[0] != 3 << 30
+
+
+@pytest.mark.parametrize("field, value, words", [("n_candidates", 100_000_000, "a search of n_candidates=100000000"),
+                                                 ("n_hidden_layers", 100_000, "n_hidden_layers=100000 needs about")])
+def test_a_checkpoint_whose_config_is_too_large_is_refused_with_the_size(trained_checkpoints, tmp_path, field, value,
+                                                                         words):
+    import json
+    import shutil
+
+    from vins_lerobot.checkpoints import CheckpointError, check_checkpoint
+
+    edited = tmp_path / "ckpt"
+    shutil.copytree(trained_checkpoints["vins"], edited)
+    config = json.loads((edited / "config.json").read_text())
+    (edited / "config.json").write_text(json.dumps({**config, field: value}))
+    with pytest.raises(CheckpointError, match=f"{words}.*GiB this machine has available"):
+        check_checkpoint(edited)

@@ -259,6 +259,15 @@ def name_too_long(path: Path) -> str | None:
     return None
 
 
+def remove_if_empty(folder: Path) -> None:
+    """Delete `folder` if it holds folders only (no file, no link): what a run that wrote nothing leaves."""
+    folder = Path(folder)
+    if name_too_long(folder):
+        return
+    if folder.is_dir() and not folder.is_symlink() and all(p.is_dir() and not p.is_symlink() for p in folder.rglob("*")):
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def unwritable(path: Path) -> str | None:
     """Why `path` could not be written (the OS's reason), or None: found by writing and removing its hidden
     sibling, before any work; the folders made for it are removed too, so a refused run leaves none."""

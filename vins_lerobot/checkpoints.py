@@ -110,6 +110,17 @@ def newest_resumable(checkpoints: Path) -> Path | None:
     return None
 
 
+def own_reason(e: BaseException) -> str | None:
+    """The last line of the first error in e's chain that is not draccus's own wrapping (a config's check, a bad
+    number): what was wrong, where draccus says only that it could not build the class. None if there is none."""
+    cause = e
+    while cause is not None:
+        if not type(cause).__module__.startswith("draccus") and str(cause).strip():
+            return str(cause).strip().splitlines()[-1]
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
 def check_checkpoint(path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict:
     """The checkpoint's config.json, or a clear error naming what is missing (LeRobot would look for a missing
     file on the Hugging Face Hub instead)."""
@@ -136,7 +147,7 @@ def check_checkpoint(path: Path, types: tuple[str, ...] = POLICY_TYPES) -> dict:
     except CheckpointError:
         raise
     except Exception as e:  # config.json's fields are not the policy's (draccus and the config's own checks)
-        reason = str(e).strip().splitlines()[-1] if str(e).strip() else e.__class__.__name__
+        reason = own_reason(e) or (str(e).strip().splitlines()[-1] if str(e).strip() else e.__class__.__name__)
         raise CheckpointError(f"{path / 'config.json'} is not a valid {config.get('type')} config ({reason});"
                               " the checkpoint is damaged") from None
     return config

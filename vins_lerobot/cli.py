@@ -4,6 +4,7 @@ traceback."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -28,6 +29,15 @@ _output: list[Path] = []  # the path the stage writes, once main knows it (named
 def writes_to(path: Path) -> None:
     """Tell run_cli the stage's output path, for the one line it prints if the disk fills up."""
     _output.append(Path(path))
+
+
+_cleanups: list[Callable[[], None]] = []  # run before an interrupted stage exits, even from inside an import
+
+
+def on_interrupt(cleanup: Callable[[], None]) -> None:
+    """Run `cleanup` (idempotent: unwinding may have run its like already) before an interrupted stage exits: a
+    signal inside an import exits at once, with no `finally` on the way."""
+    _cleanups.append(cleanup)
 
 
 def raise_interrupted(signum, frame):
@@ -70,6 +80,9 @@ def _in_import(frame) -> bool:
 
 
 def _exit_interrupted(code: int, in_import: bool = False):
+    for cleanup in _cleanups:
+        with contextlib.suppress(Exception):  # one that fails leaves what the next run's own checks find
+            cleanup()
     kept = _kept[-1]() if callable(_kept[-1]) else _kept[-1]
     # Inside an import, sys.stderr may be a contextlib.redirect_stderr that would swallow the line.
     stream = (sys.__stderr__ or sys.stderr) if in_import else sys.stderr
@@ -109,16 +122,17 @@ def run_cli(main: Callable[[], int], kept: str | Callable[[], str]) -> int:
         _exit_interrupted(e.code if isinstance(e, Interrupted) else 128 + _received[-1] if _received else 130)
 
 
-def committed_or(nothing: str, marker: list) -> Callable[[], str]:
+def committed_or(nothing: str, marker: list, depth: int = 1) -> Callable[[], str]:
     """run_cli's line for a stage that commits its result in one step, which holds a signal back until it is done:
-    the result's path if `marker`'s file (appended once main knows it) was written since now, else `nothing`."""
+    the result's folder (`depth` levels above `marker`'s file, appended once main knows it) if that file was written
+    since now, else `nothing`."""
     import time
 
     started = time.time()
 
     def line() -> str:
         if marker and Path(marker[0]).exists() and Path(marker[0]).stat().st_mtime >= started:
-            return f"the result was committed first: {Path(marker[0]).parent}"
+            return f"the result was committed first: {Path(marker[0]).parents[depth - 1]}"
         return nothing
 
     return line

@@ -30,7 +30,7 @@ from lerobot.utils.train_utils import (
     save_checkpoint,
 )
 
-from vins_lerobot.atomic import exclusive, name_too_long, write_text
+from vins_lerobot.atomic import exclusive, name_too_long, remove_if_empty, write_text
 from vins_lerobot.checkpoints import NON_FINITE_MARK
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
@@ -297,16 +297,6 @@ def train(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool
             if not existed:
                 remove_if_empty(Path(cfg.output_dir))
             raise
-
-
-def remove_if_empty(folder: Path) -> None:
-    """Delete `folder` if it holds folders only (no file, no link): what a run that wrote nothing leaves."""
-    import shutil
-
-    if name_too_long(folder):
-        return
-    if folder.is_dir() and not folder.is_symlink() and all(p.is_dir() and not p.is_symlink() for p in folder.rglob("*")):
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_ceiling: bool = False,
