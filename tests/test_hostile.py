@@ -339,15 +339,16 @@ def test_ctrl_c_ends_in_one_line_even_from_a_background_job(world, tmp_path, nam
                           "--steps", "100000", "--eval_freq", "0", "--perturb_seeds", "0", "--demo_counts",
                           "--workers", "2"], tmp_path / "s/runs/push_3_clean/vins")
     elif name == "train":
+        # 300 checkpoints of 3 MB: within the disk space train.py checks for before the first step
         args, started = (["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={tmp_path / 'o'}",
-                          "--steps=100000", "--save_freq=1", "--eval_freq=0"], tmp_path / "o/checkpoints/000001")
+                          "--steps=300", "--save_freq=1", "--eval_freq=0"], tmp_path / "o/checkpoints/000001")
     elif name == "train_rl":
         args, started = ([f"--policy.path={world['C']}", "--env", "push", "--env_steps", "1000000", "--n_collect",
                           "100", "--n_inner", "10", "--batch_size", "32", "--eval_freq", "1000000", "--eval.n_episodes",
                           "2", "--n_envs", "2", "--output_dir", str(tmp_path / "rl")], tmp_path / "rl/learning_curve.csv")
     elif name == "evaluate":
         args, started = ([f"--policy.path={world['C']}", "--eval.n_episodes", "5000", "--workers", "1", "--output_dir",
-                          str(tmp_path / "e")], tmp_path / "e")
+                          str(tmp_path / "e")], tmp_path / ".e.lock")  # held while it runs; e appears at the commit
     else:
         args, started = ([f"--policy.path={world['C']}", "--env", "push", "--seed", *map(str, range(200)),
                           "--value_map", "--value_map_every", "1", "--out", str(tmp_path / "r.rrd")],
@@ -382,7 +383,7 @@ def test_a_training_killed_while_it_saves_leaves_only_complete_checkpoints(world
 
     out = tmp_path / "o"
     proc = subprocess.Popen(cli("train") + ["--policy.type=vins", f"--dataset.root={world['D']}", f"--output_dir={out}",
-                                            "--steps=100000", "--save_freq=1", "--eval_freq=0"],
+                                            "--steps=300", "--save_freq=1", "--eval_freq=0"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _wait_for(out / "checkpoints/000003")
     time.sleep(1.3)  # a save every step: SIGKILL lands in the middle of one
