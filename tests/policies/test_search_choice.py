@@ -133,12 +133,54 @@ def test_with_an_env_the_validation_episodes_choose_and_v_and_m_see_every_episod
         gain = (row["search_success_rate"] + row["search_final_success_rate"] - row["prior_success_rate"]
                 - row["prior_final_success_rate"]) / 2
         assert row["search_gain"] == pytest.approx(gain) and row["search_gain_lower"] <= row["search_gain"]
-        assert row["search_chosen"] == float(keeps_search(row["search_gain"], row["search_gain_lower"]))
+        confirmed = "confirm_gain" not in row or keeps_search(row["confirm_gain"], row["confirm_gain_lower"])
+        assert row["search_chosen"] == float(keeps_search(row["search_gain"], row["search_gain_lower"]) and confirmed)
         kept = "search" if row["search_chosen"] else "prior"
         assert row["success_rate"] == row[f"{kept}_success_rate"]
     config = json.loads((checkpoint(result.output_dir) / "config.json").read_text())
     assert config["search_reason"].startswith("validation at step 40 on 4 episodes")
     assert config["search_chosen"] == bool(rows[-1]["search_chosen"])
+
+
+@pytest.mark.parametrize("fresh_wins, kept", [(4, True), (0, False)])
+def test_a_search_won_on_the_validation_episodes_stands_only_when_fresh_episodes_confirm_it(
+        push_demos, trained_checkpoints, tmp_path, fresh_wins, kept):
+    from vins_lerobot.eval.learning_curve import LearningCurve
+    from vins_lerobot.eval.rollout import EpisodeRecord
+
+    policy, pre, post = load_policy(trained_checkpoints["vins"], {"search": "auto", "search_chosen": None})
+    curve = LearningCurve(tmp_path, push_demos.out, policy.config, pre, n_episodes=5)
+    assert not set(curve.seeds) & set(curve.confirm_seeds) and len(curve.confirm_seeds) == 5
+    rolled = []
+
+    def outcomes(policy, pre, post, seeds=None):  # the search wins 4 of the first 5 episodes, `fresh_wins` of the next
+        seeds = curve.seeds if seeds is None else seeds
+        rolled.append((policy.config.search_chosen, seeds == curve.confirm_seeds))
+        wins = 4 if seeds == curve.seeds else fresh_wins
+        won = [policy.config.search_chosen and i < wins for i in range(len(seeds))]  # BC's action: none
+        return [EpisodeRecord(s, w, w, None, 0.0, "") for s, w in zip(seeds, won, strict=True)]
+
+    curve.outcomes = outcomes
+    row = curve.choose_search(10, policy, pre, post)
+    assert rolled == [(True, False), (False, False), (True, True), (False, True)]  # both, on each set of seeds
+    assert row["search_gain"] == pytest.approx(0.8) and row["confirm_gain"] == pytest.approx(0.2 * fresh_wins)
+    assert policy.config.search_chosen is kept and row["search_chosen"] == float(kept)
+    assert row["success_rate"] == (0.8 if kept else 0.0)  # the chosen one's success on the first set
+    assert policy.config.search_reason.endswith(
+        f"({'confirmed' if kept else 'not confirmed'}): {'the search' if kept else 'BC' + chr(39) + 's action'}")
+
+
+def test_a_search_lost_on_the_validation_episodes_is_not_rolled_out_again(push_demos, trained_checkpoints, tmp_path):
+    from vins_lerobot.eval.learning_curve import LearningCurve
+    from vins_lerobot.eval.rollout import EpisodeRecord
+
+    policy, pre, post = load_policy(trained_checkpoints["vins"], {"search": "auto", "search_chosen": None})
+    curve = LearningCurve(tmp_path, push_demos.out, policy.config, pre, n_episodes=5)
+    curve.outcomes = lambda policy, pre, post, seeds=None: [EpisodeRecord(s, not policy.config.search_chosen, False,
+                                                                          None, 0.0, "") for s in curve.seeds]
+    row = curve.choose_search(10, policy, pre, post)
+    assert "confirm_gain" not in row and policy.config.search_chosen is False
+    assert policy.config.search_reason.endswith("gain -50.0 points, 95% lower bound -50.0: BC's action")
 
 
 def test_validation_keeps_the_search_only_beyond_the_episodes_noise():

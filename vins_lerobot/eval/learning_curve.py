@@ -87,6 +87,8 @@ class LearningCurve:
         exclude = dataset_seeds(Path(dataset_root))
         self.task = get_task(load_info(Path(dataset_root)).get(PROVENANCE_KEY, {}).get("env_id", ""))
         self.seeds = evaluation_seeds(n_episodes, exclude, VALIDATION_SEED_STREAM)
+        # The next n_episodes of the stream: a search that wins on self.seeds must win again on these to be kept.
+        self.confirm_seeds = evaluation_seeds(2 * n_episodes, exclude, VALIDATION_SEED_STREAM)[n_episodes:]
         # Held-out expert episodes for V's bias: rolled out at the first evaluation, not at start-up.
         self._heldout_args = (dataset_root, exclude, policy_cfg, preprocessor) if policy_cfg.type == "vins" else None
         self._heldout = None
@@ -139,37 +141,51 @@ class LearningCurve:
         self.write()
         return row
 
-    def success(self, policy, preprocessor, postprocessor, outcomes: bool = False) -> dict:
-        """The policy's success on the validation episodes: at any step, and held at the last step (with
-        `outcomes`, each episode's mean of the two, in the seeds' order, under "outcomes")."""
+    def success(self, policy, preprocessor, postprocessor, seeds: list[int] | None = None) -> dict:
+        """The policy's success on the validation episodes (or `seeds`): at any step, and held at the last step."""
+        return success_rates(self.outcomes(policy, preprocessor, postprocessor, seeds))
+
+    def outcomes(self, policy, preprocessor, postprocessor, seeds: list[int] | None = None) -> list:
+        """The policy's episode records on the validation seeds (or `seeds`), in their order."""
+        seeds = self.seeds if seeds is None else seeds
         records = []
-        for i in range(0, len(self.seeds), BATCH_ENVS):
-            batch = self.seeds[i:i + BATCH_ENVS]
-            records += run_episodes(policy, preprocessor, postprocessor, self.task, batch, envs=self._envs)
-        rates = {"success_rate": float(np.mean([r.success for r in records])),
-                 "final_success_rate": float(np.mean([r.final_success for r in records]))}
-        if outcomes:
-            rates["outcomes"] = np.array([(r.success + r.final_success) / 2 for r in records], dtype=float)
-        return rates
+        for i in range(0, len(seeds), BATCH_ENVS):
+            records += run_episodes(policy, preprocessor, postprocessor, self.task, seeds[i:i + BATCH_ENVS],
+                                    envs=self._envs)
+        return records
+
+    def compare_search(self, policy, preprocessor, postprocessor, seeds: list[int]) -> tuple[dict, dict, float, float]:
+        """The search's and BC's own action's success on the same episodes, the search's gain and its lower bound."""
+        records = {}
+        for searches in (True, False):
+            policy.config.search_chosen = searches
+            records[searches] = self.outcomes(policy, preprocessor, postprocessor, seeds)
+        gain, lower = search_gain(episode_scores(records[True]), episode_scores(records[False]))
+        return success_rates(records[True]), success_rates(records[False]), gain, lower
 
     def choose_search(self, step: int, policy, preprocessor, postprocessor) -> dict:
         """search=auto: roll out the search and BC's own action on the same validation episodes; keep the search only
-        where its gain (`search_gain`) is above 0 with a one-sided 95% bound and at least SEARCH_MIN_GAIN. The row's
-        success is the chosen one's."""
-        scores = {}
-        for searches in (True, False):
-            policy.config.search_chosen = searches
-            scores[searches] = self.success(policy, preprocessor, postprocessor, outcomes=True)
-        on, off = scores[True], scores[False]
-        gain, lower = search_gain(on.pop("outcomes"), off.pop("outcomes"))
+        where its gain (`search_gain`) is above 0 with a one-sided 95% bound and at least SEARCH_MIN_GAIN, and again
+        on as many fresh episodes (`confirm_seeds`): one set's win by chance, checked at every step of the stopping
+        rule, would otherwise keep a search that loses. The row's success is the chosen one's on the first set."""
+        on, off, gain, lower = self.compare_search(policy, preprocessor, postprocessor, self.seeds)
         chosen = keeps_search(gain, lower)
+        reason = (f"validation at step {step} on {len(self.seeds)} episodes (any step / held at the end): the search"
+                  f" {100 * on['success_rate']:.0f}% / {100 * on['final_success_rate']:.0f}%, BC's action"
+                  f" {100 * off['success_rate']:.0f}% / {100 * off['final_success_rate']:.0f}%; the search's gain"
+                  f" {100 * gain:+.1f} points, 95% lower bound {100 * lower:+.1f}")
+        row = {}
+        if chosen:
+            *_, confirm_gain, confirm_lower = self.compare_search(policy, preprocessor, postprocessor,
+                                                                  self.confirm_seeds)
+            chosen = keeps_search(confirm_gain, confirm_lower)
+            reason += (f"; on {len(self.confirm_seeds)} fresh episodes {100 * confirm_gain:+.1f} points, 95% lower"
+                       f" bound {100 * confirm_lower:+.1f} ({'confirmed' if chosen else 'not confirmed'})")
+            row = {"confirm_gain": confirm_gain, "confirm_gain_lower": confirm_lower}
         verdict = "the search" if chosen else "BC's action"
-        policy.set_search_choice(chosen, (
-            f"validation at step {step} on {len(self.seeds)} episodes (any step / held at the end): the search"
-            f" {100 * on['success_rate']:.0f}% / {100 * on['final_success_rate']:.0f}%, BC's action"
-            f" {100 * off['success_rate']:.0f}% / {100 * off['final_success_rate']:.0f}%; the search's gain"
-            f" {100 * gain:+.1f} points, 95% lower bound {100 * lower:+.1f}: {verdict}"))
-        return {**scores[chosen], "search_chosen": float(chosen), "search_gain": gain, "search_gain_lower": lower,
+        policy.set_search_choice(chosen, f"{reason}: {verdict}")
+        return {**(on if chosen else off), "search_chosen": float(chosen), "search_gain": gain,
+                "search_gain_lower": lower, **row,
                 "search_success_rate": on["success_rate"], "search_final_success_rate": on["final_success_rate"],
                 "prior_success_rate": off["success_rate"], "prior_final_success_rate": off["final_success_rate"]}
 
@@ -182,6 +198,17 @@ class LearningCurve:
         """learning_curve.csv and .png, each written beside and renamed into place."""
         write_csv(self.path, self.rows)
         plot_curves({self.title: self.rows}, self.path.with_name(CURVE_PNG))
+
+
+def success_rates(records: list) -> dict:
+    """Success at any step and held at the last step, as fractions of the episodes."""
+    return {"success_rate": float(np.mean([r.success for r in records])),
+            "final_success_rate": float(np.mean([r.final_success for r in records]))}
+
+
+def episode_scores(records: list) -> np.ndarray:
+    """Each episode's mean of success at any step and held at the end: the search's gain is measured on these."""
+    return np.array([(r.success + r.final_success) / 2 for r in records], dtype=float)
 
 
 def read_curve(path: Path) -> list[dict]:

@@ -38,6 +38,7 @@ from vins_lerobot.study.settings import (
     PERTURB_TASKS,
     PERTURBATIONS,
     REGIMES,
+    SEARCH_ALWAYS_METHOD,
     TABLE1_METHODS,
     VARIANTS,
     Profile,
@@ -96,7 +97,8 @@ class Job(TrainingJob):
                                                                if v == self.variant]
         if self.part == "demos":
             return [m for m in names if m in DEMO_CURVE_METHODS]
-        return [m for m in names if m in TABLE1_METHODS + [MARGIN_METHOD]] if self.task == "reach" else names
+        reach = [*TABLE1_METHODS, SEARCH_ALWAYS_METHOD, MARGIN_METHOD]
+        return [m for m in names if m in reach] if self.task == "reach" else names
 
     @property
     def trials(self) -> int:
@@ -270,7 +272,26 @@ def finished_result(job: Job) -> dict | None:
     if not job.result_path.exists():
         return None
     result = json.loads(job.result_path.read_text())
-    return None if is_vins(job) and "search" not in result else result
+    if is_vins(job) and ("search" not in result or kept_an_unconfirmed_search(job, result)):
+        return None
+    return result
+
+
+def kept_an_unconfirmed_search(job: Job, result: dict) -> bool:
+    """A search=auto result whose validation kept the search at some step without fresh episodes confirming it (the
+    rule before confirmation): the checkpoint, and the step the stopping rule chose, may differ under today's rule.
+    One that refused at every step is today's result too, since confirmation only ever refuses."""
+    reason = result["search"].get("search_reason") or ""
+    if result["search"].get("search") != "auto" or not reason.startswith("validation at step"):
+        return False  # searches always or never, or chosen on held-out demonstrations: no validation episodes
+    if result["search"].get("search_chosen"):
+        return "(confirmed)" not in reason
+    from vins_lerobot.eval.learning_curve import CURVE_CSV, read_curve
+
+    curve = job.run_dir / CURVE_CSV
+    if not curve.is_file():
+        return True  # the curve that says which steps kept the search is gone: train again
+    return any(r.get("search_chosen") == 1.0 and "confirm_gain" not in r for r in read_curve(curve))
 
 
 def search_record(checkpoint: Path) -> dict:

@@ -19,6 +19,8 @@ SEARCH = {"search": "on"}
 METHODS = {
     "BC": ("bc", {}, False),
     "VINS": ("vins", {}, False),
+    # The paper's induced policy on the default's checkpoint: what search=auto kept or refused.
+    "VINS, search always on": ("vins", SEARCH, False),
     "VINS w/o BC (a0 = 0)": ("vins", {**SEARCH, "use_bc_prior": False, "alpha": 1.0}, False),
     "VINS w/ oracle model w/o BC": ("vins", {**SEARCH, "use_bc_prior": False, "alpha": 1.0, "n_candidates": "K_ORACLE"},
                                     True),
@@ -45,6 +47,7 @@ METAWORLD_EXTRA_METHODS = {METAWORLD_SEARCH_ALWAYS: ("vins_always", {"n_candidat
                            METAWORLD_PAPER: ("vins_paper", {}, False)}
 TABLE1_METHODS = ["BC", "VINS"]
 MARGIN_METHOD = "VINS, search margin 0.1"
+SEARCH_ALWAYS_METHOD = "VINS, search always on"
 PAPER = {  # success %, mean and std over 10 seeds (Luo et al. 2020, Tables 1-2)
     "BC": {"reach_10": (98.6, 0.1), "pick_100": (66.8, 1.1), "pick_200": (82.0, 0.8), "push_100": (37.3, 1.1), "push_200": (51.3, 0.6)},
     "VINS": {"reach_10": (99.3, 0.1), "pick_100": (75.7, 1.0), "pick_200": (84.0, 0.5), "push_100": (44.0, 1.5), "push_200": (55.2, 0.7)},

@@ -26,6 +26,7 @@ from vins_lerobot.study.settings import (
     PAPER_DATASETS,
     PEER_METHODS,
     PERTURBATIONS,
+    SEARCH_ALWAYS_METHOD,
     TABLE1_METHODS,
     TASK_TITLES,
 )
@@ -116,14 +117,17 @@ def _seeds(table: dict, key: tuple) -> str:
 
 def table1_markdown(table: dict, regime: str) -> str:
     header = ["setting", "seeds x episodes", "measure", "BC", "VINS", "VINS - BC [95% CI]", "verdict",
-              "VINS, search margin 0.1", "margin - BC [95% CI]", "verdict", "paper BC", "paper VINS"]
+              SEARCH_ALWAYS_METHOD, "always on - BC [95% CI]", "verdict", "VINS, search margin 0.1",
+              "margin - BC [95% CI]", "verdict", "paper BC", "paper VINS"]
     rows = []
     for d in _datasets(table, regime, TABLE1_METHODS):
         for measure, words in MEASURES.items():
-            bc, vins, margin = ((regime, d, m, None) for m in ("BC", "VINS", MARGIN_METHOD))
+            bc, vins, always, margin = ((regime, d, m, None) for m in ("BC", "VINS", SEARCH_ALWAYS_METHOD,
+                                                                        MARGIN_METHOD))
             paper = [PAPER.get(m, {}).get(d) for m in TABLE1_METHODS] if measure == "success" else [None, None]
             rows.append([_title(d), _seeds(table, vins), words, _rate_cell(table.get(bc), measure),
                          _rate_cell(table.get(vins), measure), *_diff_cells(table, vins, bc, measure),
+                         _rate_cell(table.get(always), measure), *_diff_cells(table, always, bc, measure),
                          _rate_cell(table.get(margin), measure), *_diff_cells(table, margin, bc, measure),
                          *(_paper_cell(p) for p in paper)])
     return "\n".join(markdown_table(header, rows))
