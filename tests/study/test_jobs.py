@@ -266,3 +266,29 @@ def test_a_result_renamed_from_another_variant_does_not_take_that_variants_check
     assert own_checkpoint(always, result) is None and not unfinished(always)
     own = {"methods": {"VINS": {"policy_path": theirs}}, "search": {}}
     assert own_checkpoint(vins, own) == Path(theirs)
+
+
+def test_a_search_kept_without_confirmation_makes_a_vins_result_retrain(tmp_path):
+    from vins_lerobot.atomic import write_csv
+    from vins_lerobot.study.jobs import Job, finished_result, write_json
+
+    job = Job("push", 3, "clean", "vins", 0, str(tmp_path), {}, part="tables")
+    reason = "validation at step 5 on 2 episodes (any step / held at the end): the search 50% / 50%, BC's action"
+
+    def result(chosen: bool, why: str, curve: list[dict] | None) -> dict | None:
+        shutil.rmtree(job.run_dir, ignore_errors=True)
+        if curve is not None:
+            job.run_dir.mkdir(parents=True)
+            write_csv(job.run_dir / "learning_curve.csv", curve)
+        write_json(job.result_path, {"methods": {}, "search": {"search": "auto", "search_chosen": chosen,
+                                                                "search_reason": why}})
+        return finished_result(job)
+
+    refused, kept = {"step": 5, "search_chosen": 0.0}, {"step": 5, "search_chosen": 1.0}
+    confirmed = {**kept, "confirm_gain": 0.5, "confirm_gain_lower": 0.1}
+    assert result(True, f"{reason}; on 2 fresh episodes +50.0 points (confirmed): the search", [confirmed])
+    assert result(True, f"{reason}: the search", [kept]) is None  # kept by one set of episodes alone
+    assert result(False, f"{reason}: BC's action", [refused, {**refused, "step": 10}])  # refused at every step
+    assert result(False, f"{reason}: BC's action", [kept, {**refused, "step": 10}]) is None  # kept at another step
+    assert result(False, f"{reason}: BC's action", None) is None  # which steps kept it is unknown
+    assert result(False, "held-out demonstrations (2 episodes ...): BC's action", None)  # no env, no validation
