@@ -40,8 +40,9 @@ def main() -> None:
         sys.exit(f"error: no dataset at {a.dataset}; run `make demo` (or pipelines/make_demos.py) first")
     if min(a.steps, a.calls, a.episodes) < 1:
         sys.exit("error: --steps, --calls and --episodes must be >= 1")
+    from vins_lerobot.data.features import observation_batch
     from vins_lerobot.envs.fetch import get_task, make_env
-    from vins_lerobot.eval.rollout import observation_batch, run_episodes
+    from vins_lerobot.eval.rollout import run_episodes
     from vins_lerobot.study.settings import DIFFUSION_FIELDS, PEER_BATCH_SIZES, STANDARD
 
     torch.set_num_threads(1)

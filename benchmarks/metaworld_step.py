@@ -42,8 +42,8 @@ def main() -> None:
 
     import vins_lerobot.policies  # noqa: F401
     from vins_lerobot.data.demos import DemoConfig, make_demos
+    from vins_lerobot.data.features import observation_batch
     from vins_lerobot.envs.tasks import get_task, make_env
-    from vins_lerobot.eval.rollout import observation_batch
     from vins_lerobot.policies.bc.configuration_bc import BcConfig
     from vins_lerobot.policies.presets import METAWORLD_N_CANDIDATES
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig

@@ -43,8 +43,8 @@ def main() -> None:
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     import vins_lerobot.policies  # noqa: F401
+    from vins_lerobot.data.features import observation_batch
     from vins_lerobot.envs.fetch import get_task, make_env
-    from vins_lerobot.eval.rollout import observation_batch
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
     from vins_lerobot.policies.vins.modeling_vins import VinsPolicy
 

@@ -26,8 +26,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.policies.factory import make_policy, make_pre_post_processors  # noqa: E402
 
 from vins_lerobot.cli import ArgumentParser  # noqa: E402
+from vins_lerobot.data.features import observation_batch  # noqa: E402
 from vins_lerobot.envs.fetch import get_task, make_env  # noqa: E402
-from vins_lerobot.eval.rollout import observation_batch  # noqa: E402
 from vins_lerobot.policies.vins.configuration_vins import DEFAULT_N_CANDIDATES, VinsConfig  # noqa: E402
 from vins_lerobot.training.in_memory import load_training_tensors, normalised_tensors, train  # noqa: E402
 

@@ -64,8 +64,8 @@ def test_the_oracle_takes_the_candidate_whose_simulated_next_state_v_ranks_highe
     import torch
 
     from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.data.features import observation_batch
     from vins_lerobot.eval.oracle import oracle_induced_action
-    from vins_lerobot.eval.rollout import observation_batch
 
     policy, preprocessor, _ = load_policy(trained_checkpoints["vins"], {"n_candidates": 8, "search_margin": 0.0})
     task, envs, observations = get_task("push"), [make_env("push") for _ in range(3)], []

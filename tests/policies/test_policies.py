@@ -9,8 +9,8 @@ import torch
 from lerobot.policies.factory import get_policy_class
 
 from vins_lerobot.checkpoints import load_policy
+from vins_lerobot.data.features import observation_batch
 from vins_lerobot.envs.fetch import get_task, make_env
-from vins_lerobot.eval.rollout import observation_batch
 from vins_lerobot.training.in_memory import train
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -94,7 +94,7 @@ def test_local_pool_and_ray_give_identical_results(tiny_jobs):
     finally:
         ray.shutdown()
     a, b = comparable(Path(local_jobs[0].root)), comparable(Path(ray_jobs[0].root))
-    assert len(a) == 3 + 7  # three job results, seven evaluations (BC; five on vins; w/o NS)
+    assert len(a) == 3 + 8  # three job results, eight evaluations (BC; six on vins; w/o NS)
     assert a == b
 
 
@@ -270,7 +270,7 @@ def test_a_result_renamed_from_another_variant_does_not_take_that_variants_check
 
 def test_a_search_kept_without_confirmation_makes_a_vins_result_retrain(tmp_path):
     from vins_lerobot.atomic import write_csv
-    from vins_lerobot.study.jobs import Job, finished_result, write_json
+    from vins_lerobot.study.jobs import SEARCH_RULE, Job, finished_result, write_json
 
     job = Job("push", 3, "clean", "vins", 0, str(tmp_path), {}, part="tables")
     reason = "validation at step 5 on 2 episodes (any step / held at the end): the search 50% / 50%, BC's action"
@@ -292,3 +292,7 @@ def test_a_search_kept_without_confirmation_makes_a_vins_result_retrain(tmp_path
     assert result(False, f"{reason}: BC's action", [kept, {**refused, "step": 10}]) is None  # kept at another step
     assert result(False, f"{reason}: BC's action", None) is None  # which steps kept it is unknown
     assert result(False, "held-out demonstrations (2 episodes ...): BC's action", None)  # no env, no validation
+    job.result_path.write_text(json.dumps({"methods": {}, "search": {"search": "auto", "search_chosen": False,
+                                                                      "search_reason": f"{reason}: BC's action",
+                                                                      "rule": SEARCH_RULE}}))
+    assert finished_result(job)  # written under today's rule: its curve is not needed

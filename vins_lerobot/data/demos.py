@@ -14,7 +14,8 @@ from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
 from vins_lerobot.disk import NoSpace, check_space
-from vins_lerobot.envs.tasks import get_task, make_env, make_expert
+from vins_lerobot.envs.tasks import get_task, make_env
+from vins_lerobot.experts import make_expert
 from vins_lerobot.seeds import reset_seeds
 
 PROVENANCE_KEY = "vins_lerobot"  # the key of our record in meta/info.json
@@ -112,13 +113,6 @@ def validate(cfg: DemoConfig) -> None:
 META_BYTES = 100_000  # info.json, stats.json, the tasks' and episodes' tables: 100 kB measured on a 1-episode dataset
 
 
-def episode_steps(task) -> int:
-    """The steps of every episode of a task (its time limit: the scripted demonstrations act for all of them)."""
-    from vins_lerobot.envs import fetch, metaworld
-
-    return metaworld.EPISODE_STEPS if task.family == metaworld.FAMILY else fetch.EPISODE_STEPS
-
-
 def dataset_bytes(features: dict, frames: int) -> float:
     """A lower bound on a dataset's size on disk: 4 bytes a value of every non-video feature a frame (parquet
     barely compresses simulator floats), LeRobot's five index columns, and the meta files; videos add more."""
@@ -157,7 +151,7 @@ def _make_demos(cfg: DemoConfig, progress: bool) -> DemoReport:
     out = cfg.resolved_out()
     try:
         check_space(out, dataset_bytes(demo_features(task, cfg.video_size if cfg.video else None),
-                                       cfg.n * episode_steps(task)), f"a dataset of {cfg.n} episode{'s' * (cfg.n != 1)}", "--out")
+                                       cfg.n * task.episode_steps), f"a dataset of {cfg.n} episode{'s' * (cfg.n != 1)}", "--out")
     except NoSpace as e:
         raise DemoError(str(e)) from None
     if cfg.video:

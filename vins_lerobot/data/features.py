@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vins_lerobot.envs import metaworld
-from vins_lerobot.envs.fetch import ACHIEVED_GOAL_NAMES, ACTION_NAMES, GOAL_NAMES, OBS_ACHIEVED_GOAL
+from vins_lerobot.envs.fetch import OBS_ACHIEVED_GOAL  # noqa: F401  (a dataset key; importers read it from here)
 
 OBS_STATE = "observation.state"  # the env's `observation` vector
 # desired_goal, under LeRobot's key for what the robot's state does not hold: stock policies (Diffusion) read it
@@ -25,30 +24,25 @@ DEFAULT_VIDEO_SIZE = 128  # pixels, square
 
 def observation_features(task) -> dict[str, dict]:
     """The observation features of a task's datasets, in the order `observation_frames` gives them."""
-    if task.family == metaworld.FAMILY:
-        return {
-            OBS_STATE: {"dtype": "float32", "shape": (metaworld.STATE_DIMS,), "names": list(metaworld.STATE_NAMES)},
-            OBS_GOAL: {"dtype": "float32", "shape": (len(metaworld.ENVIRONMENT_STATE_NAMES),),
-                       "names": list(metaworld.ENVIRONMENT_STATE_NAMES)},
-        }
-    return {
-        OBS_STATE: {"dtype": "float32", "shape": (task.state_dim,), "names": list(task.state_names)},
-        OBS_GOAL: {"dtype": "float32", "shape": (3,), "names": list(GOAL_NAMES)},
-        OBS_ACHIEVED_GOAL: {"dtype": "float32", "shape": (3,), "names": list(ACHIEVED_GOAL_NAMES)},
-    }
+    return task.observation_features()
 
 
 def observation_frames(task, obs) -> dict[str, np.ndarray]:
-    """One env observation as the dataset's observation features (Fetch: a dict; Meta-World: the 39-dim vector)."""
-    if task.family == metaworld.FAMILY:
-        obs = np.asarray(obs, dtype=np.float32)
-        return {OBS_STATE: obs[:metaworld.STATE_DIMS], OBS_GOAL: obs[metaworld.STATE_DIMS:]}
-    return {OBS_STATE: obs["observation"], OBS_GOAL: obs["desired_goal"], OBS_ACHIEVED_GOAL: obs["achieved_goal"]}
+    """One env observation as the dataset's observation features."""
+    return task.observation_frames(obs)
+
+
+def observation_batch(task, observations: list) -> dict:
+    """Env observations -> the dataset's feature keys, batched as float32 tensors."""
+    import torch
+
+    frames = [observation_frames(task, o) for o in observations]
+    return {k: torch.as_tensor(np.stack([f[k] for f in frames]), dtype=torch.float32) for k in frames[0]}
 
 
 def demo_features(task, video_size: int | None = None) -> dict[str, dict]:
     """Features of a demonstration dataset of `task`; `video_size` adds the camera stream."""
-    action_names = list(metaworld.ACTION_NAMES if task.family == metaworld.FAMILY else ACTION_NAMES)
+    action_names = list(task.action_names)
     features = {
         **observation_features(task),
         ACTION: {"dtype": "float32", "shape": (task.action_dim,), "names": action_names},

@@ -15,6 +15,7 @@ from vins_lerobot.envs.simulate import candidate_steps
 OBS_ACHIEVED_GOAL = "observation.achieved_goal"  # the datasets' key for achieved_goal (data/features.py imports it)
 
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
+FAMILY = "fetch"
 FPS = 25
 ACTION_DIM = 4
 ACTION_SCALE = 0.05  # m: one unit of dx, dy or dz moves the gripper's mocap target this far
@@ -60,7 +61,7 @@ class FetchTask:
     state_names: tuple[str, ...]
     has_object: bool
     instruction: str  # the LeRobot `task` string of every frame
-    family: str = "fetch"
+    family: str = FAMILY
     fps: int = FPS
     episode_steps: int = EPISODE_STEPS
     action_dim: int = ACTION_DIM
@@ -70,6 +71,23 @@ class FetchTask:
     @property
     def state_dim(self) -> int:
         return len(self.state_names)
+
+    action_names: tuple[str, ...] = tuple(ACTION_NAMES)
+    relabels_goals: bool = True  # the goal is a position the achieved goal can be relabelled with (HER)
+
+    def observation_features(self) -> dict[str, dict]:
+        """The observation features of the task's datasets, in the order `observation_frames` gives them."""
+        return {
+            OBS_STATE: {"dtype": "float32", "shape": (self.state_dim,), "names": list(self.state_names)},
+            OBS_ENV_STATE: {"dtype": "float32", "shape": (3,), "names": list(GOAL_NAMES)},
+            OBS_ACHIEVED_GOAL: {"dtype": "float32", "shape": (3,), "names": list(ACHIEVED_GOAL_NAMES)},
+        }
+
+    @staticmethod
+    def observation_frames(obs: dict) -> dict[str, np.ndarray]:
+        """One env observation (a dict) as the dataset's observation features."""
+        return {OBS_STATE: obs["observation"], OBS_ENV_STATE: obs["desired_goal"],
+                OBS_ACHIEVED_GOAL: obs["achieved_goal"]}
 
     @staticmethod
     def success(info: dict) -> bool:

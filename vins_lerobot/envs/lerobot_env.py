@@ -20,7 +20,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
-from vins_lerobot.envs import metaworld
+from vins_lerobot.envs import fetch, metaworld
 from vins_lerobot.envs.fetch import FPS, TASKS, get_task, make_env
 
 GYM_NAMESPACE = "vins_lerobot"
@@ -188,5 +188,9 @@ class MetaWorldStateEnvConfig(EnvConfig):
     def gym_kwargs(self) -> dict:
         return {"render_mode": self.render_mode, "width": self.render_size, "height": self.render_size}
 
+
+# A task family -> the LeRobot env config of one of its tasks.
+ENV_CONFIGS = {fetch.FAMILY: lambda task: FetchEnvConfig(task=task.env_id),
+               metaworld.FAMILY: lambda task: MetaWorldStateEnvConfig(task=task.name)}
 
 register_gym_ids()

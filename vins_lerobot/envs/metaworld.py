@@ -1,4 +1,5 @@
-"""Meta-World v3 tasks with state observations: the env, its feature layout and names, and its scripted experts.
+"""Meta-World v3 tasks with state observations: the env, its feature layout and names
+(its scripted experts are in experts/metaworld.py).
 
 The 39-dim observation is split as LeRobot splits it: `observation.state` is the hand position and gripper
 opening (LeRobot's `agent_pos`, obs[:4]); `observation.environment_state` is the rest (the objects, the previous
@@ -54,13 +55,13 @@ OBJECTLESS = {"reach-v3"}  # tasks whose first object slot holds no object the h
 
 
 @cache
-def _lerobot_config() -> dict:
+def lerobot_task_tables() -> dict:
     """LeRobot's own table of Meta-World tasks: descriptions and the scripted policy of each."""
     return json.loads(resources.files("lerobot.envs").joinpath("metaworld_config.json").read_text())
 
 
 def task_names() -> list[str]:
-    return sorted(_lerobot_config()["TASK_POLICY_MAPPING"])
+    return sorted(lerobot_task_tables()["TASK_POLICY_MAPPING"])
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,25 @@ class MetaWorldTask:
 
     @property
     def instruction(self) -> str:
-        return _lerobot_config()["TASK_DESCRIPTIONS"].get(self.name, self.name)
+        return lerobot_task_tables()["TASK_DESCRIPTIONS"].get(self.name, self.name)
+
+    action_names: tuple[str, ...] = tuple(ACTION_NAMES)
+    relabels_goals: bool = False  # the goal is not the achieved position of anything HER could relabel with
+
+    @staticmethod
+    def observation_features() -> dict[str, dict]:
+        """The observation features of the task's datasets, in the order `observation_frames` gives them."""
+        return {
+            OBS_STATE: {"dtype": "float32", "shape": (STATE_DIMS,), "names": list(STATE_NAMES)},
+            OBS_ENV_STATE: {"dtype": "float32", "shape": (len(ENVIRONMENT_STATE_NAMES),),
+                            "names": list(ENVIRONMENT_STATE_NAMES)},
+        }
+
+    @staticmethod
+    def observation_frames(obs: np.ndarray) -> dict[str, np.ndarray]:
+        """One env observation (the 39-dim vector) as the dataset's observation features."""
+        obs = np.asarray(obs, dtype=np.float32)
+        return {OBS_STATE: obs[:STATE_DIMS], OBS_ENV_STATE: obs[STATE_DIMS:]}
 
     @staticmethod
     def success(info: dict) -> bool:
@@ -179,7 +198,7 @@ def _free_object_joint(name: str) -> int | None:
 def get_task(name_or_env_id: str) -> MetaWorldTask:
     """`push-v3` or `metaworld/push-v3`."""
     name = name_or_env_id.removeprefix(f"{FAMILY}/")
-    if name not in _lerobot_config()["TASK_POLICY_MAPPING"]:
+    if name not in lerobot_task_tables()["TASK_POLICY_MAPPING"]:
         raise ValueError(f"unknown Meta-World task {name_or_env_id!r}; choose one of: "
                          + ", ".join(f"{FAMILY}/{n}" for n in task_names()))
     return MetaWorldTask(name)
@@ -231,20 +250,3 @@ class MetaWorldEnv(gym.Env):
 
 def make_env(task: MetaWorldTask | str, render_mode: str | None = None, **kwargs) -> MetaWorldEnv:
     return MetaWorldEnv(task.name if isinstance(task, MetaWorldTask) else task, render_mode=render_mode, **kwargs)
-
-
-class MetaWorldExpert:
-    """Meta-World's scripted policy of a task (the one LeRobot maps it to), as a function of one observation."""
-
-    version = "metaworld-3.0.0"
-
-    def __init__(self, task: MetaWorldTask):
-        from metaworld import policies
-
-        self.name = _lerobot_config()["TASK_POLICY_MAPPING"][task.name]
-        self.policy = getattr(policies, self.name)()
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "Constant(s) may be too high": the env clips to [-1, 1], as do we
-            return np.asarray(self.policy.get_action(np.asarray(obs, dtype=np.float64)), dtype=np.float64)

@@ -28,9 +28,10 @@ from vins_lerobot.checkpoints import (
 from vins_lerobot.cli import as_completed
 from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
 from vins_lerobot.data.demos import dataset_seeds
-from vins_lerobot.envs.tasks import get_task, make_expert
+from vins_lerobot.envs.tasks import get_task
 from vins_lerobot.eval.perturb import Perturbation
 from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, run_episodes
+from vins_lerobot.experts import make_expert
 from vins_lerobot.seeds import EVAL_SEED_STREAM, evaluation_seeds
 
 BATCH_ENVS = 10  # episodes stepped together; fixed, so results do not depend on the number of workers

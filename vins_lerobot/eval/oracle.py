@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import torch
 
+from vins_lerobot.data.features import observation_batch
+
 
 @torch.no_grad()
 def oracle_induced_action(policy, preprocessor, task, envs: list, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """VINS's induced action with V scoring simulated next states instead of M's predictions."""
-    from vins_lerobot.eval.rollout import observation_batch
-
     c = policy.config
     s, g = c.state(batch), c.goal(batch)  # normalised
     candidates = policy.candidates(s, g)  # (B, k, m)

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from vins_lerobot.data.features import observation_frames
+from vins_lerobot.data.features import observation_batch
 from vins_lerobot.envs.tasks import make_env
 
 MOVED_DISTANCE = 0.01  # m: less than this, the object was never moved
@@ -29,7 +29,7 @@ class EpisodeRecord:
 
 
 def classify(first_success: int | None, final_success: bool, object_path: np.ndarray | None,
-             off_table_z: float = 0.3) -> str:
+             off_table_z: float | None = 0.3) -> str:
     """Where an episode ended up; for Reach (no object) only the success classes and 'moved_not_to_goal'."""
     if final_success:
         return "success"
@@ -41,12 +41,6 @@ def classify(first_success: int | None, final_success: bool, object_path: np.nda
         if np.linalg.norm(object_path - object_path[0], axis=1).max() < MOVED_DISTANCE:
             return "never_moved_object"
     return "moved_not_to_goal"
-
-
-def observation_batch(task, observations: list) -> dict[str, torch.Tensor]:
-    """Env observations -> the dataset's feature keys, batched."""
-    frames = [observation_frames(task, o) for o in observations]
-    return {k: torch.as_tensor(np.stack([f[k] for f in frames]), dtype=torch.float32) for k in frames[0]}
 
 
 @torch.no_grad()
@@ -108,7 +102,8 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
                 done = terminated or truncated
         return [
             EpisodeRecord(seeds[i], first_success[i] is not None, final[i], first_success[i], float(returns[i]),
-                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None, task.off_table_z))
+                          classify(first_success[i], final[i], np.asarray(paths[i]) if paths else None,
+                                   task.off_table_z if paths else None))
             for i in range(n)
         ]
     finally:
@@ -117,4 +112,4 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
                 env.close()
 
 
-__all__ = ["OUTCOMES", "EpisodeRecord", "classify", "observation_batch", "run_episodes"]
+__all__ = ["OUTCOMES", "EpisodeRecord", "classify", "run_episodes"]

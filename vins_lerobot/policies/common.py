@@ -60,7 +60,7 @@ class StatePolicyConfig(PreTrainedConfig):
     registered itself).
 
     Inputs are read from the dataset's features: `state_keys` (every `observation.*` state vector but the goal,
-    concatenated) and `goal_key`; a task preset (`policies/presets.py`, chosen by the dataset's `robot_type`) fills
+    concatenated) and `goal_key`; a task preset (`policies/presets.py`, chosen by the dataset's feature names) fills
     what is left unset. Each is normalised by the dataset's mean and std in the preprocessor (saved beside the
     weights); stds below `min_std` are raised to it, since some dims are constant in the demonstrations (Push's
     fingers) and would otherwise blow up off them. Actions are min-max normalised to [-1, 1] unless the preset
@@ -68,6 +68,9 @@ class StatePolicyConfig(PreTrainedConfig):
     """
 
     n_obs_steps: int = 1
+    # The task preset that fills the fields below left unset (policies/presets.py). None: the one whose feature names
+    # the dataset has, or "none"; the checkpoint records which.
+    preset: str | None = None
     # The state features, concatenated in this order. None: the preset's, else every observation.* state feature
     # of the dataset but the goal (resolved when the policy is built on the dataset).
     state_keys: list[str] | None = None
@@ -121,17 +124,23 @@ class StatePolicyConfig(PreTrainedConfig):
         if self.action_normalization is not None and self.action_normalization not in ACTION_NORMALIZATIONS:
             raise ValueError(f"action_normalization must be one of {ACTION_NORMALIZATIONS}, got"
                              f" {self.action_normalization!r}")
+        from vins_lerobot.policies.presets import FETCH, NO_PRESET, PRESETS
+
+        if self.preset is not None and self.preset != NO_PRESET and self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {[*PRESETS, NO_PRESET]} (or unset: chosen by the dataset's"
+                             f" feature names), got {self.preset!r}")
         if self.state_key is not None and self.state_keys is None:  # an older checkpoint: every one was Fetch's
             self.state_keys = [self.state_key]
-            self.apply_preset("fetch")
+            self.preset = FETCH
+            self.apply_preset(FETCH)
 
     n_networks = 1  # MLPs of hidden_dim x n_hidden_layers the policy holds (sizes its memory check)
 
-    def apply_preset(self, robot_type: str | None) -> None:
-        """Fill the fields left unset (None) from the task preset of `robot_type`, if there is one."""
-        from vins_lerobot.policies.presets import preset_for
+    def apply_preset(self, preset: str | None) -> None:
+        """Fill the fields left unset (None) from the task preset named `preset`, if there is one."""
+        from vins_lerobot.policies.presets import preset_fields
 
-        for name, value in preset_for(robot_type).items():
+        for name, value in preset_fields(preset).items():
             if hasattr(self, name) and getattr(self, name) is None:
                 setattr(self, name, copy.deepcopy(value))
 
@@ -141,7 +150,11 @@ class StatePolicyConfig(PreTrainedConfig):
         for key in [k for k in self.input_features if (features.get(k) or {}).get("dtype") == "string"]:
             del self.input_features[key]  # text beside the state (a note, a language instruction) is no state vector
         if self.state_keys is None:
-            self.apply_preset(getattr(dataset_meta, "robot_type", None))
+            from vins_lerobot.policies.presets import NO_PRESET, matching_preset
+
+            if self.preset is None:
+                self.preset = matching_preset(features) or NO_PRESET
+            self.apply_preset(self.preset)
         vectors = self.vector_features
         if self.state_keys is None:
             if self.goal_key is None:

@@ -177,7 +177,7 @@ def state_unnormaliser(preprocessor):
 def replay_rollouts(policy, preprocessor, postprocessor, task, seeds: list[int], out: Path,
                     value_maps: ValueMapRequest | None = None) -> dict:
     """Roll the policy out once per seed and record it; for vins also V(s) and its candidates."""
-    from vins_lerobot.eval.rollout import observation_batch
+    from vins_lerobot.data.features import observation_batch
 
     is_vins = policy.config.type == "vins"
     unnormalise = state_unnormaliser(preprocessor) if is_vins else None

@@ -211,7 +211,8 @@ def update_step(policy, optimizers, online: ReplayBuffer, offline: ReplayBuffer,
 
 def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     """Run (or resume) the RLPD-style peer into cfg.output_dir; returns its learning curve and throughput."""
-    from vins_lerobot.eval.rollout import observation_batch, run_episodes
+    from vins_lerobot.data.features import observation_batch
+    from vins_lerobot.eval.rollout import run_episodes
 
     torch.set_num_threads(1)
     task, root = validate(cfg)

@@ -137,7 +137,7 @@ def validate(cfg: RLConfig) -> tuple:
         check_policy_matches_task(config, task, Path(cfg.policy_path))
     except (CheckpointError, IncompleteDatasetError, ValueError) as e:
         raise RLError(str(e)) from None
-    if cfg.her_k and (task.family != "fetch" or config.get("reward", "success") != "success"):
+    if cfg.her_k and (not task.relabels_goals or config.get("reward", "success") != "success"):
         raise RLError(f"--her_k relabels goals with the success reward of a goal-conditioned Fetch task; {task.env_id}"
                       f" with reward={config.get('reward', 'success')!r} has no such reward: drop --her_k")
     steps = task.episode_steps  # collection is in whole episodes: the env's time limit
@@ -243,7 +243,8 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
     """One batch of whole episodes in lockstep with the induced policy, through the evaluator's loop; their
     transitions, normalised. The reward is the policy's own (the paper's -1 a step until success, or the env's
     with reward="dataset"). With her_k, each transition is followed by its her_k relabelled copies (`relabelled`)."""
-    from vins_lerobot.eval.rollout import observation_batch, run_episodes
+    from vins_lerobot.data.features import observation_batch
+    from vins_lerobot.eval.rollout import run_episodes
 
     c = policy.config
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}

@@ -282,6 +282,8 @@ def kept_an_unconfirmed_search(job: Job, result: dict) -> bool:
     rule before confirmation): the checkpoint, and the step the stopping rule chose, may differ under today's rule.
     One that refused at every step is today's result too, since confirmation only ever refuses."""
     reason = result["search"].get("search_reason") or ""
+    if result["search"].get("rule") == SEARCH_RULE:
+        return False  # chosen by today's rule
     if result["search"].get("search") != "auto" or not reason.startswith("validation at step"):
         return False  # searches always or never, or chosen on held-out demonstrations: no validation episodes
     if result["search"].get("search_chosen"):
@@ -292,6 +294,9 @@ def kept_an_unconfirmed_search(job: Job, result: dict) -> bool:
     if not curve.is_file():
         return True  # the curve that says which steps kept the search is gone: train again
     return any(r.get("search_chosen") == 1.0 and "confirm_gain" not in r for r in read_curve(curve))
+
+
+SEARCH_RULE = "validation confirmed on fresh episodes"  # how search=auto chose, in the results it writes
 
 
 def search_record(checkpoint: Path) -> dict:
@@ -387,7 +392,7 @@ def run_job(job: Job) -> dict:
               "seconds": {**seconds, **eval_seconds},
               "methods": methods, "perturbed": perturbed}
     if is_vins(job):
-        result["search"] = search_record(checkpoint)
+        result["search"] = {**search_record(checkpoint), "rule": SEARCH_RULE}
     if needs_ranking(job):
         result["heldout_ranking"] = heldout_ranking(job, checkpoint)
         result["seconds"]["diagnostic"] = result["heldout_ranking"]["seconds"]

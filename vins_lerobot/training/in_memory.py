@@ -238,12 +238,12 @@ def demonstration_record(root: Path) -> dict | None:
 
 
 def env_config(env_id: str):
-    """The LeRobot env config of a task (a dataset's provenance env id)."""
-    from vins_lerobot.envs.lerobot_env import FetchEnvConfig, MetaWorldStateEnvConfig
+    """The LeRobot env config of a task (a dataset's provenance env id); None for a family lerobot-eval cannot run."""
+    from vins_lerobot.envs.lerobot_env import ENV_CONFIGS
     from vins_lerobot.envs.tasks import get_task
 
     task = get_task(env_id)
-    return MetaWorldStateEnvConfig(task=task.name) if task.family == "metaworld" else FetchEnvConfig(task=task.env_id)
+    return ENV_CONFIGS[task.family](task) if task.family in ENV_CONFIGS else None
 
 
 def update_last_link(checkpoint_dir: Path) -> None:
