@@ -296,3 +296,19 @@ def test_a_search_kept_without_confirmation_makes_a_vins_result_retrain(tmp_path
                                                                       "search_reason": f"{reason}: BC's action",
                                                                       "rule": SEARCH_RULE}}))
     assert finished_result(job)  # written under today's rule: its curve is not needed
+
+
+def test_the_tables_leave_out_results_of_an_older_search_rule(tmp_path):
+    from vins_lerobot.study.jobs import SEARCH_RULE, Job, current_results, write_json
+
+    def write(variant: str, seed: int, search: dict | None) -> None:
+        job = Job("push", 3, "clean", variant, seed, str(tmp_path), {}, part="tables")
+        record = {"job": {k: v for k, v in vars(job).items() if k != "root"}, "methods": {}}
+        write_json(job.result_path, record if search is None else {**record, "search": search})
+
+    write("bc", 0, None)
+    write("vins", 0, None)  # from before search=auto: it searched always
+    write("vins", 1, {"search": "auto", "search_chosen": False, "search_reason": "validation at step 5 ...: BC's action",
+                      "rule": SEARCH_RULE})
+    kept = sorted((r["job"]["variant"], r["job"]["seed"]) for r in current_results(tmp_path))
+    assert kept == [("bc", 0), ("vins", 1)]

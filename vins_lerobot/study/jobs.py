@@ -277,6 +277,18 @@ def finished_result(job: Job) -> dict | None:
     return result
 
 
+def current_results(root: Path, pattern: str = "*/*/seed*.json") -> list[dict]:
+    """The results under root/raw that today's code keeps as finished: a vins result from an older search rule,
+    whose job reruns, is in no table (a table mixing it with today's seeds would pair two methods as one)."""
+    results = []
+    for path in sorted((Path(root) / "raw").glob(pattern)):
+        result = json.loads(path.read_text())
+        if "job" in result and finished_result(Job(**{**result["job"], "root": str(root)})) is None:
+            continue
+        results.append(result)
+    return results
+
+
 def kept_an_unconfirmed_search(job: Job, result: dict) -> bool:
     """A search=auto result whose validation kept the search at some step without fresh episodes confirming it (the
     rule before confirmation): the checkpoint, and the step the stopping rule chose, may differ under today's rule.

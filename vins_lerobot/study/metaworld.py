@@ -7,7 +7,6 @@ seed) each, evaluated on the same evaluation seeds (each seed one of the task's 
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 
@@ -50,7 +49,9 @@ def plan_metaworld(root: Path, tasks: list[str], regimes: list[str], profile: Pr
 
 def load_metaworld_results(root: Path) -> list[dict]:
     """Every finished Meta-World job's result under root/raw."""
-    return [json.loads(p.read_text()) for p in sorted((Path(root) / "raw").glob("metaworld_*/*/seed*.json"))]
+    from vins_lerobot.study.jobs import current_results
+
+    return current_results(root, "metaworld_*/*/seed*.json")
 
 
 SEARCHES = "VINS searches"  # the column counting the seeds whose search=auto chose the search

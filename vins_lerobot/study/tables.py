@@ -38,7 +38,9 @@ REGIME_ORDER = ("clean", "noisy")
 
 
 def load_results(root: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted((Path(root) / "raw").glob("*/*/seed*.json"))]
+    from vins_lerobot.study.jobs import current_results
+
+    return current_results(root)
 
 
 TABLE_SETTINGS = "table settings"  # the key of the (regime, "task_n") pairs that belong in Tables 1-2
