@@ -148,7 +148,6 @@ def make_study_datasets(root: Path, datasets: list[tuple[str, int]], regimes: li
 
 # The diagnostic's held-out expert frames: clean demonstrations of a seed no training set or validation uses.
 HELDOUT_DEMOS, HELDOUT_SEED = 5, 999
-HELDOUT_FRAMES = 1000  # at least this many held-out frames: Fetch's 50-step episodes take 20 demonstrations
 
 
 def heldout_path(root: Path, task: str) -> Path:
@@ -160,13 +159,10 @@ def heldout_path(root: Path, task: str) -> Path:
 
 def make_heldout_datasets(root: Path, tasks: list[str]) -> None:
     """Each task's held-out expert demonstrations for the ranking diagnostic, made once; existing ones are kept."""
-    from vins_lerobot.envs.tasks import get_task
-
     for task in tasks:
         out = heldout_path(root, task)
         if not out.exists():
-            n = max(HELDOUT_DEMOS, -(-HELDOUT_FRAMES // get_task(task).episode_steps))
-            make_demos(DemoConfig(task=task, n=n, seed=HELDOUT_SEED, noise=0.0, out=out), progress=False)
+            make_demos(DemoConfig(task=task, n=HELDOUT_DEMOS, seed=HELDOUT_SEED, noise=0.0, out=out), progress=False)
 
 
 def demo_curve_datasets(datasets: list[tuple[str, int]], profile: Profile) -> list[tuple[str, int]]:
@@ -322,9 +318,8 @@ def search_record(checkpoint: Path) -> dict:
 
 
 def needs_ranking(job: Job) -> bool:
-    """A vins job of the tables (Fetch's or Meta-World's) reports its V through M's ranking accuracy on held-out expert
-    frames."""
-    return job.part in ("metaworld", "tables") and is_vins(job)
+    """A Meta-World vins job reports its V through M's ranking accuracy on held-out expert frames."""
+    return job.part == "metaworld" and is_vins(job)
 
 
 def heldout_ranking(job: Job, checkpoint: Path) -> dict:

@@ -117,28 +117,8 @@ def _seeds(table: dict, key: tuple) -> str:
     return f"{len(first)} x {'/'.join(str(x) for x in sorted(n))}"
 
 
-RANKING = "V(M) ranks expert > BC (%)"  # the diagnostic column (study/jobs.py: heldout_ranking)
-
-
-def rankings(results: list[dict]) -> dict:
-    """(regime, "task_n", variant) -> {seed: V through M's ranking accuracy on the task's held-out expert frames}."""
-    out: dict = defaultdict(dict)
-    for r in results:
-        if "heldout_ranking" in r:
-            job = r["job"]
-            out[(job["regime"], f"{job['task']}_{job['n_demos']}", job["variant"])][job["seed"]] = (
-                r["heldout_ranking"]["ranking_accuracy"])
-    return out
-
-
-def _ranking_cell(ranks: dict, key: tuple) -> str:
-    seeds = ranks.get(key) or {}
-    return f"{100 * float(np.mean(list(seeds.values()))):.0f} ({len(seeds)})" if seeds else ""
-
-
-def table1_markdown(table: dict, regime: str, ranks: dict | None = None) -> str:
-    ranks = ranks or {}
-    header = ["setting", "seeds x episodes", "measure", RANKING, "BC", "VINS", "VINS - BC [95% CI]", "verdict",
+def table1_markdown(table: dict, regime: str) -> str:
+    header = ["setting", "seeds x episodes", "measure", "BC", "VINS", "VINS - BC [95% CI]", "verdict",
               SEARCH_ALWAYS_METHOD, "always on - BC [95% CI]", "verdict", "VINS, search margin 0.1",
               "margin - BC [95% CI]", "verdict", "paper BC", "paper VINS"]
     rows = []
@@ -147,8 +127,7 @@ def table1_markdown(table: dict, regime: str, ranks: dict | None = None) -> str:
             bc, vins, always, margin = ((regime, d, m, None) for m in ("BC", "VINS", SEARCH_ALWAYS_METHOD,
                                                                         MARGIN_METHOD))
             paper = [PAPER.get(m, {}).get(d) for m in TABLE1_METHODS] if measure == "success" else [None, None]
-            rows.append([_title(d), _seeds(table, vins), words, _ranking_cell(ranks, (regime, d, "vins")),
-                         _rate_cell(table.get(bc), measure),
+            rows.append([_title(d), _seeds(table, vins), words, _rate_cell(table.get(bc), measure),
                          _rate_cell(table.get(vins), measure), *_diff_cells(table, vins, bc, measure),
                          _rate_cell(table.get(always), measure), *_diff_cells(table, always, bc, measure),
                          _rate_cell(table.get(margin), measure), *_diff_cells(table, margin, bc, measure),
@@ -394,12 +373,8 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
         written.append(root / name)
 
     paper_note = "Paper numbers (HER-policy demonstrations, 10 seeds x 2000 trials, any step) in the paper columns.\n"
-    ranking_note = (f"{RANKING}: the VINS checkpoint's V through its M, P[V(M(s, a_expert)) > V(M(s, pi_BC(s)))] on every"
-                    " frame of the task's held-out clean expert demonstrations (make_demos seed 999; 50 is chance), mean"
-                    " over the seeds in brackets.\n")
-    write("table1.md", "# Table 1: BC vs VINS\n\n" + header + paper_note + ranking_note + "\n" + "\n\n".join(
-        f"### {regime} demonstrations\n\n{table1_markdown(table, regime, rankings(results))}" for regime in regimes)
-          + "\n")
+    write("table1.md", "# Table 1: BC vs VINS\n\n" + header + paper_note + "\n" + "\n\n".join(
+        f"### {regime} demonstrations\n\n{table1_markdown(table, regime)}" for regime in regimes) + "\n")
     write("table2.md", "# Table 2: ablations, each against VINS\n\n" + header + paper_note + "\n" + "\n\n".join(
         f"### {regime} demonstrations\n\n{table2_markdown(table, regime)}" for regime in regimes) + "\n")
     if regimes:
