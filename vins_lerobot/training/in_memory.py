@@ -30,7 +30,7 @@ from lerobot.utils.train_utils import (
     save_checkpoint,
 )
 
-from vins_lerobot.atomic import exclusive, name_too_long, remove_if_empty, write_text
+from vins_lerobot.atomic import exclusive, name_too_long, remove_if_empty, signals_held, write_text
 from vins_lerobot.checkpoints import NON_FINITE_MARK
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
 
@@ -148,10 +148,11 @@ def check_output_dir_writable(out: Path) -> None:
     """Create --output_dir and write a probe with the longest name a checkpoint save uses, before any work."""
     probe = out / "checkpoints" / ".000000.partial"
     try:
-        probe.mkdir(parents=True, exist_ok=True)
-        (probe / "probe").write_text("")
-        (probe / "probe").unlink()
-        probe.rmdir()
+        with signals_held():  # a Ctrl-C or SIGTERM mid-probe would leave its file, and so the folder, behind
+            probe.mkdir(parents=True, exist_ok=True)
+            (probe / "probe").write_text("")
+            (probe / "probe").unlink()
+            probe.rmdir()
     except OSError as e:
         raise TrainingError(f"--output_dir={out} is not writable ({e.strerror}); choose another --output_dir") from None
 
