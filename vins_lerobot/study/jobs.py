@@ -272,9 +272,12 @@ def finished_result(job: Job) -> dict | None:
     if not job.result_path.exists():
         return None
     result = json.loads(job.result_path.read_text())
-    if is_vins(job) and ("search" not in result or kept_an_unconfirmed_search(job, result)):
-        return None
-    return result
+    return result if is_current(job, result) else None
+
+
+def is_current(job: Job, result: dict) -> bool:
+    """Whether today's code keeps a written result as its job's: not a vins one of an older search rule."""
+    return not is_vins(job) or ("search" in result and not kept_an_unconfirmed_search(job, result))
 
 
 def current_results(root: Path, pattern: str = "*/*/seed*.json") -> list[dict]:
@@ -283,7 +286,7 @@ def current_results(root: Path, pattern: str = "*/*/seed*.json") -> list[dict]:
     results = []
     for path in sorted((Path(root) / "raw").glob(pattern)):
         result = json.loads(path.read_text())
-        if "job" in result and finished_result(Job(**{**result["job"], "root": str(root)})) is None:
+        if "job" in result and not is_current(Job(**{**result["job"], "root": str(root)}), result):
             continue
         results.append(result)
     return results
