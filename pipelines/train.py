@@ -22,6 +22,8 @@ import os
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import help_text_only_for_help, innermost_message
+
 DEFAULTS = {
     "batch_size": "256",
     "steps": "20000",
@@ -145,32 +147,6 @@ def relink_last(last: Path) -> None:
     point_symlink(last, newest.name)
     print(f"{last} was missing or broken (a save was cut short); resuming from {newest.name}, the newest complete"
           " checkpoint", file=sys.stderr)
-
-
-@contextlib.contextmanager
-def help_text_only_for_help(argv: list[str]):
-    """LeRobot's parser (draccus) re-reads the source of every config class for each field's help text, which
-    only --help shows: about 10 s of a start on one core. Without --help, it gets none."""
-    from draccus.wrappers import docstring
-
-    original = docstring.get_attribute_docstring
-    if not any(a in ("-h", "--help") for a in argv):
-        docstring.get_attribute_docstring = lambda *args, **kwargs: docstring.AttributeDocString()
-    try:
-        yield
-    finally:
-        docstring.get_attribute_docstring = original
-
-
-def innermost_message(e: BaseException) -> str:
-    """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
-    the parser's own wrapping (a config's check, a bad number), on one line."""
-    from vins_lerobot.checkpoints import own_reason
-
-    outer = str(e).strip().splitlines()
-    field = outer[0].split("`")[1] if outer and outer[0].startswith("`") and outer[0].count("`") >= 2 else None
-    reason = own_reason(e) or (outer[0] if outer else type(e).__name__)
-    return f"--{field}: {reason}" if field and not reason.startswith("`") else reason
 
 
 def main() -> int:

@@ -5,6 +5,7 @@ import sys
 
 import pytest
 
+from vins_lerobot import cli
 from vins_lerobot.cli import ArgumentParser
 
 
@@ -29,23 +30,16 @@ def test_a_dashed_option_name_cannot_be_declared():
         ArgumentParser().add_argument("--keep-failures", action="store_true")
 
 
-def test_train_s_parser_reads_field_help_only_for_help_and_restores_it():
-    import importlib.util
-    from pathlib import Path
-
+def test_the_parser_reads_field_help_only_for_help_and_restores_it():
     from draccus.wrappers import docstring
 
     from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
-    path = Path(__file__).resolve().parents[1] / "pipelines/train.py"
-    spec = importlib.util.spec_from_file_location("pipeline_train", path)
-    train = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(train)
     original = docstring.get_attribute_docstring
     assert "target update" in original(VinsConfig, "tau").comment_inline  # what --help shows for --policy.tau
-    with train.help_text_only_for_help(["--steps=5"]):
+    with cli.help_text_only_for_help(["--steps=5"]):
         assert docstring.get_attribute_docstring(VinsConfig, "tau") == docstring.AttributeDocString()
-    with train.help_text_only_for_help(["--help"]):
+    with cli.help_text_only_for_help(["--help"]):
         assert docstring.get_attribute_docstring is original
     assert docstring.get_attribute_docstring is original
 

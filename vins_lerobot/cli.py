@@ -183,3 +183,140 @@ class ArgumentParser(argparse.ArgumentParser):
         name, eq, value = arg.partition("=")
         spelled = "--" + name[2:].replace("-", "_")
         return spelled + eq + value if spelled in known else arg
+
+
+class ConfigError(ValueError):
+    """A flag that does not parse into the stage's config: one line, exit 2."""
+
+
+def parse_config(cls: type, argv: list[str] | None, description: str, flags: dict[str, str] | None = None,
+                 extra: Callable[[str, str], bool] | None = None):
+    """The stage's config dataclass, parsed from the command line by draccus (LeRobot's own parser), in LeRobot's
+    spelling: `flags` maps a flag (`policy.path`) to the field it sets (`policy_path`). As with argparse, a bare
+    boolean flag is true (`--overwrite`), `--no_X` sets X false, a list field takes the words after it
+    (`--seed 1 2`), and a dashed spelling (`--output-dir`) is the underscored one. `extra(name, value)` may take a
+    flag the config lacks (evaluate's `--policy.<field>` overrides). A bad flag ends the stage in one line naming
+    it, exit 2, as argparse's errors do."""
+    try:
+        return _parse_config(cls, argv, description, flags, extra)
+    except ConfigError as e:
+        raise SystemExit(refused(str(e))) from None
+
+
+def refused(message: str) -> int:
+    """Bad input's one line, as argparse words it (`make_demos.py: error: ...`); the exit status 2."""
+    print(f"{Path(sys.argv[0]).name}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _parse_config(cls, argv, description, flags, extra):
+    import dataclasses
+    import typing
+
+    import draccus
+
+    flags = dict(flags or {})
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls)}
+    to_field = {**{name: name for name in fields if name not in flags.values()}, **flags}  # one spelling a field
+    to_flag = {field: flag for flag, field in flags.items()}
+
+    def kind(field: str) -> str:
+        hint = hints.get(field)
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        hint = args[0] if typing.get_origin(hint) in (typing.Union, __import__("types").UnionType) and len(args) == 1 else hint
+        return "bool" if hint is bool else "list" if typing.get_origin(hint) is list else "value"
+
+    words = list(sys.argv[1:] if argv is None else argv)
+    args: list[str] = []
+    i = 0
+    while i < len(words):
+        word = words[i]
+        i += 1
+        if not word.startswith("--") or word == "--":
+            args.append(word)
+            continue
+        name, eq, value = word[2:].partition("=")
+        name = name.replace("-", "_")
+        if not eq and name.startswith("no_") and kind(to_field.get(name[3:], "")) == "bool" and name[3:] in to_field:
+            name, eq, value = name[3:], "=", "false"
+        field = to_field.get(name)
+        if field is None:
+            if name in ("help", "config_path"):
+                args.append(word)
+                continue
+            if not eq and i < len(words) and not words[i].startswith("--"):
+                eq, value = "=", words[i]
+                i += 1
+            if extra is not None and eq and extra(name, value):
+                continue
+            raise ConfigError(f"unrecognized flag --{name}" + (f" ({', '.join('--' + f for f in sorted(to_field))})"
+                                                                if len(to_field) < 40 else ""))
+        if not eq:
+            if kind(field) == "bool" and (i == len(words) or words[i].startswith("--")):
+                eq, value = "=", "true"
+            elif kind(field) == "list":
+                taken = []
+                while i < len(words) and not words[i].startswith("--"):
+                    taken.append(words[i])
+                    i += 1
+                eq, value = "=", "[" + ",".join(taken) + "]"
+            elif i < len(words):
+                eq, value = "=", words[i]
+                i += 1
+            else:
+                raise ConfigError(f"--{name} expects a value")
+        args.append(f"--{field}={value}")
+
+    def spelled(text: str) -> str:  # the parser's messages and help name fields: give them as flags
+        import re
+
+        return re.sub(r"--(\w+)", lambda m: f"--{to_flag.get(m.group(1), m.group(1))}", text)
+
+    parser = draccus.argparsing.ArgumentParser(config_class=cls, prog=Path(sys.argv[0]).name, description=description)
+
+    def refuse(message: str):
+        raise ConfigError(spelled(message))
+
+    parser.parser.error = refuse
+    import io
+
+    if "--help" in args or "-h" in args:
+        text = io.StringIO()
+        with contextlib.redirect_stdout(text), contextlib.suppress(SystemExit):
+            parser.parse_args(args)
+        print(spelled(text.getvalue()).replace("--config_path str", "--config_path PATH"), end="")
+        raise SystemExit(0)
+    try:
+        with help_text_only_for_help(args):
+            return parser.parse_args(args)
+    except Exception as e:
+        if not type(e).__module__.startswith("draccus"):
+            raise
+        raise ConfigError(spelled(innermost_message(e))) from None
+
+
+@contextlib.contextmanager
+def help_text_only_for_help(argv: list[str]):
+    """draccus (LeRobot's parser) re-reads the source of every config class for each field's help text, which
+    only --help shows: about 10 s of a start on one core. Without --help, it gets none."""
+    from draccus.wrappers import docstring
+
+    original = docstring.get_attribute_docstring
+    if not any(a in ("-h", "--help") for a in argv):
+        docstring.get_attribute_docstring = lambda *args, **kwargs: docstring.AttributeDocString()
+    try:
+        yield
+    finally:
+        docstring.get_attribute_docstring = original
+
+
+def innermost_message(e: BaseException) -> str:
+    """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
+    the parser's own wrapping (a config's check, a bad number), on one line."""
+    from vins_lerobot.checkpoints import own_reason
+
+    outer = str(e).strip().splitlines()
+    field = outer[0].split("`")[1] if outer and outer[0].startswith("`") and outer[0].count("`") >= 2 else None
+    reason = own_reason(e) or (outer[0] if outer else type(e).__name__)
+    return f"--{field}: {reason}" if field and not reason.startswith("`") else reason

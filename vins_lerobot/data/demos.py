@@ -87,10 +87,12 @@ def validate(cfg: DemoConfig) -> None:
         raise DemoError(f"--env: {e}") from None
     if cfg.n <= 0:
         raise DemoError(f"--n must be a positive number of episodes, got {cfg.n}")
+    if cfg.seed < 0:
+        raise DemoError(f"--seed: expected a whole number >= 0, got {cfg.seed}")
     if not np.isfinite(cfg.noise) or cfg.noise < 0:
         raise DemoError(f"--noise must be a standard deviation >= 0, got {cfg.noise}")
     if cfg.video_size <= 0:
-        raise DemoError(f"video size must be positive, got {cfg.video_size}")
+        raise DemoError(f"--video_size must be positive, got {cfg.video_size}")
     if cfg.attempt_budget() < cfg.n:
         raise DemoError(f"max attempts ({cfg.attempt_budget()}) is below --n ({cfg.n})")
     out = cfg.resolved_out()
