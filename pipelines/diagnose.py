@@ -5,18 +5,21 @@
 """
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from vins_lerobot.cli import ArgumentParser
+from vins_lerobot.cli import parse_config, refused
 
 
 def main(argv=None) -> int:
-    p = ArgumentParser(description=__doc__)
-    p.add_argument("--policy.path", dest="policy_path", type=Path, required=True)
-    p.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True)
-    p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
-    a = p.parse_args(argv)
+    @dataclass
+    class DiagnoseCommand:
+        policy_path: Path  # a vins pretrained_model folder
+        dataset_root: Path  # held-out expert demonstrations of the policy's task
+        json: Path | None = None  # also write the numbers here
+        overwrite: bool = False  # replace an existing --json file
+
+    a = parse_config(DiagnoseCommand, argv, __doc__, flags={"policy.path": "policy_path", "dataset.root": "dataset_root"})
     from vins_lerobot.checkpoints import CheckpointError, check_checkpoint
     from vins_lerobot.data.check import IncompleteDatasetError, require_complete_dataset
 
@@ -31,21 +34,21 @@ def main(argv=None) -> int:
         if env_id:
             check_policy_matches_task(config, get_task(env_id), a.policy_path)
     except (CheckpointError, IncompleteDatasetError) as e:
-        p.error(str(e))
+        return refused(str(e))
     if a.json is not None and a.json.exists() and not a.overwrite:
-        p.error(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")
+        return refused(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")
     if a.json is not None:
         from vins_lerobot.atomic import unwritable
 
         reason = unwritable(a.json)
         if reason:
-            p.error(f"--json {a.json} cannot be written ({reason}); choose another path")
+            return refused(f"--json {a.json} cannot be written ({reason}); choose another path")
     from vins_lerobot.eval.diagnose import diagnose, format_report
 
     try:
         report = diagnose(a.policy_path, a.dataset_root)
     except ValueError as e:
-        p.error(str(e))
+        return refused(str(e))
     print(format_report(report))
     if a.json:
         from vins_lerobot.atomic import write_json

@@ -3,24 +3,17 @@
     python pipelines/evaluate.py --policy.path=outputs/vins_push/checkpoints/last/pretrained_model --env push --eval.n_episodes 2000
     python pipelines/evaluate.py --policy.path=... --perturb gripper:0.1      # pushed off course at step 10 (~6.5 cm)
     python pipelines/evaluate.py --policy.path=... --perturb object:0.06      # the block moved 6 cm at step 10
+    python pipelines/evaluate.py --policy.path=... --policy.search=off        # a field of the policy's config, this run only
     python pipelines/evaluate.py --expert --env push --perturb object:0.06    # the scripted expert, same episodes
 """
 
-import argparse
 import json
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from vins_lerobot.cli import ArgumentParser
-from vins_lerobot.envs.fetch import TASKS
-
-
-def parse_override(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    return key, parse_value(value)
+from vins_lerobot.cli import ConfigError, parse_config, refused
 
 
 def parse_value(value: str) -> object:
@@ -32,6 +25,26 @@ def parse_value(value: str) -> object:
     if value.startswith("[") and value.endswith("]"):
         return [parse_value(item.strip()) for item in value[1:-1].split(",") if item.strip()]
     return value
+
+
+def policy_override(overrides: dict):
+    """parse_config's taker of the flags its config lacks: `--policy.<field>=<value>` sets a field of the
+    checkpoint's policy config for this evaluation (checked by the config's own rules); `--set <field>=<value>`
+    is the old spelling of the same, and says so."""
+
+    def take(name: str, value: str) -> bool:
+        if name == "set":
+            key, sep, value = value.partition("=")
+            if not sep or not key:
+                raise ConfigError(f"--set expects FIELD=VALUE, got {value!r}; spell it --policy.FIELD=VALUE")
+            print(f"--set {key}={value} is deprecated: spell it --policy.{key}={value}", file=sys.stderr)
+            name = f"policy.{key}"
+        if not name.startswith("policy.") or name == "policy.path":
+            return False
+        overrides[name.removeprefix("policy.")] = parse_value(value)
+        return True
+
+    return take
 
 
 SUMMARY_BYTES, RECORD_BYTES = 4_000, 200  # summary.json, and a line of records.jsonl an episode (150 bytes measured)
@@ -75,37 +88,37 @@ def main(argv=None) -> int:
     )
     from vins_lerobot.seeds import EVAL_SEED_STREAM, VALIDATION_SEED_STREAM
 
-    p = ArgumentParser(description=__doc__)
-    p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
-    p.add_argument("--expert", action="store_true", help="roll out the task's scripted expert instead (reference)")
-    p.add_argument("--perturb", default=None, metavar="KIND:METRES",
-                   help="disturb every episode mid-course: gripper:M (a push of M metres commanded over"
-                        " --perturb_duration steps) or object:M (the object moved M metres); 0 = none")
-    p.add_argument("--perturb_step", type=int, default=DEFAULT_STEP, help="the env step the perturbation starts at")
-    p.add_argument("--perturb_duration", type=int, default=DEFAULT_DURATION, help="steps of the gripper push")
-    p.add_argument("--env", default=None, metavar="TASK",
-                   help=f"{', '.join(sorted(TASKS))} or metaworld/<task> (default: the task of the policy's dataset)")
-    p.add_argument("--eval.n_episodes", dest="n_episodes", type=int, default=500, help="evaluation episodes")
-    p.add_argument("--oracle_model", action="store_true", help="vins: score candidates with the true simulator")
-    p.add_argument("--set", dest="overrides", type=parse_override, action="append", default=[], metavar="KEY=VALUE",
-                   help="eval-time policy option, e.g. --set use_bc_prior=false --set alpha=1 --set n_candidates=32")
-    p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
-                   help="the demonstrations, for their seeds (default: the checkpoint's training dataset)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
-    p.add_argument("--output_dir", dest="out", type=Path, default=None, help="output folder (default: <policy.path>/../eval_<env>)")
-    p.add_argument("--validation", action="store_true",
-                   help="use the validation seed stream (for tuning; the default stream is for reporting)")
-    p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --output_dir")
-    p.add_argument("--no_progress", action="store_true")
-    a = p.parse_args(argv)
+    @dataclass
+    class EvaluateCommand:
+        policy_path: Path | None = None  # a pretrained_model folder; --policy.<field>=<value> overrides its config
+        expert: bool = False  # roll out the task's scripted expert instead (the reference row)
+        # disturb every episode mid-course: gripper:M (a push of M metres over perturb_duration steps) or object:M
+        # (the object moved M metres); 0 = none
+        perturb: str | None = None
+        perturb_step: int = DEFAULT_STEP  # the env step the perturbation starts at
+        perturb_duration: int = DEFAULT_DURATION  # steps of the gripper push
+        task: str | None = None  # a Fetch task or metaworld/<task> (default: the task of the policy's dataset)
+        n_episodes: int = EvalRequest.n_episodes  # evaluation episodes
+        oracle_model: bool = False  # vins: score candidates with the true simulator
+        dataset_root: Path | None = None  # the demonstrations, for their seeds (default: the checkpoint's dataset)
+        workers: int | None = None  # processes (default: every core)
+        out: Path | None = None  # output folder (default: <policy.path>/../eval_<env>)
+        validation: bool = False  # the validation seed stream (for tuning; the default stream is for reporting)
+        overwrite: bool = False  # replace an earlier result in --output_dir
+        progress: bool = True  # a progress bar (--no_progress: none)
+
+    overrides: dict = {}
+    a = parse_config(EvaluateCommand, argv, __doc__, extra=policy_override(overrides),
+                     flags={"policy.path": "policy_path", "env": "task", "eval.n_episodes": "n_episodes",
+                            "dataset.root": "dataset_root", "output_dir": "out"})
     if (a.policy_path is None) == (not a.expert):
-        p.error("pass either --policy.path (a pretrained_model folder) or --expert")
+        return refused("pass either --policy.path (a pretrained_model folder) or --expert")
     try:
         perturbation = parse_perturbation(a.perturb, a.perturb_step, a.perturb_duration) if a.perturb else None
     except ValueError as e:
-        p.error(str(e))
-    request = EvalRequest(policy_path=a.policy_path, task=a.env, n_episodes=a.n_episodes, oracle=a.oracle_model,
-                          overrides=dict(a.overrides), dataset_root=a.dataset_root, workers=a.workers, out_dir=a.out,
+        return refused(str(e))
+    request = EvalRequest(policy_path=a.policy_path, task=a.task, n_episodes=a.n_episodes, oracle=a.oracle_model,
+                          overrides=overrides, dataset_root=a.dataset_root, workers=a.workers, out_dir=a.out,
                           seed_stream=VALIDATION_SEED_STREAM if a.validation else EVAL_SEED_STREAM,
                           perturbation=perturbation, expert=a.expert)
     try:
@@ -126,9 +139,9 @@ def main(argv=None) -> int:
         writes_to(request.out_dir)
         with taken_over(request.out_dir, "--output_dir"):  # one evaluation a folder, held until its result is in
             check_out_dir(request.out_dir, a.overwrite, a.n_episodes)
-            summary = evaluate(request, progress=not a.no_progress)
+            summary = evaluate(request, progress=a.progress)
     except (EvalError, ValueError, Busy) as e:
-        p.error(str(e))
+        return refused(str(e))
     if perturbation is not None:
         print(f"perturbation: {perturbation.label()}")
     lo, hi = summary["success_ci95"]

@@ -4,10 +4,10 @@
 """
 
 import sys
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from vins_lerobot.cli import ArgumentParser
+from vins_lerobot.cli import parse_config, refused
 
 
 def main(argv=None) -> int:
@@ -15,19 +15,21 @@ def main(argv=None) -> int:
     from vins_lerobot.study.investigate import plan_probes, run_probe, write_report
     from vins_lerobot.study.settings import QUICK
 
-    p = ArgumentParser(description=__doc__)
-    p.add_argument("--work_dir", type=Path, default=Path("results"), help="the study's folder (its datasets and runs)")
-    p.add_argument("--out", type=Path, default=Path("results"))
-    p.add_argument("--datasets", nargs="+", default=["push_100_clean", "push_100_noisy"])
-    p.add_argument("--seeds", type=int, default=2)
-    p.add_argument("--trials", type=int, default=100)
-    p.add_argument("--steps", type=int, default=QUICK.steps)
-    p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--ray_address", default=None)
-    a = p.parse_args(argv)
+    @dataclass
+    class InvestigateCommand:
+        work_dir: Path = Path("results")  # the study's folder (its datasets and runs)
+        out: Path = Path("results")  # where the report goes
+        datasets: list[str] = field(default_factory=lambda: ["push_100_clean", "push_100_noisy"])
+        seeds: int = 2
+        trials: int = 100
+        steps: int = QUICK.steps
+        workers: int | None = None  # local processes (default: every core)
+        ray_address: str | None = None  # run the probes on this Ray cluster ('auto', or host:port)
+
+    a = parse_config(InvestigateCommand, argv, __doc__)
     for d in a.datasets:
         if not (a.work_dir / "datasets" / f"fetch_{d}").is_dir():
-            p.error(f"no study dataset fetch_{d} under {a.work_dir / 'datasets'}; run pipelines/reproduce.py first")
+            return refused(f"no study dataset fetch_{d} under {a.work_dir / 'datasets'}; run pipelines/reproduce.py first")
     profile = replace(QUICK, steps=a.steps)
     failed = 0
     for phase in plan_probes(a.work_dir, a.datasets, a.seeds, a.trials, profile):

@@ -10,10 +10,10 @@ Open a recording with `rerun replay.rrd` (the viewer comes with rerun-sdk), or p
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from vins_lerobot.cli import ArgumentParser
-from vins_lerobot.envs.fetch import TASKS
+from vins_lerobot.cli import parse_config, refused
 
 
 def main(argv=None) -> int:
@@ -29,25 +29,27 @@ def main(argv=None) -> int:
         require_value_function,
     )
 
-    p = ArgumentParser(description=__doc__)
-    p.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
-                   help="a dataset made by make_demos (with --episode: what to replay; else the value maps' overlay)")
-    p.add_argument("--episode", nargs="+", default=None, help="episode indices (3, '1 4 7', '1,4,7') or 'all'")
-    p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, help="a pretrained_model folder")
-    p.add_argument("--env", default=None, metavar="TASK",
-                   help=f"the rollouts' task: {', '.join(sorted(TASKS))} or metaworld/<task> (default: the policy's"
-                        " dataset's)")
-    p.add_argument("--seed", type=int, nargs="+", default=[0], help="reset seeds of the rollouts")
-    p.add_argument("--value_map", action="store_true", help="add maps of V over gripper x-y (needs a vins policy)")
-    p.add_argument("--value_map_vs", type=Path, default=None, metavar="PATH",
-                   help="a second vins checkpoint (e.g. w/o negative sampling), mapped side by side; implies --value_map")
-    p.add_argument("--value_map_every", type=int, default=10, help="a map every N steps (default 10)")
-    p.add_argument("--value_map_size", type=int, default=48, help="grid points per axis (default 48)")
-    p.add_argument("--out", type=Path, required=True, help="the .rrd file to write; PNGs go beside it")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer when done")
-    a = p.parse_args(argv)
+    @dataclass
+    class ReplayCommand:
+        # a dataset made by make_demos (with --episode: what to replay; else the value maps' overlay)
+        dataset_root: Path | None = None
+        episode: list[str] | None = None  # episode indices (3, '1 4 7', '1,4,7') or 'all'
+        policy_path: Path | None = None  # a pretrained_model folder
+        task: str | None = None  # the rollouts' task: a Fetch task or metaworld/<task> (default: the policy's dataset's)
+        seed: list[int] = field(default_factory=lambda: [0])  # reset seeds of the rollouts
+        value_map: bool = False  # add maps of V over gripper x-y (needs a vins policy)
+        # a second vins checkpoint (e.g. w/o negative sampling), mapped side by side; implies --value_map
+        value_map_vs: Path | None = None
+        value_map_every: int = 10  # a map every N steps
+        value_map_size: int = 48  # grid points per axis
+        out: Path | None = None  # the .rrd file to write; PNGs go beside it
+        overwrite: bool = False  # replace an existing --out
+        spawn: bool = False  # open the recording in the Rerun viewer when done
 
+    a = parse_config(ReplayCommand, argv, __doc__,
+                     flags={"dataset.root": "dataset_root", "policy.path": "policy_path", "env": "task"})
+    if a.out is None:
+        return refused("pass --out: the .rrd file to write")
     try:
         if a.out.exists() and not a.overwrite:
             raise ReplayError(f"--out {a.out} exists; pass --overwrite to replace it")
@@ -91,11 +93,11 @@ def main(argv=None) -> int:
             root = checkpoint_dataset_root(a.policy_path)
             if root is not None and (root / "meta/info.json").is_file():
                 dataset, task = open_dataset(root)  # the training data: the value maps' overlay
-        if a.env is not None:
+        if a.task is not None:
             from vins_lerobot.envs.tasks import get_task
 
             try:
-                task = get_task(a.env)
+                task = get_task(a.task)
             except ValueError as e:
                 raise ReplayError(str(e)) from None
         if task is None:
@@ -108,7 +110,7 @@ def main(argv=None) -> int:
             except CheckpointError as e:
                 raise ReplayError(str(e)) from None
     except ReplayError as e:
-        p.error(str(e))
+        return refused(str(e))
 
     from vins_lerobot.checkpoints import load_policy
 

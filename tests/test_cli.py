@@ -108,3 +108,57 @@ def test_a_full_disk_is_read_from_the_exception_or_its_cause():
     except ValueError as outer:
         assert is_disk_full(outer)
     assert not is_disk_full(OSError(errno.EACCES, "Permission denied")) and not is_disk_full(ValueError("bad"))
+
+
+def _stage_config():
+    from dataclasses import dataclass, field
+    from pathlib import Path
+
+    @dataclass
+    class Stage:
+        policy_path: Path | None = None  # a pretrained_model folder
+        n_episodes: int = 500
+        overwrite: bool = False
+        progress: bool = True
+        seed: list[int] = field(default_factory=lambda: [0])
+        task: str | None = None
+
+    return Stage
+
+
+FLAGS = {"policy.path": "policy_path", "eval.n_episodes": "n_episodes", "env": "task"}
+
+
+def test_a_stage_s_config_parses_in_lerobot_s_spelling_with_argparse_s_shorthands():
+    from pathlib import Path
+
+    Stage = _stage_config()
+    cfg = cli.parse_config(Stage, ["--policy.path=ckpt", "--eval.n_episodes", "7", "--overwrite", "--no_progress",
+                                   "--seed", "1", "2", "-3", "--env=push"], "", FLAGS)
+    assert cfg == Stage(policy_path=Path("ckpt"), n_episodes=7, overwrite=True, progress=False, seed=[1, 2, -3], task="push")
+    assert cli.parse_config(Stage, ["--no-progress"], "", FLAGS) == Stage(progress=False)  # a dashed spelling, the same
+    assert cli.parse_config(Stage, ["--overwrite=false", "--progress", "true"], "", FLAGS) == Stage()
+    assert cli.parse_config(Stage, [], "", FLAGS) == Stage()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--eval.n_episodes", "x"], "--eval.n_episodes"),  # the flag, not the field it sets
+    (["--n_episodes=3"], "unrecognized flag --n_episodes"),  # one spelling a field
+    (["--nope", "1"], "unrecognized flag --nope"),
+    (["--env"], "--env expects a value"),
+])
+def test_a_bad_flag_ends_in_one_line_naming_it_with_exit_2(argv, words, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.parse_config(_stage_config(), argv, "", FLAGS)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0] and "error:" in err[0], err
+
+
+def test_help_names_the_flags_not_the_fields(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.parse_config(_stage_config(), ["--help"], "what the stage does", FLAGS)
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "--policy.path" in out and "--eval.n_episodes" in out and "a pretrained_model folder" in out
+    assert "--policy_path" not in out and "--n_episodes" not in out

@@ -234,7 +234,7 @@ def typed_override(config, key: str, value):
         if converted is not _NOT:
             return converted
     wanted = " or ".join(getattr(o, "__name__", str(o)) for o in options).replace("NoneType", "none")
-    raise ValueError(f"--set {key}={value!r}: {key} takes {wanted}")
+    raise ValueError(f"--policy.{key}={value!r}: {key} takes {wanted}")
 
 
 _NOT = object()

@@ -271,6 +271,8 @@ def _parse_config(cls, argv, description, flags, extra):
     def spelled(text: str) -> str:  # the parser's messages and help name fields: give them as flags
         import re
 
+        text = re.sub(r"Missing required field\(s\) (.*) for \w+$", r"missing required flag(s) \1", text)
+        text = re.sub(r"`(\w+)`", lambda m: f"--{to_flag.get(m.group(1), m.group(1))}", text)
         return re.sub(r"--(\w+)", lambda m: f"--{to_flag.get(m.group(1), m.group(1))}", text)
 
     parser = draccus.argparsing.ArgumentParser(config_class=cls, prog=Path(sys.argv[0]).name, description=description)

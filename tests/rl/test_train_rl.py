@@ -58,7 +58,7 @@ def test_a_run_writes_the_curve_and_loadable_checkpoints(full_run, push_demos):
     # The checkpoint loads in the evaluator, with the RL search (around a = 0, alpha 1) in its config.
     ev = subprocess.run([sys.executable, str(ROOT / "pipelines/evaluate.py"), "--policy.path",
                          str(out / "checkpoints/last/pretrained_model"), "--eval.n_episodes", "2", "--workers", "1",
-                         "--no_progress", "--out", str(out / "eval")], capture_output=True, text=True, timeout=600)
+                         "--no_progress", "--output_dir", str(out / "eval")], capture_output=True, text=True, timeout=600)
     assert ev.returncode == 0, ev.stderr[-2000:]
     from vins_lerobot.checkpoints import load_policy
 

@@ -72,7 +72,7 @@ def resolve(request: EvalRequest):
         raise EvalError(f"--eval.n_episodes must be positive, got {request.n_episodes}")
     if request.expert:
         if request.oracle or request.overrides:
-            raise EvalError("the scripted expert takes no --oracle_model or --set options")
+            raise EvalError("the scripted expert takes no --oracle_model or --policy.<field> options")
         root = request.dataset_root  # optional: its seeds are left out, as for the policies trained on it
         if root is None and request.task is None:
             raise EvalError("--expert needs --env (or --dataset.root, whose task it then uses)")
@@ -110,7 +110,7 @@ def resolve(request: EvalRequest):
         try:
             policy_config(request.policy_path, request.overrides)
         except ValueError as e:
-            raise EvalError(f"--set: {e}") from None
+            raise EvalError(f"--policy.<field>: {e}") from None
         if request.oracle and config.get("type") != "vins":
             raise EvalError("--oracle_model needs a vins policy (it scores candidates with V)")
     if request.perturbation is not None:

@@ -64,7 +64,8 @@ def validate(cfg: RLPDConfig):
     for name in ("env_steps", "eval_freq", "eval_episodes", "num_critics", "num_subsample_critics", "utd_ratio",
                  "update_every", "batch_size", "n_envs"):
         if getattr(cfg, name) <= 0:
-            raise RLError(f"--{name} must be positive, got {getattr(cfg, name)}")
+            flag = "eval.n_episodes" if name == "eval_episodes" else name
+            raise RLError(f"--{flag} must be positive, got {getattr(cfg, name)}")
     if cfg.learning_starts < 0:
         raise RLError(f"--learning_starts must be >= 0, got {cfg.learning_starts}")
     if cfg.num_subsample_critics > cfg.num_critics:
