@@ -1,8 +1,9 @@
-"""LeRobot plugin entry: lerobot-train / lerobot-eval import `lerobot_policy_*` distributions by name."""
+"""LeRobot plugin entry: lerobot-train / lerobot-eval import `lerobot_policy_*` distributions by name. It registers
+our policy and env types, and loads no simulator, task table or gymnasium to do so."""
 
 import sys
 
-import vins_lerobot.envs.lerobot_env  # noqa: F401  (registers the `fetch` env type)
+import vins_lerobot.envs.lerobot_config  # noqa: F401  (registers the `fetch` and `meta_world` env types)
 import vins_lerobot.policies  # noqa: F401  (registers the bc, vins and iql policy types)
 from vins_lerobot.policies.common import FeatureMismatch
 

@@ -16,6 +16,7 @@ from vins_lerobot.data.demos import (
     make_demos,
     validate,
 )
+
 # The paper's demonstration counts: 10 for Reach, 200 for Pick and Push.
 DEFAULT_SET = [("reach", 10), ("push", 200), ("pick", 200)]
 

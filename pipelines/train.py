@@ -174,7 +174,7 @@ def _main() -> int:
     from lerobot.configs import parser
     from lerobot.configs.train import TrainPipelineConfig
 
-    import vins_lerobot.envs.lerobot_env  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
+    import vins_lerobot.envs.lerobot_config  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
     import vins_lerobot.policies  # noqa: F401  (registers bc and vins before the parser runs)
     from vins_lerobot.checkpoints import CheckpointError
     from vins_lerobot.training.in_memory import TrainingError, train

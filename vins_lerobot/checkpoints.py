@@ -8,6 +8,8 @@ import io
 import json
 from pathlib import Path
 
+from vins_lerobot.cli import own_reason
+
 POLICY_TYPES = ("bc", "vins")  # the policies this project trains, evaluates and replays
 PEER_POLICY_TYPES = ("diffusion", "iql")  # the study's peers, which the evaluator also runs
 
@@ -107,17 +109,6 @@ def newest_resumable(checkpoints: Path) -> Path | None:
         except CheckpointError:
             continue
         return step
-    return None
-
-
-def own_reason(e: BaseException) -> str | None:
-    """The last line of the first error in e's chain that is not draccus's own wrapping (a config's check, a bad
-    number): what was wrong, where draccus says only that it could not build the class. None if there is none."""
-    cause = e
-    while cause is not None:
-        if not type(cause).__module__.startswith("draccus") and str(cause).strip():
-            return str(cause).strip().splitlines()[-1]
-        cause = cause.__cause__ or cause.__context__
     return None
 
 

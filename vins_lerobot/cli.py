@@ -313,11 +313,20 @@ def help_text_only_for_help(argv: list[str]):
         docstring.get_attribute_docstring = original
 
 
+def own_reason(e: BaseException) -> str | None:
+    """The last line of the first error in e's chain that is not draccus's own wrapping (a config's check, a bad
+    number): what was wrong, where draccus says only that it could not build the class. None if there is none."""
+    cause = e
+    while cause is not None:
+        if not type(cause).__module__.startswith("draccus") and str(cause).strip():
+            return str(cause).strip().splitlines()[-1]
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
 def innermost_message(e: BaseException) -> str:
     """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
     the parser's own wrapping (a config's check, a bad number), on one line."""
-    from vins_lerobot.checkpoints import own_reason
-
     outer = str(e).strip().splitlines()
     field = outer[0].split("`")[1] if outer and outer[0].startswith("`") and outer[0].count("`") >= 2 else None
     reason = own_reason(e) or (outer[0] if outer else type(e).__name__)

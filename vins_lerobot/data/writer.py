@@ -61,7 +61,7 @@ class EpisodeWriter:
         task_text: str,
         overwrite: bool = False,
         flush_every: int = 100,
-        robot_type: str = "fetch",
+        robot_type: str | None = None,
     ):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

@@ -1,23 +1,2 @@
-from vins_lerobot.envs.fetch import (
-    ACHIEVED_GOAL_NAMES,
-    ACTION_DIM,
-    ACTION_NAMES,
-    FPS,
-    GOAL_NAMES,
-    TASKS,
-    FetchTask,
-    get_task,
-    make_env,
-)
-
-__all__ = [
-    "ACTION_DIM",
-    "ACTION_NAMES",
-    "ACHIEVED_GOAL_NAMES",
-    "FPS",
-    "GOAL_NAMES",
-    "TASKS",
-    "FetchTask",
-    "get_task",
-    "make_env",
-]
+"""The task families (fetch.py, metaworld.py), their registry (tasks.py) and LeRobot env types (lerobot_config.py):
+import the module you need; this package loads none of them."""

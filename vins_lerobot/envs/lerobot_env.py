@@ -1,5 +1,5 @@
-"""The `fetch` and `meta_world` env types for stock lerobot-eval: `--env.type=fetch --env.task=FetchPush-v4`,
-`--env.type=meta_world --env.task=push-v3` (LeRobot's own `metaworld` type gives pixels and a 4-dim state only).
+"""The gym envs behind the `fetch` and `meta_world` env types of stock lerobot-eval (envs/lerobot_config.py), which
+imports this module when it makes one.
 
 lerobot-eval maps only a few raw observation keys (`agent_pos` -> observation.state,
 `environment_state` -> observation.environment_state); the env hands the goal over under the latter, the key our
@@ -12,18 +12,14 @@ import atexit
 import contextlib
 import os
 import weakref
-from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
-from lerobot.configs.types import FeatureType, PolicyFeature
-from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
-from vins_lerobot.envs import fetch, metaworld
-from vins_lerobot.envs.fetch import FPS, TASKS, get_task, make_env
+from vins_lerobot.envs import metaworld
+from vins_lerobot.envs.fetch import TASKS, get_task, make_env
+from vins_lerobot.envs.lerobot_config import GYM_NAMESPACE, metaworld_gym_id
 
-GYM_NAMESPACE = "vins_lerobot"
 os.environ.setdefault("MUJOCO_GL", "egl")  # lerobot-eval renders videos; headless needs EGL
 
 
@@ -101,10 +97,6 @@ def make_lerobot_metaworld_env(task: str, render_mode: str | None = None, **kwar
     return LeRobotMetaWorldObservation(metaworld.make_env(task, render_mode=render_mode, **kwargs))
 
 
-def metaworld_gym_id(task: str) -> str:
-    return f"{GYM_NAMESPACE}/metaworld-{metaworld.get_task(task).name}"
-
-
 def register_gym_ids() -> None:
     for task in TASKS.values():
         env_id = f"{GYM_NAMESPACE}/{task.env_id}"
@@ -115,82 +107,5 @@ def register_gym_ids() -> None:
             gym.register(metaworld_gym_id(name), entry_point=make_lerobot_metaworld_env, kwargs={"task": name},
                          max_episode_steps=metaworld.EPISODE_STEPS)
 
-
-@EnvConfig.register_subclass("fetch")
-@dataclass
-class FetchEnvConfig(EnvConfig):
-    """A Fetch task (FetchReach-v4, FetchPush-v4, FetchPickAndPlace-v4) as lerobot-eval sees it."""
-
-    task: str | None = "FetchPush-v4"
-    fps: int = FPS
-    render_mode: str = "rgb_array"
-    features: dict[str, PolicyFeature] = field(default_factory=dict)
-    features_map: dict[str, str] = field(
-        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
-    )
-
-    def __post_init__(self):
-        task = get_task(self.task)
-        self.task = task.env_id
-        self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(task.state_dim,)),
-            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(3,)),
-        }
-
-    @property
-    def package_name(self) -> str:
-        return "vins_lerobot.envs.lerobot_env"  # lerobot-eval imports it when the gym id is unknown
-
-    @property
-    def gym_id(self) -> str:
-        return f"{GYM_NAMESPACE}/{self.task}"
-
-    @property
-    def gym_kwargs(self) -> dict:
-        return {"render_mode": self.render_mode}
-
-
-# Not "metaworld_state": LeRobot's make_env sends every type whose name contains "metaworld" to its own pixel env.
-@EnvConfig.register_subclass("meta_world")
-@dataclass
-class MetaWorldStateEnvConfig(EnvConfig):
-    """A Meta-World v3 task with state observations (hand and gripper; the objects, previous frame and goal)."""
-
-    task: str | None = "push-v3"
-    fps: int = metaworld.FPS
-    episode_length: int = metaworld.EPISODE_STEPS
-    render_mode: str = "rgb_array"
-    render_size: int = 128  # pixels of lerobot-eval's videos (Meta-World's default 480 costs more than the step)
-    features: dict[str, PolicyFeature] = field(default_factory=dict)
-    features_map: dict[str, str] = field(
-        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
-    )
-
-    def __post_init__(self):
-        self.task = metaworld.get_task(self.task).name
-        self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(metaworld.ACTION_DIM,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(metaworld.STATE_DIMS,)),
-            "environment_state": PolicyFeature(type=FeatureType.ENV,
-                                               shape=(len(metaworld.ENVIRONMENT_STATE_NAMES),)),
-        }
-
-    @property
-    def package_name(self) -> str:
-        return "vins_lerobot.envs.lerobot_env"
-
-    @property
-    def gym_id(self) -> str:
-        return metaworld_gym_id(self.task)
-
-    @property
-    def gym_kwargs(self) -> dict:
-        return {"render_mode": self.render_mode, "width": self.render_size, "height": self.render_size}
-
-
-# A task family -> the LeRobot env config of one of its tasks.
-ENV_CONFIGS = {fetch.FAMILY: lambda task: FetchEnvConfig(task=task.env_id),
-               metaworld.FAMILY: lambda task: MetaWorldStateEnvConfig(task=task.name)}
 
 register_gym_ids()

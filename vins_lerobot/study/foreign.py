@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vins_lerobot.envs.metaworld import FAMILY
 from vins_lerobot.policies.transitions import EPISODE_INDEX, SUCCESS, read_columns
 
 FOREIGN_STATE = "observation.state"
@@ -128,7 +129,7 @@ class ForeignJob:
 def plan_foreign(root: Path, source_root: Path, tasks: list[str], regimes: list[str], seeds: int,
                  trials: int = 50) -> list[ForeignJob]:
     """BC and VINS, seed by seed, every task, clean first."""
-    return [ForeignJob(f"metaworld/{task}", regime, variant, seed, str(root), str(source_root), trials)
+    return [ForeignJob(f"{FAMILY}/{task}", regime, variant, seed, str(root), str(source_root), trials)
             for regime in regimes for seed in range(seeds) for task in tasks for variant in FOREIGN_TYPES]
 
 

@@ -29,6 +29,7 @@ from vins_lerobot.study.settings import (
     MARGIN_METHOD,
     METAWORLD_EXTRA_METHODS,
     METAWORLD_EXTRA_VARIANTS,
+    METAWORLD_PART,
     METHODS,
     PAPER_DATASETS,
     PEER_BATCH_SIZES,
@@ -79,7 +80,7 @@ class Job(TrainingJob):
     seed: int
     root: str  # the study's output folder
     profile: dict = field(hash=False, compare=False, default_factory=dict)
-    # "tables" (Tables 1-2, perturbations), "demos" (a demo-count curve point), "peers" or "metaworld"
+    # "tables" (Tables 1-2, perturbations), "demos" (a demo-count curve point), "peers" or METAWORLD_PART
     part: str = "tables"
 
     @property
@@ -92,7 +93,7 @@ class Job(TrainingJob):
         if self.part == "peers":
             return [m for m, (v, _, _) in PEER_METHODS.items() if v == self.variant]
         names = [m for m, (v, _, _) in METHODS.items() if v == self.variant]
-        if self.part == "metaworld":
+        if self.part == METAWORLD_PART:
             return [m for m in names if m in CURVE_METHODS] + [m for m, (v, _, _) in METAWORLD_EXTRA_METHODS.items()
                                                                if v == self.variant]
         if self.part == "demos":
@@ -322,7 +323,7 @@ def search_record(checkpoint: Path) -> dict:
 
 def needs_ranking(job: Job) -> bool:
     """A Meta-World vins job reports its V through M's ranking accuracy on held-out expert frames."""
-    return job.part == "metaworld" and is_vins(job)
+    return job.part == METAWORLD_PART and is_vins(job)
 
 
 def heldout_ranking(job: Job, checkpoint: Path) -> dict:

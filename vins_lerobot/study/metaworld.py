@@ -13,11 +13,17 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.atomic import save_figure, write_text
-from vins_lerobot.envs.metaworld import HARD, MT10
+from vins_lerobot.envs.metaworld import FAMILY, HARD, MT10
 from vins_lerobot.study.jobs import HELDOUT_DEMOS, HELDOUT_SEED, Job
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.records import outcome_array
-from vins_lerobot.study.settings import METAWORLD_PAPER, METAWORLD_SEARCH_ALWAYS, METAWORLD_SEARCH_ALWAYS_200, Profile
+from vins_lerobot.study.settings import (
+    METAWORLD_PAPER,
+    METAWORLD_PART,
+    METAWORLD_SEARCH_ALWAYS,
+    METAWORLD_SEARCH_ALWAYS_200,
+    Profile,
+)
 from vins_lerobot.study.stats import difference, mean_of_differences
 
 METAWORLD_TASKS = MT10 + HARD
@@ -42,7 +48,7 @@ def plan_metaworld(root: Path, tasks: list[str], regimes: list[str], profile: Pr
     then its intervals, before it adds the other rows."""
     p = asdict(profile)
     groups = [("bc", "vins"), ("vins_always",), ("vins_no_ns",), ("vins_paper",)]
-    return [Job(f"metaworld/{task}", n_demos, regime, variant, seed, str(root), p, part="metaworld")
+    return [Job(f"{FAMILY}/{task}", n_demos, regime, variant, seed, str(root), p, part=METAWORLD_PART)
             for group in groups for regime in regimes for seed in range(profile.seeds) for task in tasks
             for variant in group]
 
@@ -74,14 +80,14 @@ def collect_results(results: list[dict]) -> dict:
         job = r["job"]
         if job["variant"] == "vins" and "search" not in r:
             continue  # a VINS from before search=auto: not the default's row
-        task = job["task"].removeprefix("metaworld/")
+        task = job["task"].removeprefix(f"{FAMILY}/")
         if job["variant"] == "vins":
             table.setdefault((job["regime"], task, SEARCHES), {})[job["seed"]] = r["search"]["search_chosen"] is not False
         if "heldout_ranking" in r:
             table.setdefault((job["regime"], task, RANKING), {}).setdefault(job["variant"], {})[job["seed"]] = (
                 100 * r["heldout_ranking"]["ranking_accuracy"])
         for method, summary in r["methods"].items():
-            cell = table.setdefault((job["regime"], job["task"].removeprefix("metaworld/"), method),
+            cell = table.setdefault((job["regime"], job["task"].removeprefix(f"{FAMILY}/"), method),
                                     {"success": {}, "final_success": {}})
             for measure in cell:
                 cell[measure][job["seed"]] = outcome_array(summary["episodes"][measure])

@@ -30,6 +30,9 @@ METHODS = {
     # docs/evaluation-and-study.md: the plain argmax leaves the goal once reached where BC is near perfect).
     "VINS, search margin 0.1": ("vins", {**SEARCH, "search_margin": 0.1}, False),
 }
+# The study's part of the Meta-World jobs (study/metaworld.py), and their task names' prefix
+METAWORLD_PART = "metaworld"
+
 # Meta-World (study/metaworld.py): the default VINS (search=auto) and its ablation without negative sampling, against
 # the search the default used to take everywhere (search=on, trained and validated with the paper's k = 200 and
 # acting with the preset's k = 50) and the paper-literal VINS (its value losses unbounded, k = 200, always searching).

@@ -240,7 +240,7 @@ def demonstration_record(root: Path) -> dict | None:
 
 def env_config(env_id: str):
     """The LeRobot env config of a task (a dataset's provenance env id); None for a family lerobot-eval cannot run."""
-    from vins_lerobot.envs.lerobot_env import ENV_CONFIGS
+    from vins_lerobot.envs.lerobot_config import ENV_CONFIGS
     from vins_lerobot.envs.tasks import get_task
 
     task = get_task(env_id)
