@@ -42,7 +42,7 @@ def main() -> None:
         sys.exit("error: --steps, --calls and --episodes must be >= 1")
     from vins_lerobot.data.features import observation_batch
     from vins_lerobot.envs.fetch import get_task, make_env
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
     from vins_lerobot.study.settings import DIFFUSION_FIELDS, PEER_BATCH_SIZES, STANDARD
 
     torch.set_num_threads(1)
@@ -69,7 +69,7 @@ def main() -> None:
     start = time.perf_counter()
     seeds = list(range(10_000, 10_000 + a.episodes))
     for i in range(0, len(seeds), 10):
-        run_episodes(policy, pre, post, task, seeds[i:i + 10])
+        run_episodes(PolicyActor(policy, pre, post), task, seeds[i:i + 10])
     episodes_per_s = a.episodes / (time.perf_counter() - start)
     points = STANDARD.steps // STANDARD.eval_freq
     projected = STANDARD.steps / diffusion_rate + points * STANDARD.eval_episodes / episodes_per_s

@@ -16,7 +16,7 @@ from vins_lerobot.checkpoints import load_policy
 from vins_lerobot.cli import ArgumentParser
 from vins_lerobot.envs.fetch import get_task, make_env
 from vins_lerobot.eval.evaluate import BATCH_ENVS
-from vins_lerobot.eval.rollout import run_episodes
+from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 from vins_lerobot.seeds import evaluation_seeds
 
 
@@ -42,7 +42,7 @@ def policy_rate(path: Path, task, seeds) -> float:
     start = time.perf_counter()
     for i in range(0, len(seeds), BATCH_ENVS):
         batch = seeds[i:i + BATCH_ENVS]
-        run_episodes(policy, pre, post, task, batch, envs=envs)
+        run_episodes(PolicyActor(policy, pre, post), task, batch, envs=envs)
         steps += 50 * len(batch)
     return steps / (time.perf_counter() - start)
 

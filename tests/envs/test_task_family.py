@@ -53,8 +53,8 @@ def test_the_documented_family_makes_a_dataset_and_trains(monkeypatch, tmp_path,
     assert last["next.success"][-1] and np.all(np.abs(last["observation.state"]) <= 1)
     result = train(train_config("bc", tmp_path / "point", tmp_path / "run", steps=10), progress=False)
     assert result.steps == 10 and (result.output_dir / "checkpoints" / "last").exists()
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
-    records = run_episodes(result.policy, result.preprocessor, result.postprocessor, task, [100, 101, 102])
+    records = run_episodes(PolicyActor(result.policy, result.preprocessor, result.postprocessor), task, [100, 101, 102])
     assert [r.seed for r in records] == [100, 101, 102] and {r.outcome for r in records} <= {
         "success", "reached_goal_then_left", "moved_not_to_goal"}

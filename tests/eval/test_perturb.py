@@ -9,7 +9,7 @@ import pytest
 from vins_lerobot.envs.fetch import GRIP_POS, OBJECT_POS, get_task, make_env
 from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate, resolve
 from vins_lerobot.eval.perturb import Perturbation, directions, parse_perturbation
-from vins_lerobot.eval.rollout import run_episodes
+from vins_lerobot.eval.rollout import ExpertActor, run_episodes
 from vins_lerobot.experts.scripted import make_expert
 from vins_lerobot.seeds import evaluation_seeds
 
@@ -17,8 +17,8 @@ SEEDS = evaluation_seeds(4, set())
 
 
 def expert_run(task: str, perturbation=None, seeds=SEEDS):
-    return [r.to_dict() for r in run_episodes(None, None, None, get_task(task), seeds, perturbation=perturbation,
-                                              expert=make_expert(task))]
+    return [r.to_dict() for r in run_episodes(ExpertActor(make_expert(task)), get_task(task), seeds,
+                                              perturbation=perturbation)]
 
 
 @pytest.mark.parametrize("kind", ["gripper", "object"])

@@ -30,7 +30,7 @@ from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
 from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.tasks import get_task
 from vins_lerobot.eval.perturb import Perturbation
-from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, run_episodes
+from vins_lerobot.eval.rollout import OUTCOMES, EpisodeRecord, ExpertActor, PolicyActor, run_episodes
 from vins_lerobot.experts import make_expert
 from vins_lerobot.seeds import EVAL_SEED_STREAM, evaluation_seeds
 
@@ -139,15 +139,14 @@ def _run_batch(policy_path: str | None, overrides: dict, task_name: str, perturb
     torch.set_num_threads(1)
     perturb = Perturbation(**perturbation) if perturbation else None
     if policy_path is None:
-        records = run_episodes(None, None, None, get_task(task_name), seeds, perturbation=perturb,
-                               expert=make_expert(task_name))
+        records = run_episodes(ExpertActor(make_expert(task_name)), get_task(task_name), seeds, perturbation=perturb)
         return [r.to_dict() for r in records]
     key = (policy_path, json.dumps(overrides, sort_keys=True))  # values may be lists
     if key not in _WORKER_CACHE:
         _WORKER_CACHE.clear()
         _WORKER_CACHE[key] = load_policy(policy_path, overrides)
     policy, pre, post = _WORKER_CACHE[key]
-    records = run_episodes(policy, pre, post, get_task(task_name), seeds, oracle=oracle, perturbation=perturb)
+    records = run_episodes(PolicyActor(policy, pre, post, oracle), get_task(task_name), seeds, perturbation=perturb)
     return [r.to_dict() for r in records]
 
 

@@ -24,7 +24,7 @@ from vins_lerobot.data.features import REWARD, SUCCESS, observation_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.eval.evaluate import BATCH_ENVS
-from vins_lerobot.eval.rollout import run_episodes
+from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 from vins_lerobot.experts import make_expert
 from vins_lerobot.policies.transitions import frame_rewards, return_to_go
 from vins_lerobot.policies.vins.value_report import ValueReport, value_report
@@ -148,12 +148,8 @@ class LearningCurve:
 
     def outcomes(self, policy, preprocessor, postprocessor, seeds: list[int] | None = None) -> list:
         """The policy's episode records on the validation seeds (or `seeds`), in their order."""
-        seeds = self.seeds if seeds is None else seeds
-        records = []
-        for i in range(0, len(seeds), BATCH_ENVS):
-            records += run_episodes(policy, preprocessor, postprocessor, self.task, seeds[i:i + BATCH_ENVS],
-                                    envs=self._envs)
-        return records
+        return run_episodes(PolicyActor(policy, preprocessor, postprocessor), self.task,
+                            self.seeds if seeds is None else seeds, envs=self._envs)
 
     def compare_search(self, policy, preprocessor, postprocessor, seeds: list[int]) -> tuple[dict, dict, float, float]:
         """The search's and BC's own action's success on the same episodes, the search's gain and its lower bound."""

@@ -43,28 +43,65 @@ def classify(first_success: int | None, final_success: bool, object_path: np.nda
     return "moved_not_to_goal"
 
 
-@torch.no_grad()
-def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], oracle: bool = False,
-                 envs: list | None = None, perturbation=None, expert=None, on_step: Callable | None = None,
-                 reset_seed: int | None = None) -> list[EpisodeRecord]:
-    """Roll `policy` out once per seed, all seeds stepped together; records in the order of `seeds`.
+class PolicyActor:
+    """run_episodes' actor for a LeRobot policy and its processors: one batched select_action a step (with `oracle`,
+    the search's candidates scored by the simulator: eval/oracle.py). `last` holds the step's preprocessed batch and
+    the action before the postprocessor, what on_step sees."""
 
-    `policy.reset()` is called once for the batch (`reset(seed=reset_seed)` when given: VINS+RL's fresh search
-    noise for every batch it collects), so a batch of the same seeds gives the same episodes.
-    `perturbation` (eval/perturb.py) disturbs every episode the same way; `expert` (a scripted expert, a
-    function of one observation) acts instead of a policy, through the same loop. `on_step(t, batch, action,
-    steps)` sees each step: the preprocessed observations, the policy's action before the postprocessor, and
-    every env's (obs, reward, terminated, truncated, info).
+    def __init__(self, policy, preprocessor, postprocessor, oracle: bool = False):
+        self.policy, self.preprocessor, self.postprocessor, self.oracle = policy, preprocessor, postprocessor, oracle
+        self.last = (None, None)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.policy.reset() if seed is None else self.policy.reset(seed=seed)
+
+    def __call__(self, task, envs: list, observations: list) -> np.ndarray:
+        batch = self.preprocessor(observation_batch(task, observations))
+        if self.oracle:
+            from vins_lerobot.eval.oracle import oracle_induced_action
+
+            chosen = oracle_induced_action(self.policy, self.preprocessor, task, envs, batch)
+        else:
+            chosen = self.policy.select_action(batch)
+        self.last = (batch, chosen)
+        return self.postprocessor(chosen).cpu().numpy()
+
+
+class ExpertActor:
+    """run_episodes' actor for a scripted expert: a function of one observation (experts/)."""
+
+    def __init__(self, expert: Callable):
+        self.expert = expert
+        self.last = (None, None)
+
+    def __call__(self, task, envs: list, observations: list) -> np.ndarray:
+        return np.stack([self.expert(o) for o in observations])
+
+
+@torch.no_grad()
+def run_episodes(act, task, seeds: list[int], envs: list | None = None, perturbation=None,
+                 on_step: Callable | None = None, reset_seed: int | None = None) -> list[EpisodeRecord]:
+    """Roll `act` (PolicyActor, ExpertActor: a function of the task, the envs and their observations that returns
+    the envs' actions) out once per seed, the seeds of a batch stepped together; records in the order of `seeds`.
+    Given `envs`, the seeds run in batches of that many.
+
+    `act.reset()` is called once a batch (`reset(seed=reset_seed)` when given: VINS+RL's fresh search noise for
+    every batch it collects), so a batch of the same seeds gives the same episodes. `perturbation`
+    (eval/perturb.py) disturbs every episode the same way. `on_step(t, batch, action, steps)` sees each step: the
+    actor's `last` (the preprocessed observations, the policy's action before the postprocessor) and every env's
+    (obs, reward, terminated, truncated, info).
     """
-    from vins_lerobot.eval.oracle import oracle_induced_action
+    if envs is not None and len(seeds) > len(envs):
+        return [record for i in range(0, len(seeds), len(envs))
+                for record in run_episodes(act, task, seeds[i:i + len(envs)], envs, perturbation, on_step, reset_seed)]
     from vins_lerobot.eval.perturb import directions, displace_objects, push_actions
 
     own_envs = envs is None
     envs = envs[: len(seeds)] if envs is not None else [make_env(task) for _ in seeds]
     try:
         observations = [env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)]
-        if policy is not None:
-            policy.reset() if reset_seed is None else policy.reset(seed=reset_seed)
+        if hasattr(act, "reset"):
+            act.reset() if reset_seed is None else act.reset(seed=reset_seed)
         dirs = directions(seeds) if perturbation is not None else None
         n = len(seeds)
         returns = np.zeros(n)
@@ -75,20 +112,12 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
         while not done:
             if perturbation is not None:
                 observations = displace_objects(perturbation, t, envs, observations, dirs, task)
-            if expert is not None:
-                action = np.stack([expert(o) for o in observations])
-            else:
-                batch = preprocessor(observation_batch(task, observations))
-                if oracle:
-                    action = oracle_induced_action(policy, preprocessor, task, envs, batch)
-                else:
-                    action = policy.select_action(batch)
-                chosen, action = action, postprocessor(action).cpu().numpy()
+            action = act(task, envs, observations)
             if perturbation is not None:
                 action = push_actions(perturbation, t, action, dirs, task)
             steps = [env.step(a) for env, a in zip(envs, action, strict=True)]
             if on_step is not None:
-                on_step(t, batch, chosen, steps)
+                on_step(t, *act.last, steps)
             observations = []
             t += 1
             for i, (obs, reward, terminated, truncated, info) in enumerate(steps):
@@ -112,4 +141,4 @@ def run_episodes(policy, preprocessor, postprocessor, task, seeds: list[int], or
                 env.close()
 
 
-__all__ = ["OUTCOMES", "EpisodeRecord", "classify", "run_episodes"]
+__all__ = ["OUTCOMES", "EpisodeRecord", "ExpertActor", "PolicyActor", "classify", "run_episodes"]

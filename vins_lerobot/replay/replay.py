@@ -14,6 +14,7 @@ from vins_lerobot.data.demos import PROVENANCE_KEY
 from vins_lerobot.data.features import ACTION, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS, observation_features
 from vins_lerobot.data.features import observation_frames as env_frames
 from vins_lerobot.envs.tasks import get_task, make_env
+from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 from vins_lerobot.replay.recording import EpisodeRecorder, Frame, recording_file
 from vins_lerobot.replay.value_map import (
     ValueMap,
@@ -174,13 +175,27 @@ def state_unnormaliser(preprocessor):
     return lambda x: mean + std * x
 
 
+class SearchActor(PolicyActor):
+    """The policy as run_episodes' actor, keeping what a vins search saw (vins_step) and the observation it acted
+    on, for the recording."""
+
+    def __call__(self, task, envs: list, observations: list) -> np.ndarray:
+        from vins_lerobot.data.features import observation_batch
+
+        batch = self.preprocessor(observation_batch(task, observations))
+        if self.policy.config.type == "vins":
+            chosen, self.search = vins_step(self.policy, batch)
+        else:
+            chosen, self.search = self.policy.select_action(batch), None
+        self.observation, self.last = observations[0], (batch, chosen)
+        return self.postprocessor(chosen).cpu().numpy()
+
+
 def replay_rollouts(policy, preprocessor, postprocessor, task, seeds: list[int], out: Path,
                     value_maps: ValueMapRequest | None = None) -> dict:
     """Roll the policy out once per seed and record it; for vins also V(s) and its candidates."""
-    from vins_lerobot.data.features import observation_batch
-
-    is_vins = policy.config.type == "vins"
-    unnormalise = state_unnormaliser(preprocessor) if is_vins else None
+    unnormalise = state_unnormaliser(preprocessor) if policy.config.type == "vins" else None
+    act = SearchActor(policy, preprocessor, postprocessor)
     written: list[Path] = []
     results = {}
     env = make_env(task)
@@ -188,34 +203,27 @@ def replay_rollouts(policy, preprocessor, postprocessor, task, seeds: list[int],
         with recording_file(out) as rec, pngs_removed_on_failure(written):
             for seed in seeds:
                 recorder = EpisodeRecorder(rec, f"rollout_seed_{seed}", task)
-                obs, _ = env.reset(seed=seed)
-                policy.reset()
-                t, done, first_success = 0, False, None
-                while not done:
-                    batch = preprocessor(observation_batch(task, [obs]))
-                    if is_vins:
-                        action_norm, search = vins_step(policy, batch)
-                    else:
-                        action_norm = policy.select_action(batch)
-                    action = postprocessor(action_norm).cpu().numpy()[0]
-                    frames = env_frames(task, obs)
+                counted = [0]  # the episode's steps
+
+                def record(t, batch, chosen, steps, recorder=recorder):
+                    action = postprocessor(chosen).cpu().numpy()[0]
+                    frames = env_frames(task, act.observation)
                     if value_maps is not None and t % value_maps.every == 0:
                         log_value_maps(recorder, t, task, frames, value_maps, written)
-                    next_obs, reward, terminated, truncated, info = env.step(action)
+                    _, reward, _, _, info = steps[0]
                     scene = task.scene(frames)
-                    success = task.success(info)
                     recorder.log_frame(t, Frame(grip=scene["grip"], goal=scene["goal"], achieved=scene["achieved"],
-                                                action=action, reward=float(reward), success=success,
+                                                action=action, reward=float(reward), success=task.success(info),
                                                 object=scene["object"]))
-                    if is_vins:  # observation.state comes first in the policy's state; the gripper is its first 3
+                    if act.search is not None:  # observation.state comes first in the policy's state; the gripper is its first 3
                         n = frames[OBS_STATE].shape[-1]
-                        grip = unnormalise(search["predicted"][:, :n])[:, :3].numpy()
-                        recorder.log_search(t, search["value_s"], grip, search["values"], search["chosen"])
-                    if success and first_success is None:
-                        first_success = t + 1
-                    obs, done, t = next_obs, terminated or truncated, t + 1
-                results[recorder.prefix] = {"frames": t, "success": first_success is not None,
-                                            "steps_to_success": first_success}
+                        grip = unnormalise(act.search["predicted"][:, :n])[:, :3].numpy()
+                        recorder.log_search(t, act.search["value_s"], grip, act.search["values"], act.search["chosen"])
+                    counted[0] = t + 1
+
+                episode = run_episodes(act, task, [seed], envs=[env], on_step=record)[0]
+                results[recorder.prefix] = {"frames": counted[0], "success": episode.success,
+                                            "steps_to_success": episode.steps_to_success}
     finally:
         env.close()
     return {"out": Path(out), "rollouts": results, "pngs": written, "task": task.name}

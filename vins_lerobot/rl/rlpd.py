@@ -213,7 +213,7 @@ def update_step(policy, optimizers, online: ReplayBuffer, offline: ReplayBuffer,
 def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     """Run (or resume) the RLPD-style peer into cfg.output_dir; returns its learning curve and throughput."""
     from vins_lerobot.data.features import observation_batch
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
     torch.set_num_threads(1)
     task, root = validate(cfg)
@@ -270,8 +270,8 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
             first = step // task.episode_steps
             mode = "random" if step < cfg.learning_starts else "sample"
             generator = torch.Generator().manual_seed(collect_seeds[first])  # the same random actions when resumed
-            run_episodes(Acting(policy, mode, generator), pre, post, task, collect_seeds[first:first + cfg.n_envs],
-                         envs=envs, on_step=record)
+            run_episodes(PolicyActor(Acting(policy, mode, generator), pre, post), task,
+                         collect_seeds[first:first + cfg.n_envs], envs=envs, on_step=record)
             seconds["collect"] += time.perf_counter() - start - (seconds["update"] - updating)
             if step % cfg.eval_freq == 0:
                 row = {"env_steps": step, **evaluate_now(Acting(policy, "mean"), pre, post, task, eval_seeds, envs),

@@ -244,7 +244,7 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
     transitions, normalised. The reward is the policy's own (the paper's -1 a step until success, or the env's
     with reward="dataset"). With her_k, each transition is followed by its her_k relabelled copies (`relabelled`)."""
     from vins_lerobot.data.features import observation_batch
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
     c = policy.config
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
@@ -265,7 +265,8 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             achieved.append(np.stack([s[0]["achieved_goal"] for s in steps]))
 
     # A fresh search noise for every batch, reproducible from its seeds.
-    run_episodes(policy, preprocessor, postprocessor, task, seeds, envs=envs, on_step=record, reset_seed=seeds[0])
+    run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs, on_step=record,
+                 reset_seed=seeds[0])
     out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
     block = {k: torch.cat(v) for k, v in out.items()}
     if her_k:
@@ -295,11 +296,9 @@ def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, com
 
 
 def evaluate_now(policy, preprocessor, postprocessor, task, seeds: list[int], envs) -> dict:
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
-    records = []
-    for i in range(0, len(seeds), len(envs)):
-        records += run_episodes(policy, preprocessor, postprocessor, task, seeds[i:i + len(envs)], envs=envs)
+    records = run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs)
     return {"success_rate": float(np.mean([r.success for r in records])),
             "final_success_rate": float(np.mean([r.final_success for r in records])),
             "mean_return": float(np.mean([r.episode_return for r in records]))}

@@ -71,16 +71,13 @@ def evaluate_foreign(policy_path: Path, task, seeds: list[int], parts: list[str]
     """Episode records of a policy trained on a foreign dataset, rolled out in `task`'s env on `seeds`."""
     from vins_lerobot.checkpoints import load_policy
     from vins_lerobot.envs.tasks import make_env
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
     policy, pre, post = load_policy(policy_path)
     torch.set_num_threads(1)
     envs = [make_env(task) for _ in range(batch)]
     try:
-        records = []
-        for i in range(0, len(seeds), batch):
-            records += run_episodes(policy, foreign_preprocessor(pre, parts), post, task, seeds[i:i + batch], envs=envs)
-        return records
+        return run_episodes(PolicyActor(policy, foreign_preprocessor(pre, parts), post), task, seeds, envs=envs)
     finally:
         for env in envs:
             env.close()
