@@ -1,8 +1,6 @@
 """Scripted experts into a LeRobot dataset: `python pipelines/make_demos.py --env push --n 200` (Fetch) or
 `--env metaworld/push-v3 --n 10` (Meta-World v3)."""
 
-from __future__ import annotations
-
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,7 +12,6 @@ from vins_lerobot.data.demos import (
     DemoError,
     ExpertFailedError,
     make_demos,
-    validate,
 )
 
 # The paper's demonstration counts: 10 for Reach, 200 for Pick and Push.
@@ -65,9 +62,10 @@ def main(argv=None) -> int:
     try:
         from vins_lerobot.cli import writes_to
 
-        if not cfg.defaults:
-            validate(cfg)  # bad input in one line before anything is read or written
-        writes_to(Path("datasets") if cfg.defaults else cfg.resolved_out())
+        try:
+            writes_to(Path("datasets") if cfg.defaults else cfg.resolved_out())
+        except ValueError as e:  # an unknown task names no default folder
+            return refused(f"--env: {e}")
         if not cfg.defaults:
             _committed.append(cfg.resolved_out() / "meta" / "info.json")
         if cfg.defaults:

@@ -167,17 +167,21 @@ def test_stock_lerobot_eval_runs_our_env(trained_checkpoints, tmp_path):
     assert info["overall"]["n_episodes"] == 2
 
 
-def test_set_reads_json_values_and_lists_of_bare_words():
+def test_policy_field_flags_read_json_values_and_lists_of_bare_words_and_set_is_their_old_spelling(capsys):
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("evaluate_cli", ROOT / "pipelines/evaluate.py")
     cli = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cli)
-    assert cli.parse_override("alpha=1") == ("alpha", 1)
-    assert cli.parse_override("use_bc_prior=false") == ("use_bc_prior", False)
-    assert cli.parse_override('search_action_names=["dx","dy"]') == ("search_action_names", ["dx", "dy"])
-    assert cli.parse_override("search_action_names=[dx, dy,dz]") == ("search_action_names", ["dx", "dy", "dz"])
-    assert cli.parse_override("ns_anchor=target") == ("ns_anchor", "target")
+    overrides = {}
+    take = cli.policy_override(overrides)
+    assert take("policy.alpha", "1") and take("policy.search_action_names", '["dx","dy"]')
+    assert take("policy.ns_anchor", "target") and take("set", "use_bc_prior=false")
+    assert overrides == {"alpha": 1, "search_action_names": ["dx", "dy"], "ns_anchor": "target", "use_bc_prior": False}
+    assert "spell it --policy.use_bc_prior=false" in capsys.readouterr().err
+    take("policy.search_action_names", "[dx, dy,dz]")
+    assert overrides["search_action_names"] == ["dx", "dy", "dz"]
+    assert not take("policy.path", "ckpt") and not take("workers", "2")  # the config's own flags, not the policy's
 
 
 def test_the_evaluation_stream_leaves_out_the_checkpoints_own_demonstrations_whatever_dataset_is_named(

@@ -287,7 +287,7 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "bootstrap_without_discount": (trained_checkpoints["vins"], ["--bootstrap_time_limit"], "needs --gamma < 1"),
         "negative_ns_mu": (trained_checkpoints["vins"], ["--ns_mu", "-1"], "--ns_mu must be a number >= 0"),
         "gamma_above_1": (trained_checkpoints["vins"], ["--gamma", "1.5"], "--gamma must be in [0, 1]"),
-        "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns_anchor", "zero"], "invalid choice: 'zero'"),
+        "unknown_ns_anchor": (trained_checkpoints["vins"], ["--ns_anchor", "zero"], "--ns_anchor must be one of ('target', 'mc_return'), got 'zero'"),
         "clip_without_discount": (trained_checkpoints["vins"], ["--clip_targets"], "--clip_targets needs --gamma < 1"),
         "self_imitation_around_zero": (trained_checkpoints["vins"], ["--bc_on_successes"], "needs --around_bc"),
         "negative_her_k": (trained_checkpoints["vins"], ["--her_k", "-1"], "--her_k must be >= 0"),
