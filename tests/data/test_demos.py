@@ -111,12 +111,13 @@ def test_bulk_writer_writes_what_stock_save_episode_writes(tmp_path):
     env, expert = make_env(task), make_expert("pick")
     episodes = [rollout(env, task, expert, s, 0.1, np.random.default_rng(s)) for s in range(3)]
     features = demo_features(task)
-    bulk = EpisodeWriter(tmp_path / "bulk", "local/bulk", features, FPS, task.instruction, flush_every=2)
+    bulk = EpisodeWriter(tmp_path / "bulk", "local/bulk", features, FPS, task.instruction, flush_every=2,
+                         robot_type=task.robot_type)
     for e in episodes:
         bulk.add(e)
     bulk.commit()
     stock = LeRobotDataset.create("local/stock", FPS, features, root=tmp_path / "stock", use_videos=False,
-                                  robot_type="fetch")
+                                  robot_type=task.robot_type)
     for e in episodes:
         for t in range(e.length):
             stock.add_frame({**{k: v[t] for k, v in e.frames.items()}, "task": task.instruction})
