@@ -211,6 +211,7 @@ def refused(message: str) -> int:
 
 def _parse_config(cls, argv, description, flags, extra):
     import dataclasses
+    import types
     import typing
 
     import draccus
@@ -224,7 +225,7 @@ def _parse_config(cls, argv, description, flags, extra):
     def kind(field: str) -> str:
         hint = hints.get(field)
         args = [a for a in typing.get_args(hint) if a is not type(None)]
-        hint = args[0] if typing.get_origin(hint) in (typing.Union, __import__("types").UnionType) and len(args) == 1 else hint
+        hint = args[0] if typing.get_origin(hint) in (typing.Union, types.UnionType) and len(args) == 1 else hint
         return "bool" if hint is bool else "list" if typing.get_origin(hint) is list else "value"
 
     words = list(sys.argv[1:] if argv is None else argv)
