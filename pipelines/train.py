@@ -22,6 +22,8 @@ import os
 import sys
 from pathlib import Path
 
+from vins_lerobot.cli import help_text_only_for_help, innermost_message
+
 DEFAULTS = {
     "batch_size": "256",
     "steps": "20000",
@@ -147,32 +149,6 @@ def relink_last(last: Path) -> None:
           " checkpoint", file=sys.stderr)
 
 
-@contextlib.contextmanager
-def help_text_only_for_help(argv: list[str]):
-    """LeRobot's parser (draccus) re-reads the source of every config class for each field's help text, which
-    only --help shows: about 10 s of a start on one core. Without --help, it gets none."""
-    from draccus.wrappers import docstring
-
-    original = docstring.get_attribute_docstring
-    if not any(a in ("-h", "--help") for a in argv):
-        docstring.get_attribute_docstring = lambda *args, **kwargs: docstring.AttributeDocString()
-    try:
-        yield
-    finally:
-        docstring.get_attribute_docstring = original
-
-
-def innermost_message(e: BaseException) -> str:
-    """What was wrong with the flag: the field the parser names (`steps`: ...) and the first cause that is not
-    the parser's own wrapping (a config's check, a bad number), on one line."""
-    from vins_lerobot.checkpoints import own_reason
-
-    outer = str(e).strip().splitlines()
-    field = outer[0].split("`")[1] if outer and outer[0].startswith("`") and outer[0].count("`") >= 2 else None
-    reason = own_reason(e) or (outer[0] if outer else type(e).__name__)
-    return f"--{field}: {reason}" if field and not reason.startswith("`") else reason
-
-
 def main() -> int:
     """One run an --output_dir at a time: the lock is taken before anything is read or written there."""
     from vins_lerobot.atomic import Busy, exclusive
@@ -198,7 +174,7 @@ def _main() -> int:
     from lerobot.configs import parser
     from lerobot.configs.train import TrainPipelineConfig
 
-    import vins_lerobot.envs.lerobot_env  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
+    import vins_lerobot.envs.lerobot_config  # noqa: F401  (registers the fetch and meta_world env types a checkpoint names)
     import vins_lerobot.policies  # noqa: F401  (registers bc and vins before the parser runs)
     from vins_lerobot.checkpoints import CheckpointError
     from vins_lerobot.training.in_memory import TrainingError, train

@@ -64,7 +64,8 @@ def validate(cfg: RLPDConfig):
     for name in ("env_steps", "eval_freq", "eval_episodes", "num_critics", "num_subsample_critics", "utd_ratio",
                  "update_every", "batch_size", "n_envs"):
         if getattr(cfg, name) <= 0:
-            raise RLError(f"--{name} must be positive, got {getattr(cfg, name)}")
+            flag = "eval.n_episodes" if name == "eval_episodes" else name
+            raise RLError(f"--{flag} must be positive, got {getattr(cfg, name)}")
     if cfg.learning_starts < 0:
         raise RLError(f"--learning_starts must be >= 0, got {cfg.learning_starts}")
     if cfg.num_subsample_critics > cfg.num_critics:
@@ -212,7 +213,7 @@ def update_step(policy, optimizers, online: ReplayBuffer, offline: ReplayBuffer,
 def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
     """Run (or resume) the RLPD-style peer into cfg.output_dir; returns its learning curve and throughput."""
     from vins_lerobot.data.features import observation_batch
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
     torch.set_num_threads(1)
     task, root = validate(cfg)
@@ -269,8 +270,8 @@ def train_rlpd(cfg: RLPDConfig, log=print) -> dict:
             first = step // task.episode_steps
             mode = "random" if step < cfg.learning_starts else "sample"
             generator = torch.Generator().manual_seed(collect_seeds[first])  # the same random actions when resumed
-            run_episodes(Acting(policy, mode, generator), pre, post, task, collect_seeds[first:first + cfg.n_envs],
-                         envs=envs, on_step=record)
+            run_episodes(PolicyActor(Acting(policy, mode, generator), pre, post), task,
+                         collect_seeds[first:first + cfg.n_envs], envs=envs, on_step=record)
             seconds["collect"] += time.perf_counter() - start - (seconds["update"] - updating)
             if step % cfg.eval_freq == 0:
                 row = {"env_steps": step, **evaluate_now(Acting(policy, "mean"), pre, post, task, eval_seeds, envs),

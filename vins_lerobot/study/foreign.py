@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vins_lerobot.envs.metaworld import FAMILY
 from vins_lerobot.policies.transitions import EPISODE_INDEX, SUCCESS, read_columns
 
 FOREIGN_STATE = "observation.state"
@@ -70,16 +71,13 @@ def evaluate_foreign(policy_path: Path, task, seeds: list[int], parts: list[str]
     """Episode records of a policy trained on a foreign dataset, rolled out in `task`'s env on `seeds`."""
     from vins_lerobot.checkpoints import load_policy
     from vins_lerobot.envs.tasks import make_env
-    from vins_lerobot.eval.rollout import run_episodes
+    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 
     policy, pre, post = load_policy(policy_path)
     torch.set_num_threads(1)
     envs = [make_env(task) for _ in range(batch)]
     try:
-        records = []
-        for i in range(0, len(seeds), batch):
-            records += run_episodes(policy, foreign_preprocessor(pre, parts), post, task, seeds[i:i + batch], envs=envs)
-        return records
+        return run_episodes(PolicyActor(policy, foreign_preprocessor(pre, parts), post), task, seeds, envs=envs)
     finally:
         for env in envs:
             env.close()
@@ -128,7 +126,7 @@ class ForeignJob:
 def plan_foreign(root: Path, source_root: Path, tasks: list[str], regimes: list[str], seeds: int,
                  trials: int = 50) -> list[ForeignJob]:
     """BC and VINS, seed by seed, every task, clean first."""
-    return [ForeignJob(f"metaworld/{task}", regime, variant, seed, str(root), str(source_root), trials)
+    return [ForeignJob(f"{FAMILY}/{task}", regime, variant, seed, str(root), str(source_root), trials)
             for regime in regimes for seed in range(seeds) for task in tasks for variant in FOREIGN_TYPES]
 
 
