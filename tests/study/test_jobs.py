@@ -312,3 +312,22 @@ def test_the_tables_leave_out_results_of_an_older_search_rule(tmp_path):
                       "rule": SEARCH_RULE})
     kept = sorted((r["job"]["variant"], r["job"]["seed"]) for r in current_results(tmp_path))
     assert kept == [("bc", 0), ("vins", 1)]
+
+
+def test_a_method_of_one_name_in_two_parts_is_evaluated_as_its_part_s_and_a_result_of_other_overrides_reruns(tmp_path):
+    from vins_lerobot.study.jobs import SEARCH_RULE, Job, missing_methods, write_json
+    from vins_lerobot.study.records import method_overrides, method_spec
+    from vins_lerobot.study.settings import METAWORLD_PART, SEARCH, SEARCH_ALWAYS_METHOD, STANDARD
+
+    # the tables' "search always on" is the default's checkpoint made to search; Meta-World's a variant of its own
+    assert method_spec(SEARCH_ALWAYS_METHOD, "tables") == ("vins", SEARCH, False)
+    assert method_spec(SEARCH_ALWAYS_METHOD, METAWORLD_PART)[0] == "vins_always"
+    assert method_overrides("VINS w/ oracle model", "tables", STANDARD)["n_candidates"] == STANDARD.k_oracle
+    job = Job("push", 3, "clean", "vins", 0, str(tmp_path), {**STANDARD.__dict__, "demo_counts": []}, part="tables")
+    search = {"search": "auto", "search_chosen": True, "search_reason": "...", "rule": SEARCH_RULE}
+    methods = {m: {"overrides": method_overrides(m, "tables", STANDARD)} for m in job.methods()}
+    write_json(job.result_path, {"methods": methods, "search": search})
+    assert missing_methods(job) == []
+    methods[SEARCH_ALWAYS_METHOD] = {"overrides": {"n_candidates": 50}}  # evaluated as Meta-World's method
+    write_json(job.result_path, {"methods": methods, "search": search})
+    assert missing_methods(job) == [SEARCH_ALWAYS_METHOD]

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from vins_lerobot.atomic import write_json
 from vins_lerobot.data.demos import DemoConfig, make_demos
-from vins_lerobot.study.records import evaluate_methods
+from vins_lerobot.study.records import evaluate_methods, method_overrides
 from vins_lerobot.study.settings import (
     CURVE_METHODS,
     CURVE_TASKS,
@@ -358,11 +358,14 @@ def own_checkpoint(job: Job, result: dict) -> Path | None:
 
 
 def missing_methods(job: Job) -> list[str]:
-    """The job's methods its finished result lacks (all of them when there is no result)."""
+    """The job's methods its finished result lacks, or holds as evaluated with other overrides than today's (all of
+    them when there is no result)."""
     result = finished_result(job)
     if result is None:
         return job.methods()
-    return [m for m in job.methods() if m not in result["methods"]]
+    profile = Profile(**job.profile)
+    return [m for m in job.methods() if m not in result["methods"]
+            or result["methods"][m].get("overrides", today := method_overrides(m, job.part, profile)) != today]
 
 
 def run_job(job: Job) -> dict:

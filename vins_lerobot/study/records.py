@@ -13,6 +13,7 @@ from vins_lerobot.study.settings import (
     CURVE_METHODS,
     EXPERT,
     METAWORLD_EXTRA_METHODS,
+    METAWORLD_PART,
     METHODS,
     PEER_METHODS,
     Profile,
@@ -35,6 +36,19 @@ def method_dir(method: str) -> str:
     return method.replace(" ", "_").replace("/", "")
 
 
+def method_spec(method: str, part: str) -> tuple[str | None, dict, bool]:
+    """(variant, eval-time overrides, oracle model) of a method in a part of the study: Meta-World's "VINS, search
+    always on" is a variant trained to search, the tables' the default's checkpoint made to search (one name, two
+    methods)."""
+    table = {**METHODS, **PEER_METHODS, **(METAWORLD_EXTRA_METHODS if part == METAWORLD_PART else {})}
+    return table.get(method, (None, {}, False))
+
+
+def method_overrides(method: str, part: str, profile: Profile) -> dict:
+    """The overrides a method is evaluated with, the profile's k for the oracle's candidates."""
+    return {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in method_spec(method, part)[1].items()}
+
+
 def evaluate_methods(job, profile: Profile, checkpoint: Path | None, data: Path, run_dir: Path,
                      names: list[str]) -> tuple[dict, dict, dict]:
     """Evaluate the named methods of a job (unperturbed, and at its perturbation points): the summaries with
@@ -45,8 +59,8 @@ def evaluate_methods(job, profile: Profile, checkpoint: Path | None, data: Path,
     methods, perturbed = {}, {}
     seconds = {"evaluation": 0.0, "perturbation": 0.0}
     for method in names:
-        _, overrides, oracle = {**METHODS, **PEER_METHODS, **METAWORLD_EXTRA_METHODS}.get(method, (None, {}, False))
-        overrides = {k: (profile.k_oracle if v == "K_ORACLE" else v) for k, v in overrides.items()}
+        oracle = method_spec(method, job.part)[2]
+        overrides = method_overrides(method, job.part, profile)
         points = [None] + (job.perturbations() if method in CURVE_METHODS + [EXPERT, *PEER_METHODS] else [])
         for point in points:
             tic = time.perf_counter()
