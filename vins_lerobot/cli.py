@@ -291,7 +291,7 @@ def _parse_config(cls, argv, description, flags, extra):
         print(spelled(text.getvalue()).replace("--config_path str", "--config_path PATH"), end="")
         raise SystemExit(0)
     try:
-        with help_text_only_for_help(args):
+        with help_text_only_for_help(args):  # no --help here: no field's help text is read
             return parser.parse_args(args)
     except Exception as e:
         if not type(e).__module__.startswith("draccus"):

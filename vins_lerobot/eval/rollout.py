@@ -57,14 +57,17 @@ class PolicyActor:
 
     def __call__(self, task, envs: list, observations: list) -> np.ndarray:
         batch = self.preprocessor(observation_batch(task, observations))
+        chosen = self.choose(task, envs, observations, batch)
+        self.last = (batch, chosen)
+        return self.postprocessor(chosen).cpu().numpy()
+
+    def choose(self, task, envs: list, observations: list, batch: dict) -> torch.Tensor:
+        """The normalised action for the preprocessed `batch`."""
         if self.oracle:
             from vins_lerobot.eval.oracle import oracle_induced_action
 
-            chosen = oracle_induced_action(self.policy, self.preprocessor, task, envs, batch)
-        else:
-            chosen = self.policy.select_action(batch)
-        self.last = (batch, chosen)
-        return self.postprocessor(chosen).cpu().numpy()
+            return oracle_induced_action(self.policy, self.preprocessor, task, envs, batch)
+        return self.policy.select_action(batch)
 
 
 class ExpertActor:

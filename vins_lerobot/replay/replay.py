@@ -179,16 +179,13 @@ class SearchActor(PolicyActor):
     """The policy as run_episodes' actor, keeping what a vins search saw (vins_step) and the observation it acted
     on, for the recording."""
 
-    def __call__(self, task, envs: list, observations: list) -> np.ndarray:
-        from vins_lerobot.data.features import observation_batch
-
-        batch = self.preprocessor(observation_batch(task, observations))
+    def choose(self, task, envs: list, observations: list, batch: dict) -> torch.Tensor:
+        self.observation = observations[0]
         if self.policy.config.type == "vins":
             chosen, self.search = vins_step(self.policy, batch)
-        else:
-            chosen, self.search = self.policy.select_action(batch), None
-        self.observation, self.last = observations[0], (batch, chosen)
-        return self.postprocessor(chosen).cpu().numpy()
+            return chosen
+        self.search = None
+        return self.policy.select_action(batch)
 
 
 def replay_rollouts(policy, preprocessor, postprocessor, task, seeds: list[int], out: Path,

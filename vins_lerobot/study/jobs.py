@@ -364,8 +364,9 @@ def missing_methods(job: Job) -> list[str]:
     if result is None:
         return job.methods()
     profile = Profile(**job.profile)
-    return [m for m in job.methods() if m not in result["methods"]
-            or result["methods"][m].get("overrides", today := method_overrides(m, job.part, profile)) != today]
+    stale = [m for m in job.methods() if "overrides" in result["methods"].get(m, {})
+             and result["methods"][m]["overrides"] != method_overrides(m, job.part, profile)]
+    return [m for m in job.methods() if m not in result["methods"] or m in stale]
 
 
 def run_job(job: Job) -> dict:
