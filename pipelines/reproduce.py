@@ -256,6 +256,9 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "demo_counts": (("--demo_counts",), dict(type=int, nargs="*", default=None, metavar="N",
                                                  help="the demo-count curves' extra points (default 10 25 50; none:"
                                                       " no curves)")),
+        "variants": (("--variants",), dict(nargs="+", default=None, metavar="VARIANT",
+                                           help="train and evaluate only these (bc vins vins_no_ns; default: all);"
+                                                " the others' finished results stay in the tables")),
         "tables_only": (("--tables_only",), dict(action="store_true",
                                                  help="rewrite the tables and figures from the finished jobs, running"
                                                       " none")),
@@ -293,7 +296,7 @@ SHARED_FLAGS = ("out", "work_dir", "workers", "ray_address")
 PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared ones)
     "tables": ("Tables 1-2, the demo-count curves and the perturbations (the standard profile: 5 seeds x 500"
                " episodes; results/table1.md ...)",
-               ("quick", "full", "datasets", "regimes", "demo_counts", "tables_only", *PROFILE_FLAGS)),
+               ("quick", "full", "datasets", "regimes", "demo_counts", "variants", "tables_only", *PROFILE_FLAGS)),
     "peers": ("LeRobot's Diffusion Policy and IQL (torchrl) against VINS and BC on Push 100, Pick 100 and Pick 25"
               " (--seeds default 3; results/peers.md)",
               ("peer_methods", "quick", "full", "datasets", "regimes", "tables_only", *PROFILE_FLAGS)),
@@ -472,6 +475,10 @@ def tables_or_peers_part(a, p, part: str) -> Part:
         p.error(str(e))
     if part == "peers":
         return peers_part(a, p, profile, peer_seeds)
+    from vins_lerobot.study.settings import VARIANTS
+
+    if unknown := sorted(set(getattr(a, "variants", None) or []) - set(VARIANTS)):
+        p.error(f"unknown --variants {unknown}; choose from {sorted(VARIANTS)}")
     return tables_part(a, profile, a.datasets or PAPER_DATASETS)
 
 
@@ -489,6 +496,8 @@ def tables_part(a, profile, datasets) -> Part:
 
     work = a.work_dir or a.out
     jobs = plan(work, datasets, a.regimes, profile)
+    if getattr(a, "variants", None) is not None:
+        jobs = [j for j in jobs if j.variant in a.variants or j.variant == "expert"]
     everywhere = jobs + (plan(a.out, datasets, a.regimes, profile) if work != a.out else [])
 
     def make_datasets() -> None:

@@ -99,22 +99,13 @@ def check_same_policy_type(train_config: Path, policy_type: str | None) -> None:
                               " keeps its policy type; drop --policy.type, or train into a new --output_dir")
 
 
-def dataset_fingerprint(root: Path) -> str | None:
-    """What tells one dataset from another wherever it lies: its meta/info.json and meta/stats.json (None: neither)."""
-    import hashlib
-
-    parts = [Path(root) / "meta" / name for name in ("info.json", "stats.json")]
-    if not any(p.is_file() for p in parts):
-        return None
-    return hashlib.sha256(b"".join(p.read_bytes() for p in parts if p.is_file())).hexdigest()
-
-
 def check_same_dataset(train_config: Path, root: str | None) -> None:
     """A resume goes on with the run's own dataset: another --dataset.root (not a copy of it) is refused, naming
     both, since the checkpoint's normaliser and record of its demonstrations belong to the first."""
     import json
 
     from vins_lerobot.checkpoints import CheckpointError
+    from vins_lerobot.data.check import dataset_fingerprint
 
     if not root:
         return
@@ -132,7 +123,7 @@ def check_same_dataset(train_config: Path, root: str | None) -> None:
         same = ours == dataset_fingerprint(Path(root))
     if not same:
         raise CheckpointError(f"--resume=true continues a run trained on {recorded}; --dataset.root={root} is another"
-                              " dataset (its meta/info.json and stats.json differ): drop --dataset.root, or train on it"
+                              " dataset (its features or meta/stats.json differ): drop --dataset.root, or train on it"
                               " into a new --output_dir")
 
 

@@ -204,6 +204,7 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     (["tables", "--bogus", "3"], "unrecognized arguments: --bogus 3"),
     (["peers", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
     (["peers", "--peer_methods", "sac"], "unknown --peer_methods ['sac']; choose from ['diffusion', 'iql']"),
+    (["tables", "--variants", "vins_nons"], "unknown --variants ['vins_nons']; choose from ['bc', 'vins', 'vins_no_ns']"),
     (["peers", "--demo_counts", "5"], "--demo_counts has no effect with `reproduce.py peers`"),
     (["metaworld", "--metaworld_tasks", "pushh-v3"], "unknown --metaworld_tasks ['pushh-v3']"),
     (["metaworld", "--seeds", "1"], "--seeds 1: a 95% interval over training seeds needs at least 2"),
@@ -331,3 +332,33 @@ def test_a_method_of_one_name_in_two_parts_is_evaluated_as_its_part_s_and_a_resu
     methods[SEARCH_ALWAYS_METHOD] = {"overrides": {"n_candidates": 50}}  # evaluated as Meta-World's method
     write_json(job.result_path, {"methods": methods, "search": search})
     assert missing_methods(job) == [SEARCH_ALWAYS_METHOD]
+
+
+def test_a_result_trained_on_another_dataset_than_the_one_on_disk_reruns_and_leaves_the_tables(tmp_path):
+    from vins_lerobot.data.check import dataset_fingerprint
+    from vins_lerobot.study.jobs import Job, current_results, dataset_path, finished_result, write_json
+
+    make_study_datasets(tmp_path, [("push", 2)], ["clean"])
+    data = dataset_path(tmp_path, "push", 2, "clean")
+    ours = dataset_fingerprint(data)
+    copy = tmp_path / "elsewhere"
+    shutil.copytree(data, copy)
+    assert dataset_fingerprint(copy) == ours  # content, not the path
+    make_study_datasets(tmp_path / "again", [("push", 2)], ["clean"])
+    assert dataset_fingerprint(dataset_path(tmp_path / "again", "push", 2, "clean")) == ours  # a fresh clone's too
+    stats = json.loads((copy / "meta" / "stats.json").read_text())
+    stats["action"]["mean"][0] += 1e-3  # other demonstrations
+    (copy / "meta" / "stats.json").write_text(json.dumps(stats))
+    theirs = dataset_fingerprint(copy)
+    assert theirs != ours
+
+    def write(seed: int, fingerprint: str | None) -> Job:
+        job = Job("push", 2, "clean", "bc", seed, str(tmp_path), {}, part="tables")
+        record = {"job": {k: v for k, v in vars(job).items() if k != "root"}, "methods": {}}
+        write_json(job.result_path, record if fingerprint is None else {**record, "dataset_fingerprint": fingerprint})
+        return job
+
+    assert finished_result(write(0, ours))
+    assert finished_result(write(1, None))  # recorded none: kept
+    assert finished_result(write(2, theirs)) is None  # trained on other demonstrations: reruns
+    assert sorted(r["job"]["seed"] for r in current_results(tmp_path)) == [0, 1]

@@ -62,6 +62,20 @@ def dataset_info(root: Path) -> dict:
                                      " pipelines/make_demos.py") from None
 
 
+def dataset_fingerprint(root: Path) -> str | None:
+    """What tells one dataset's content from another's wherever it lies: its features (names, shapes, dtypes) and
+    meta/stats.json, not the paths or package versions its info.json records (None: neither file is there)."""
+    import hashlib
+
+    root = Path(root)
+    info, stats = root / "meta" / "info.json", root / "meta" / "stats.json"
+    if not info.is_file() and not stats.is_file():
+        return None
+    features = json.loads(info.read_text()).get("features", {}) if info.is_file() else {}
+    content = json.dumps(features, sort_keys=True).encode() + (stats.read_bytes() if stats.is_file() else b"")
+    return hashlib.sha256(content).hexdigest()
+
+
 def dataset_env_id(root: Path) -> str | None:
     """The Fetch task a dataset made by make_demos holds (its provenance record), or None for another dataset."""
     from vins_lerobot.data.demos import PROVENANCE_KEY

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from vins_lerobot.atomic import write_json
+from vins_lerobot.data.check import dataset_fingerprint
 from vins_lerobot.data.demos import DemoConfig, make_demos
 from vins_lerobot.study.records import evaluate_methods, method_overrides
 from vins_lerobot.study.settings import (
@@ -277,8 +278,20 @@ def finished_result(job: Job) -> dict | None:
 
 
 def is_current(job: Job, result: dict) -> bool:
-    """Whether today's code keeps a written result as its job's: not a vins one of an older search rule."""
+    """Whether today's code keeps a written result as its job's: not one trained on another dataset than the one on
+    disk (the pair VINS - BC must share the demonstrations), not a vins one of an older search rule."""
+    if trained_on_another_dataset(job, result):
+        return False
     return not is_vins(job) or ("search" in result and not kept_an_unconfirmed_search(job, result))
+
+
+def trained_on_another_dataset(job: Job, result: dict) -> bool:
+    """The result records the fingerprint of a dataset other than the job's on disk (none there: no verdict)."""
+    recorded = result.get("dataset_fingerprint")
+    if recorded is None or job.variant == "expert":
+        return False
+    today = dataset_fingerprint(dataset_path(Path(job.root), job.task, job.n_demos, job.regime))
+    return today is not None and today != recorded
 
 
 def current_results(root: Path, pattern: str = "*/*/seed*.json") -> list[dict]:
@@ -400,6 +413,8 @@ def run_job(job: Job) -> dict:
                 eval_seconds["diagnostic"] = previous["heldout_ranking"]["seconds"]
             for part, value in {**seconds, **eval_seconds}.items():  # retraining is work this result cost too
                 previous["seconds"][part] = previous["seconds"].get(part, 0.0) + value
+            if trained is not None:  # retrained to the same losses: the dataset on disk is the one it trained on
+                previous.setdefault("dataset_fingerprint", dataset_fingerprint(data))
             if todo:
                 previous.setdefault("added_methods", {}).update({m: git_commit() for m in todo})
             write_json(job.result_path, previous)
@@ -410,7 +425,7 @@ def run_job(job: Job) -> dict:
               "train_losses": trained.last_logs if trained else {},
               "best_step": trained.best_step if trained else None, "trained_steps": trained.steps if trained else 0,
               "seconds": {**seconds, **eval_seconds},
-              "methods": methods, "perturbed": perturbed}
+              "methods": methods, "perturbed": perturbed, "dataset_fingerprint": dataset_fingerprint(data)}
     if is_vins(job):
         result["search"] = {**search_record(checkpoint), "rule": SEARCH_RULE}
     if needs_ranking(job):
