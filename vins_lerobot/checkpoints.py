@@ -195,12 +195,21 @@ def policy_config(path: str | Path, overrides: dict | None = None):
     """The checkpoint's policy config with eval-time `overrides`, checked by the config's own rules (a ValueError
     naming the option) without loading any weights."""
     import dataclasses
+    import tempfile
 
     from lerobot.configs.policies import PreTrainedConfig
 
     import vins_lerobot.policies  # noqa: F401
+    from vins_lerobot.policies.common import upgraded_config
 
-    config = PreTrainedConfig.from_pretrained(path)
+    saved = read_json(Path(path) / "config.json")
+    upgraded = upgraded_config(saved)
+    if upgraded == saved:
+        config = PreTrainedConfig.from_pretrained(path)
+    else:  # an older checkpoint's fields: decoded from today's spelling of them, the checkpoint left as it is
+        with tempfile.TemporaryDirectory() as tmp:
+            (Path(tmp) / "config.json").write_text(json.dumps(upgraded))
+            config = PreTrainedConfig.from_pretrained(tmp)
     for key in overrides or {}:
         if not any(f.name == key for f in dataclasses.fields(config)):
             raise ValueError(f"a {config.type} policy has no option '{key}'")

@@ -193,3 +193,25 @@ def test_a_non_finite_float_option_is_refused_by_name(policy_type, field, value)
 
     with pytest.raises(ValueError, match=f"^{field} must be a finite number, got {value}$"):
         PreTrainedConfig.get_choice_class(policy_type)(**{field: value})
+
+
+def test_an_older_checkpoint_holding_retired_fields_loads_unchanged_and_acts_the_same(trained_checkpoints, tmp_path):
+    import json
+    import shutil
+
+    from vins_lerobot.checkpoints import CheckpointError, check_checkpoint
+
+    today = trained_checkpoints["vins"]
+    old = tmp_path / "old"
+    shutil.copytree(today, old)
+    config = json.loads((old / "config.json").read_text())
+    state_keys = config.pop("state_keys")
+    assert len(state_keys) == 1
+    written = {**config, "state_keys": None, "state_key": state_keys[0], "candidate_seed": 0, "value_layer_norm": True}
+    (old / "config.json").write_text(json.dumps(written))
+    batch = env_observations()
+    assert torch.equal(act(*load_policy(today), batch), act(*load_policy(old), batch))
+    assert json.loads((old / "config.json").read_text()) == written  # read, never rewritten
+    (old / "config.json").write_text(json.dumps({**written, "value_layer_norm": False}))
+    with pytest.raises(CheckpointError, match="value_layer_norm=False is no option any more"):
+        check_checkpoint(old)

@@ -77,7 +77,6 @@ class StatePolicyConfig(PreTrainedConfig):
     # The goal feature. None: the preset's, else a feature named observation.goal or observation.desired_goal, else
     # none (the policies then read the state alone).
     goal_key: str | None = None
-    state_key: str | None = None  # an older checkpoint's single state feature (read as state_keys=[state_key])
     state_names: list[str] | None = None  # names of the state dims, read from the dataset at creation
     action_names: list[str] | None = None  # names of the action dims, read from the dataset at creation
     # How actions are normalised: MIN_MAX (the data's range onto [-1, 1], the default) or IDENTITY (already in
@@ -124,15 +123,11 @@ class StatePolicyConfig(PreTrainedConfig):
         if self.action_normalization is not None and self.action_normalization not in ACTION_NORMALIZATIONS:
             raise ValueError(f"action_normalization must be one of {ACTION_NORMALIZATIONS}, got"
                              f" {self.action_normalization!r}")
-        from vins_lerobot.policies.presets import FETCH, NO_PRESET, PRESETS
+        from vins_lerobot.policies.presets import NO_PRESET, PRESETS
 
         if self.preset is not None and self.preset != NO_PRESET and self.preset not in PRESETS:
             raise ValueError(f"preset must be one of {[*PRESETS, NO_PRESET]} (or unset: chosen by the dataset's"
                              f" feature names), got {self.preset!r}")
-        if self.state_key is not None and self.state_keys is None:  # an older checkpoint: every one was Fetch's
-            self.state_keys = [self.state_key]
-            self.preset = FETCH
-            self.apply_preset(FETCH)
 
     n_networks = 1  # MLPs of hidden_dim x n_hidden_layers the policy holds (sizes its memory check)
 
@@ -251,6 +246,30 @@ class StatePolicyConfig(PreTrainedConfig):
         if self.goal_key:
             out[self.goal_key] = goal
         return out
+
+
+def upgraded_config(config: dict) -> dict:
+    """An older checkpoint's config.json in today's fields: `state_key` (its one state feature; every such checkpoint
+    was Fetch's) becomes `state_keys` with the Fetch preset; `candidate_seed` and `value_layer_norm`, which only ever
+    held their defaults, go (a value other than those is refused, naming it)."""
+    from vins_lerobot.policies.presets import FETCH, preset_fields
+
+    config = dict(config)
+    for name, default in RETIRED_DEFAULTS.items():
+        if (value := config.pop(name, default)) != default:
+            raise ValueError(f"{name}={value!r} is no option any more (only {default!r} is built): this"
+                             " checkpoint cannot be loaded as it was trained")
+    state_key = config.pop("state_key", None)
+    if state_key is not None and config.get("state_keys") is None:
+        config["state_keys"], config["preset"] = [state_key], FETCH
+        for name, value in preset_fields(FETCH).items():
+            if name in config and config[name] is None:
+                config[name] = copy.deepcopy(value)
+    return config
+
+
+# Fields older checkpoints hold at these values, that today's configs no longer have (`upgraded_config`).
+RETIRED_DEFAULTS = {"candidate_seed": 0, "value_layer_norm": True}
 
 
 def check_policy_config(policy_name: str, config: Any, expected: type) -> None:

@@ -42,7 +42,6 @@ class VinsConfig(StatePolicyConfig):
     # V's inputs (+ the goal) and the dims a negative sample moves: None is every state dim, unless the task preset
     # names a subset (Fetch's: positions for V, the gripper's for the perturbation; policies/presets.py).
     value_state_names: list[str] | None = None
-    value_layer_norm: bool = True  # LayerNorm in V's hidden layers
     value_lr: float = 1e-3  # Adam learning rate of V
     gamma: float = 1.0  # discount; the paper uses none
     tau: float = 0.01  # target update V_target <- V_target + tau (V - V_target), after every step
@@ -91,7 +90,6 @@ class VinsConfig(StatePolicyConfig):
     use_bc_prior: bool = True  # a0 = pi_BC(s) ("option 1"); false: a0 = 0 (the "w/o BC" ablation)
     n_candidates: int | None = None  # k (None: the task preset's, or the paper's DEFAULT_N_CANDIDATES)
     alpha: float = 0.1  # search radius around a0, in action units
-    candidate_seed: int = 0  # seeds the candidates at every reset(), so rollouts are reproducible
     # Open choices of the search (eval-time; the defaults are the paper's): the action dims it perturbs
     # (None: all; the others keep a0's value, e.g. ["dx", "dy", "dz"] keeps BC's gripper command), and the
     # margin by which a candidate's V must beat V(M(s, a0)) to replace a0 (0: the plain argmax).

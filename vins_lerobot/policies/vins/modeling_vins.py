@@ -20,6 +20,7 @@ from vins_lerobot.policies.transitions import INDEX, REWARD, DatasetTransitions
 from vins_lerobot.policies.vins import losses
 from vins_lerobot.policies.vins.configuration_vins import DEFAULT_SEARCH_HOLDOUT, VinsConfig
 
+CANDIDATE_SEED = 0  # seeds the candidates at every reset(), so rollouts are reproducible
 HELDOUT_BLOCK = 25  # consecutive held-out frames per block of the search check's interval (frames correlate)
 
 
@@ -40,13 +41,12 @@ class DynamicsModel(nn.Module):
 
 
 class ValueFunction(nn.Module):
-    """V(s, g) on a subset of the normalised state dims and the goal."""
+    """V(s, g) on a subset of the normalised state dims and the goal, LayerNorm in its hidden layers."""
 
-    def __init__(self, state_indices: list[int], goal_dim: int, hidden_dim: int, n_hidden_layers: int,
-                 layer_norm: bool):
+    def __init__(self, state_indices: list[int], goal_dim: int, hidden_dim: int, n_hidden_layers: int):
         super().__init__()
         self.register_buffer("state_indices", torch.tensor(state_indices, dtype=torch.long), persistent=False)
-        self.net = mlp(len(state_indices) + goal_dim, 1, hidden_dim, n_hidden_layers, layer_norm=layer_norm)
+        self.net = mlp(len(state_indices) + goal_dim, 1, hidden_dim, n_hidden_layers, layer_norm=True)
 
     def forward(self, state: Tensor, goal: Tensor) -> Tensor:
         x = torch.cat([state.index_select(-1, self.state_indices), goal], dim=-1)
@@ -112,7 +112,7 @@ class VinsPolicy(StatePolicy):
             self.model = DynamicsModel(c.state_dim, c.action_dim, c.hidden_dim, c.n_hidden_layers, model_idx)
             value_idx = _indices(c.value_state_names, state_names, "value_state_names")
             c.check_search_action_names()
-            self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers, c.value_layer_norm)
+            self.value = ValueFunction(value_idx, c.goal_dim, c.hidden_dim, c.n_hidden_layers)
         self.value_target = copy.deepcopy(self.value).requires_grad_(False)
         self._noise = torch.Generator().manual_seed(torch.initial_seed() + 2) if own_streams else None
         perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
@@ -152,8 +152,8 @@ class VinsPolicy(StatePolicy):
         ]
 
     def reset(self, seed: int | None = None) -> None:
-        """Reseed the candidates: with `candidate_seed`, or `seed` (VINS+RL varies it per batch of episodes)."""
-        self._generator.manual_seed(self.config.candidate_seed if seed is None else seed)
+        """Reseed the candidates: with CANDIDATE_SEED, or `seed` (VINS+RL varies it per batch of episodes)."""
+        self._generator.manual_seed(CANDIDATE_SEED if seed is None else seed)
 
     # Training: Algorithm 2, one minibatch.
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
@@ -309,7 +309,7 @@ class VinsPolicy(StatePolicy):
             return False, (f"too few held-out demonstration frames to check the search on ({len(rows)}; search_holdout"
                            f"={c.search_holdout:g} of {len(demos.episode_lengths)} episodes): BC's action")
         s, g, a_expert = demos.state[rows], demos.goal[rows], demos.action[rows]
-        generator = torch.Generator().manual_seed(c.candidate_seed)
+        generator = torch.Generator().manual_seed(CANDIDATE_SEED)
         a0 = self.bc(s, g)
         searched = torch.cat([self.search_actions(s[i:i + 512], g[i:i + 512], generator)
                               for i in range(0, len(rows), 512)])
