@@ -215,3 +215,18 @@ def test_an_older_checkpoint_holding_retired_fields_loads_unchanged_and_acts_the
     (old / "config.json").write_text(json.dumps({**written, "value_layer_norm": False}))
     with pytest.raises(CheckpointError, match="value_layer_norm=False is no option any more"):
         check_checkpoint(old)
+
+
+def test_a_vins_config_is_resolved_from_the_dataset_before_its_networks_are_built(push_demos, train_config, tmp_path):
+    import dataclasses
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy
+
+    meta = LeRobotDatasetMetadata(f"local/{push_demos.out.name}", root=push_demos.out)
+    built = make_policy(train_config("vins", push_demos.out, tmp_path).policy, ds_meta=meta).config
+    resolved = train_config("vins", push_demos.out, tmp_path).policy
+    resolved.input_features, resolved.output_features = built.input_features, built.output_features
+    resolved.resolve_inputs(meta)
+    assert dataclasses.asdict(resolved) == dataclasses.asdict(built)  # building the policy wrote nothing more
+    assert resolved.horizon == max(meta.episodes["length"]) and resolved.reward_range == [-1.0, 0.0]

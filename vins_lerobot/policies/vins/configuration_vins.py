@@ -6,7 +6,7 @@ from lerobot.configs.policies import PreTrainedConfig
 
 from vins_lerobot.policies.common import StatePolicyConfig
 from vins_lerobot.policies.presets import DEFAULT_N_CANDIDATES
-from vins_lerobot.policies.transitions import REWARD_SOURCES
+from vins_lerobot.policies.transitions import REWARD, REWARD_SOURCES
 
 NS_ANCHORS = ("target", "mc_return")
 # "auto": the search or BC's own action, whichever the data shows better (below); "on": always the search (the
@@ -129,9 +129,30 @@ class VinsConfig(StatePolicyConfig):
                              f" {self.search_action_names}")
 
     def resolve_inputs(self, dataset_meta=None) -> None:
+        """The inputs (StatePolicyConfig's), then, from the training dataset's metadata, what is left unset of the
+        returns' range (the longest episode; the reward's range, [-1, 0] for the success reward) and of the search
+        choice's held-out share: everything read from the dataset is resolved here, before any network is built."""
         super().resolve_inputs(dataset_meta)
         if self.n_candidates is None:  # neither given nor set by the task preset
             self.n_candidates = DEFAULT_N_CANDIDATES
+        if dataset_meta is None:  # a checkpoint: resolved when it was trained
+            return
+        root = getattr(dataset_meta, "root", "the dataset")
+        if self.reward == "dataset" and REWARD not in dataset_meta.features:
+            raise ValueError(f"--policy.reward=dataset reads {REWARD}, which the dataset lacks (it has"
+                             f" {sorted(dataset_meta.features)}): use --policy.reward=success or add the column")
+        if self.horizon is None:
+            self.horizon = int(max(dataset_meta.episodes["length"]))
+        if self.reward_range is None and self.reward == "success":
+            self.reward_range = [-1.0, 0.0]
+        elif self.reward_range is None:
+            stats = (dataset_meta.stats or {}).get(REWARD) or {}
+            if "min" not in stats or "max" not in stats:
+                raise ValueError(f"{root}/meta/stats.json has no range of {REWARD}, which --policy.reward=dataset"
+                                 " bounds V by: recompute the dataset's stats, or pass --policy.reward_range")
+            self.reward_range = [float(min(stats["min"])), float(max(stats["max"]))]
+        if self.search_holdout is None:
+            self.search_holdout = DEFAULT_SEARCH_HOLDOUT
 
     def _discounted_steps(self) -> float:
         """sum_{t < horizon} gamma^t: what a reward of 1 every step sums to."""

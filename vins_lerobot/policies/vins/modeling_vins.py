@@ -16,9 +16,9 @@ from vins_lerobot.policies.common import (
     mlp,
     one_torch_thread,
 )
-from vins_lerobot.policies.transitions import INDEX, REWARD, DatasetTransitions
+from vins_lerobot.policies.transitions import INDEX, DatasetTransitions
 from vins_lerobot.policies.vins import losses
-from vins_lerobot.policies.vins.configuration_vins import DEFAULT_SEARCH_HOLDOUT, VinsConfig
+from vins_lerobot.policies.vins.configuration_vins import VinsConfig
 
 CANDIDATE_SEED = 0  # seeds the candidates at every reset(), so rollouts are reproducible
 HELDOUT_BLOCK = 25  # consecutive held-out frames per block of the search check's interval (frames correlate)
@@ -117,8 +117,6 @@ class VinsPolicy(StatePolicy):
         self._noise = torch.Generator().manual_seed(torch.initial_seed() + 2) if own_streams else None
         perturb_idx = _indices(c.perturb_state_names, state_names, "perturb_state_names")
         self.register_buffer("perturb_indices", torch.tensor(perturb_idx, dtype=torch.long), persistent=False)
-        if self.demos is not None and c.search_holdout is None:
-            c.search_holdout = DEFAULT_SEARCH_HOLDOUT
         share = c.search_holdout if c.search == "auto" and self.demos is not None else 0.0
         self.heldout = None if self.demos is None else heldout_episodes(self.demos.episode, share)
         self._search_validated = False  # True once validation episodes chose the search (the trainer's env)
@@ -127,20 +125,11 @@ class VinsPolicy(StatePolicy):
 
     @staticmethod
     def dataset_transitions(config: VinsConfig, dataset_meta, dataset_stats=None) -> DatasetTransitions:
-        """The training dataset's transitions (policies/common.py), and the horizon and reward range resolved from
-        them where not given."""
-        if config.reward == "dataset" and REWARD not in dataset_meta.features:
-            raise ValueError(f"--policy.reward=dataset reads {REWARD}, which the dataset lacks (it has"
-                             f" {sorted(dataset_meta.features)}): use --policy.reward=success or add the column")
+        """The training dataset's transitions (policies/common.py)."""
         demos = dataset_transitions(config, dataset_meta, dataset_stats, config.gamma, config.reward)
         if max(demos.episode_lengths) < 2:
             raise ValueError("every episode of the dataset has one frame: VINS learns M and V from transitions s -> s',"
                              " which need episodes of 2 frames or more (bc trains on single frames)")
-        if config.horizon is None:
-            config.horizon = max(demos.episode_lengths)
-        if config.reward_range is None:
-            lo, hi = float(demos.reward.min()), float(demos.reward.max())  # finite: the table refuses NaN and inf
-            config.reward_range = [-1.0, 0.0] if config.reward == "success" else [lo, hi]
         return demos
 
     def get_optim_params(self):
