@@ -81,7 +81,7 @@ def test_the_oracle_takes_the_candidate_whose_simulated_next_state_v_ranks_highe
     for i, env in enumerate(envs):
         nexts = task.simulate(env, drawn[0][i].numpy())
         batch = preprocessor(observation_batch(task, nexts))  # V of each simulated next state, scored one by one
-        values = torch.stack([policy.value(policy.config.state(batch)[j:j + 1], policy.config.goal(batch)[j:j + 1])[0]
+        values = torch.stack([policy.value(policy.state(batch)[j:j + 1], policy.goal(batch)[j:j + 1])[0]
                               for j in range(len(nexts))])
         torch.testing.assert_close(chosen[i], drawn[0][i][values.argmax()])
         firsts.append(int(values.argmax()) == 0)

@@ -21,7 +21,7 @@ def test_search_off_takes_bcs_action_and_on_or_an_unchosen_auto_searches(trained
                              ({"search": "auto", "search_chosen": True}, True)):
         policy, pre, _ = load_policy(trained_checkpoints["vins"], fields)
         batch = batch or pre(dict(env_observations()))
-        s, g = policy.config.state(batch), policy.config.goal(batch)
+        s, g = policy.state(batch), policy.goal(batch)
         policy.reset()
         action = policy.select_action(batch)
         policy.reset()

@@ -42,7 +42,7 @@ def test_every_option_trains_saves_and_reloads(push_demos, train_config, tmp_pat
 def test_the_search_perturbs_only_the_named_action_dims(trained_checkpoints):
     policy, pre, _ = load_policy(trained_checkpoints["vins"], {"search_action_names": ["dx", "dy", "dz"]})
     batch = pre(dict(env_observations()))
-    s, g = policy.config.state(batch), policy.config.goal(batch)
+    s, g = policy.state(batch), policy.goal(batch)
     candidates = policy.candidates(s, g)
     a0 = policy.bc(s, g)
     assert torch.equal(candidates[:, :, 3], a0[:, None, 3].expand_as(candidates[:, :, 3]))  # BC's gripper command

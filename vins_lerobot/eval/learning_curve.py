@@ -110,7 +110,7 @@ class LearningCurve:
             raw = heldout_expert_episodes(root, max(2, HELDOUT_FRAMES // self.task.episode_steps), exclude)
             normalised = preprocessor({k: v for k, v in raw.items() if k in cfg.input_features})
             rewards = frame_rewards({k: raw[k].numpy() for k in (REWARD, SUCCESS, "episode_index")}, cfg.reward)
-            self._heldout = (cfg.state(normalised), cfg.goal(normalised),
+            self._heldout = (policy.state(normalised), policy.goal(normalised),
                              return_to_go(rewards, raw["episode_index"], cfg.gamma))
         return value_report(policy, *self._heldout)
 

@@ -16,12 +16,11 @@ from vins_lerobot.data.features import observation_batch
 @torch.no_grad()
 def oracle_induced_action(policy, preprocessor, task, envs: list, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """VINS's induced action with V scoring simulated next states instead of M's predictions."""
-    c = policy.config
-    s, g = c.state(batch), c.goal(batch)  # normalised
+    s, g = policy.state(batch), policy.goal(batch)  # normalised
     candidates = policy.candidates(s, g)  # (B, k, m)
     b, k, _ = candidates.shape
     nexts = [o for i, env in enumerate(envs) for o in task.simulate(env, candidates[i].cpu().numpy())]
-    normalised = c.state(preprocessor(observation_batch(task, nexts))).reshape(b, k, -1)
+    normalised = policy.state(preprocessor(observation_batch(task, nexts))).reshape(b, k, -1)
     scores = policy.value(normalised, g[:, None].expand(b, k, g.shape[-1]))
     best = policy.choose(scores)
     return candidates[torch.arange(b), best]

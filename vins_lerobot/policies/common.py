@@ -227,26 +227,6 @@ class StatePolicyConfig(PreTrainedConfig):
     def action_dim(self) -> int:
         return self.output_features[ACTION].shape[0]
 
-    def state(self, batch: dict[str, Tensor]) -> Tensor:
-        """The state of a batch: its state features (frame t), concatenated, (B, D)."""
-        parts = [current(batch[k]) for k in self.state_keys]
-        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
-
-    def goal(self, batch: dict[str, Tensor]) -> Tensor:
-        """The goal of a batch, (B, G); (B, 0) for a task without one."""
-        if self.goal_key:
-            return current(batch[self.goal_key])
-        s = current(batch[self.state_keys[0]])
-        return s.new_zeros(s.shape[0], 0)
-
-    def observation(self, state: Tensor, goal: Tensor) -> dict[str, Tensor]:
-        """The inverse of `state` and `goal`: a batch of the policy's input features."""
-        dims = [self.input_features[k].shape[0] for k in self.state_keys]
-        out = dict(zip(self.state_keys, torch.split(state, dims, dim=-1), strict=True))
-        if self.goal_key:
-            out[self.goal_key] = goal
-        return out
-
 
 def upgraded_config(config: dict) -> dict:
     """An older checkpoint's config.json in today's fields: `state_key` (its one state feature; every such checkpoint
@@ -295,6 +275,18 @@ class StatePolicy(PreTrainedPolicy):
             if not config.pretrained_path:  # a fresh policy is normalised by the dataset's stats
                 check_stats(config, dataset_stats, dataset_meta)
             set_cpu_threads(config)
+
+    def state(self, batch: dict[str, Tensor]) -> Tensor:
+        """The state of a batch: its state features (frame t), concatenated, (B, D)."""
+        parts = [current(batch[k]) for k in self.config.state_keys]
+        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+    def goal(self, batch: dict[str, Tensor]) -> Tensor:
+        """The goal of a batch, (B, G); (B, 0) for a task without one."""
+        if self.config.goal_key:
+            return current(batch[self.config.goal_key])
+        s = current(batch[self.config.state_keys[0]])
+        return s.new_zeros(s.shape[0], 0)
 
 
 def check_stats(config: StatePolicyConfig, stats: dict | None, dataset_meta) -> None:

@@ -156,7 +156,7 @@ def replay_dataset(root: Path, episodes: list[str], out: Path, value_maps: Value
 def vins_step(policy, batch: dict) -> tuple[torch.Tensor, dict]:
     """The induced policy's choice exactly as select_action makes it, with what it looked at."""
     c = policy.config
-    s, g = c.state(batch), c.goal(batch)
+    s, g = policy.state(batch), policy.goal(batch)
     candidates = policy.candidates(s, g)  # (1, k, m)
     predicted, values = policy.predict_and_score(s, g, candidates)  # normalised next states and their V
     best = int(policy.choose(values)[0]) if c.searches else 0  # candidate 0 is a0: BC's own action

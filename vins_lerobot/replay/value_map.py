@@ -38,7 +38,7 @@ def values_of(policy, preprocessor, frames: dict) -> np.ndarray:
     """V(s, g) of raw (unnormalised) observation features through the policy's own preprocessor: (N,)."""
     c = policy.config
     batch = preprocessor({k: torch.as_tensor(v) for k, v in frames.items() if k in c.input_features})
-    return policy.value(c.state(batch), c.goal(batch)).cpu().numpy()
+    return policy.value(policy.state(batch), policy.goal(batch)).cpu().numpy()
 
 
 def value_map(policy, preprocessor, task, frames: dict, size: int = 48, demo_frames: dict | None = None,

@@ -252,9 +252,9 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
 
     def record(t: int, batch: dict, action: torch.Tensor, steps: list) -> None:
         next_batch = preprocessor(observation_batch(task, [s[0] for s in steps]))
-        out["s"].append(c.state(batch))
-        out["s_next"].append(c.state(next_batch))
-        out["g"].append(c.goal(batch))
+        out["s"].append(policy.state(batch))
+        out["s_next"].append(policy.state(next_batch))
+        out["g"].append(policy.goal(batch))
         out["a"].append(action)
         out["r"].append(torch.tensor([float(s[1]) if c.reward == "dataset" else float(task.success(s[4])) - 1.0
                                       for s in steps]))
@@ -271,7 +271,7 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
     block = {k: torch.cat(v) for k, v in out.items()}
     if her_k:
         def normalised_goal(raw: np.ndarray) -> torch.Tensor:
-            return c.goal(preprocessor({c.goal_key: torch.as_tensor(raw, dtype=torch.float32)}))
+            return policy.goal(preprocessor({c.goal_key: torch.as_tensor(raw, dtype=torch.float32)}))
 
         block = relabelled(block, np.stack(achieved), her_k, envs[0].unwrapped.compute_reward, normalised_goal,
                            np.random.default_rng(seeds[0]))

@@ -42,15 +42,13 @@ class BcPolicy(StatePolicy):
         pass
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        c = self.config
-        loss = bc_loss(self.actor(c.state(batch), c.goal(batch)), batch[ACTION])
+        loss = bc_loss(self.actor(self.state(batch), self.goal(batch)), batch[ACTION])
         return loss, {"bc_loss": loss.item()}
 
     @one_torch_thread
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        c = self.config
-        return self.actor(c.state(batch), c.goal(batch))
+        return self.actor(self.state(batch), self.goal(batch))
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

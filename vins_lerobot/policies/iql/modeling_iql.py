@@ -55,19 +55,18 @@ class IqlPolicy(StatePolicy):
         self._target_updater.step()
 
     def _observation(self, batch: dict[str, Tensor]) -> Tensor:
-        c = self.config
-        return torch.cat([c.state(batch), c.goal(batch)], dim=-1)
+        return torch.cat([self.state(batch), self.goal(batch)], dim=-1)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         from tensordict import TensorDict
 
-        c, demos = self.config, self.demos
+        _c, demos = self.config, self.demos
         if demos is None or INDEX not in batch:
             raise ValueError("the iql policy trains on its dataset's transitions, by each frame's 'index': build it with"
                              " the dataset's metadata (make_policy(cfg, ds_meta=dataset.meta)), as lerobot-train and"
                              " pipelines/train.py do")
         rows = demos.rows(batch[INDEX])
-        demos.check_normalised(c.state(batch), rows)
+        demos.check_normalised(self.state(batch), rows)
         nxt = demos.next_row[rows]
         next_observation = torch.cat([demos.state[nxt], demos.goal[nxt]], dim=-1)
         terminal = (demos.done[rows] | ~demos.real_next[rows])[:, None]

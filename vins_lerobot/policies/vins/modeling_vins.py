@@ -167,7 +167,7 @@ class VinsPolicy(StatePolicy):
         if INDEX not in batch:
             raise ValueError(f"a vins training batch needs each frame's '{INDEX}' (LeRobot's datasets give it)")
         rows = demos.rows(batch[INDEX])
-        s, g = c.state(batch), c.goal(batch)
+        s, g = self.state(batch), self.goal(batch)
         demos.check_normalised(s, rows)
         s_next = demos.state[demos.next_row[rows]]
         real_next = demos.real_next[rows]
@@ -268,7 +268,7 @@ class VinsPolicy(StatePolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         c = self.config
-        s, g = c.state(batch), c.goal(batch)
+        s, g = self.state(batch), self.goal(batch)
         if not c.searches:
             return self.bc(s, g) if c.use_bc_prior else torch.zeros(s.shape[0], c.action_dim, device=s.device)
         return self.search_actions(s, g)
