@@ -88,11 +88,13 @@ def main(argv=None) -> int:
             if a.episode is not None:
                 parse_episodes(a.episode, dataset.meta.total_episodes)  # range-checked before any work
         elif a.policy_path is not None:
-            from vins_lerobot.checkpoints import checkpoint_dataset_root
+            from vins_lerobot.checkpoints import checkpoint_dataset_root, trained_env
 
             root = checkpoint_dataset_root(a.policy_path)
             if root is not None and (root / "meta/info.json").is_file():
                 dataset, task = open_dataset(root)  # the training data: the value maps' overlay
+            elif a.task is None and (env_id := trained_env(a.policy_path)[0]) is not None:
+                a.task = env_id  # the dataset is gone: the checkpoint's own record names its task, as for evaluate.py
         if a.task is not None:
             from vins_lerobot.envs.tasks import get_task
 

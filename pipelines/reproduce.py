@@ -486,6 +486,7 @@ def tables_part(a, profile, datasets) -> Part:
     from vins_lerobot.study.jobs import (
         demo_curve_datasets,
         git_commit,
+        make_heldout_datasets,
         make_study_datasets,
         missing_methods,
         plan,
@@ -503,6 +504,7 @@ def tables_part(a, profile, datasets) -> Part:
     def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
+        make_heldout_datasets(work, sorted({task for task, _ in datasets}))
 
     def write(start: float) -> list[Path]:
         meta = {"git_commit": git_commit(), "profile": asdict(profile), "command": command_line(),

@@ -149,7 +149,6 @@ def check_policy_matches_task(config: dict, task, policy_path: Path | None = Non
     dataset is still there, another env) is refused before any rollout."""
     from lerobot.utils.constants import ACTION
 
-    from vins_lerobot.data.check import dataset_env_id
     state_key = (config.get("state_keys") or [config.get("state_key") or "observation.state"])[0]
     state_shape = config.get("input_features", {}).get(state_key, {}).get("shape")
     if state_shape and state_shape[0] != task.state_dim:
@@ -158,16 +157,10 @@ def check_policy_matches_task(config: dict, task, policy_path: Path | None = Non
     if config.get("output_features", {}).get(ACTION, {}).get("shape", [task.action_dim])[0] != task.action_dim:
         raise CheckpointError(f"the policy's action is not {task.env_id}'s {task.action_dim}-dim action: it was trained"
                               " on another task; pass the matching --env")
-    trained_on = checkpoint_dataset_root(Path(policy_path)) if policy_path is not None else None
-    if trained_on is not None and (trained_on / "meta/info.json").is_file():
-        env_id = dataset_env_id(trained_on)
-        if env_id and env_id != task.env_id:  # Push and Pick share the state layout: the size cannot tell
-            raise CheckpointError(f"the policy was trained on {env_id} (its dataset {trained_on} says so), not"
-                                  f" {task.env_id}; pass the matching --env or --dataset.root")
-    elif policy_path is not None and (recorded := recorded_demonstrations(Path(policy_path))) is not None:
-        if recorded[0] != task.env_id:
-            raise CheckpointError(f"the policy was trained on {recorded[0]} (its {DEMONSTRATION_SEEDS} says so), not"
-                                  f" {task.env_id}; pass the matching --env")
+    env_id, source = trained_env(Path(policy_path)) if policy_path is not None else (None, None)
+    if env_id and env_id != task.env_id:  # Push and Pick share the state layout: the size cannot tell
+        raise CheckpointError(f"the policy was trained on {env_id} ({source} says so), not {task.env_id}; pass the"
+                              " matching --env" + (" or --dataset.root" if "dataset" in source else ""))
 
 
 DEMONSTRATION_SEEDS = "demonstration_seeds.json"  # the training dataset's env and reset seeds, beside the weights
@@ -180,6 +173,19 @@ def recorded_demonstrations(policy_path: Path) -> tuple[str, set[int]] | None:
         return None
     record = read_json(path)
     return record["env_id"], set(record["seeds"])
+
+
+def trained_env(policy_path: Path) -> tuple[str | None, str | None]:
+    """The env id the checkpoint was trained on and what says so: its training dataset's provenance while that dataset
+    is there, else the record beside its weights ((None, None): a dataset of unknown origin). Every tool reads a
+    checkpoint's task through this."""
+    from vins_lerobot.data.check import dataset_env_id
+
+    root = checkpoint_dataset_root(Path(policy_path))
+    if root is not None and (root / "meta/info.json").is_file():
+        return dataset_env_id(root), f"its dataset {root}"
+    recorded = recorded_demonstrations(Path(policy_path))
+    return (recorded[0], f"its {DEMONSTRATION_SEEDS}") if recorded else (None, None)
 
 
 def checkpoint_dataset_root(policy_path: Path) -> Path | None:

@@ -162,3 +162,22 @@ def test_bad_input_exits_2_before_any_work(case, push_demos, trained_checkpoints
         assert not out.exists()
     with pytest.raises(ReplayError):
         parse_episodes(["x"], 3)
+
+
+@pytest.mark.slow
+def test_with_its_dataset_gone_a_checkpoint_s_own_record_names_the_task_as_for_evaluate(trained_checkpoints, tmp_path):
+    import json
+    import shutil
+
+    from vins_lerobot.checkpoints import trained_env
+
+    moved = tmp_path / "pretrained_model"
+    shutil.copytree(trained_checkpoints["bc"], moved)
+    train_config = json.loads((moved / "train_config.json").read_text())
+    train_config["dataset"]["root"] = str(tmp_path / "gone")
+    (moved / "train_config.json").write_text(json.dumps(train_config))
+    assert trained_env(moved) == ("FetchPush-v4", "its demonstration_seeds.json")
+    out = tmp_path / "bc.rrd"
+    result = replay("--policy.path", moved, "--seed", "5", "--out", out)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "/rollout_seed_5/scene/gripper" in entities(out)

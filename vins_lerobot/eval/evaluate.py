@@ -24,6 +24,7 @@ from vins_lerobot.checkpoints import (
     load_policy,
     policy_config,
     recorded_demonstrations,
+    trained_env,
 )
 from vins_lerobot.cli import as_completed
 from vins_lerobot.data.check import IncompleteDatasetError, dataset_env_id
@@ -93,7 +94,10 @@ def resolve(request: EvalRequest):
     if root is None and not request.expert and recorded is None:
         raise EvalError("cannot read the demonstration seeds: the checkpoint names no dataset; pass --dataset.root")
     try:
-        env_id = dataset_env_id(root) if root is not None else recorded[0] if recorded else None
+        if request.expert or request.dataset_root is not None:  # the task of the dataset named
+            env_id = dataset_env_id(root) if root is not None else None
+        else:
+            env_id = trained_env(Path(request.policy_path))[0]
     except IncompleteDatasetError as e:
         raise EvalError(str(e)) from None
     try:

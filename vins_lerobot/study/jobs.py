@@ -335,8 +335,8 @@ def search_record(checkpoint: Path) -> dict:
 
 
 def needs_ranking(job: Job) -> bool:
-    """A Meta-World vins job reports its V through M's ranking accuracy on held-out expert frames."""
-    return job.part == METAWORLD_PART and is_vins(job)
+    """A vins job of the tables or of Meta-World reports its V through M's ranking accuracy on held-out expert frames."""
+    return job.part in ("tables", METAWORLD_PART) and is_vins(job)
 
 
 def heldout_ranking(job: Job, checkpoint: Path) -> dict:

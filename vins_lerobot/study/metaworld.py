@@ -22,6 +22,8 @@ from vins_lerobot.study.settings import (
     METAWORLD_PART,
     METAWORLD_SEARCH_ALWAYS,
     METAWORLD_SEARCH_ALWAYS_200,
+    RANKING,
+    SEARCHES,
     Profile,
 )
 from vins_lerobot.study.stats import difference, mean_of_differences
@@ -60,8 +62,6 @@ def load_metaworld_results(root: Path) -> list[dict]:
     return current_results(root, "metaworld_*/*/seed*.json")
 
 
-SEARCHES = "VINS searches"  # the column counting the seeds whose search=auto chose the search
-RANKING = "V(M) ranks expert > BC"  # the diagnostic column: held-out expert frames, % (study/jobs.py: heldout_ranking)
 # The rows whose V the diagnostic table shows; "search always on" trains its V by the default's objective.
 RANKED_VARIANTS = {"vins": "VINS", "vins_always": METAWORLD_SEARCH_ALWAYS, "vins_no_ns": NO_NS,
                    "vins_paper": METAWORLD_PAPER}

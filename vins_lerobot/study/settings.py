@@ -139,3 +139,8 @@ QUICK = Profile(seeds=3, trials=100, steps=3000, eval_freq=0, perturb_seeds=2, p
 FULL = Profile(seeds=10, trials=2000, oracle_trials=2000, k_oracle=64, perturb_seeds=10, perturb_trials=500,
                demo_seeds=10, demo_trials=2000)
 PROFILES = {"quick": QUICK, "standard": STANDARD, "full": FULL}
+
+# The diagnostic columns of the tables: how many training seeds the default's search=auto chose the search on, and its
+# V through M's ranking accuracy on held-out expert frames, % (study/jobs.py: heldout_ranking).
+SEARCHES = "VINS searches"
+RANKING = "V(M) ranks expert > BC"

@@ -26,7 +26,9 @@ from vins_lerobot.study.settings import (
     PAPER_DATASETS,
     PEER_METHODS,
     PERTURBATIONS,
+    RANKING,
     SEARCH_ALWAYS_METHOD,
+    SEARCHES,
     TABLE1_METHODS,
     TASK_TITLES,
 )
@@ -44,18 +46,24 @@ def load_results(root: Path) -> list[dict]:
 
 
 TABLE_SETTINGS = "table settings"  # the key of the (regime, "task_n") pairs that belong in Tables 1-2
+DIAGNOSTICS = "diagnostics"  # the key of (regime, "task_n") -> {SEARCHES: {seed: bool}, RANKING: {seed: %}} of VINS
 
 
 def collect_episodes(results: list[dict]) -> dict:
     """(regime, "task_n", method, perturbation) -> {measure: {seed: per-episode 0/1 array}}; perturbation is
     None or (kind, magnitude). TABLE_SETTINGS -> the settings of the tables (not the demo-count curves' extras)."""
     table: dict = defaultdict(lambda: {m: {} for m in MEASURES})
-    table[TABLE_SETTINGS] = set()
+    table[TABLE_SETTINGS], table[DIAGNOSTICS] = set(), {}
     for r in results:
         job = r["job"]
         setting = (job["regime"], f"{job['task']}_{job['n_demos']}")
         if job.get("part", "tables") == "tables":
             table[TABLE_SETTINGS].add(setting)
+            if job["variant"] == "vins" and "search" in r:
+                diagnostics = table[DIAGNOSTICS].setdefault(setting, {SEARCHES: {}, RANKING: {}})
+                diagnostics[SEARCHES][job["seed"]] = r["search"]["search_chosen"] is not False
+                if "heldout_ranking" in r:
+                    diagnostics[RANKING][job["seed"]] = 100 * r["heldout_ranking"]["ranking_accuracy"]
         summaries = [(m, None, s) for m, s in r["methods"].items()]
         summaries += [(m, (s["perturbation"]["kind"], s["perturbation"]["magnitude"]), s)
                       for m, rows in r.get("perturbed", {}).items() for s in rows]
@@ -69,7 +77,16 @@ def collect_episodes(results: list[dict]) -> dict:
 
 
 def _keys(table: dict) -> list[tuple]:
-    return [k for k in table if k != TABLE_SETTINGS]
+    return [k for k in table if k not in (TABLE_SETTINGS, DIAGNOSTICS)]
+
+
+def _diagnostic_cells(table: dict, regime: str, dataset: str) -> list[str]:
+    """VINS's seeds that chose the search, of those evaluated, and its V(M)'s ranking accuracy (mean over seeds)."""
+    d = table.get(DIAGNOSTICS, {}).get((regime, dataset))
+    if not d:
+        return ["", ""]
+    searches = f"{sum(d[SEARCHES].values())} of {len(d[SEARCHES])}"
+    return [searches, f"{np.mean(list(d[RANKING].values())):.0f}" if d[RANKING] else ""]
 
 
 def rates(cell: dict[int, np.ndarray], episodes: int | None = None) -> list[float]:
@@ -119,7 +136,7 @@ def _seeds(table: dict, key: tuple) -> str:
 
 def table1_markdown(table: dict, regime: str) -> str:
     header = ["setting", "seeds x episodes", "measure", "BC", "VINS", "VINS - BC [95% CI]", "verdict",
-              SEARCH_ALWAYS_METHOD, "always on - BC [95% CI]", "verdict", "VINS, search margin 0.1",
+              f"{SEARCHES} (seeds)", f"{RANKING} (%)", SEARCH_ALWAYS_METHOD, "always on - BC [95% CI]", "verdict", "VINS, search margin 0.1",
               "margin - BC [95% CI]", "verdict", "paper BC", "paper VINS"]
     rows = []
     for d in _datasets(table, regime, TABLE1_METHODS):
@@ -129,7 +146,7 @@ def table1_markdown(table: dict, regime: str) -> str:
             paper = [PAPER.get(m, {}).get(d) for m in TABLE1_METHODS] if measure == "success" else [None, None]
             rows.append([_title(d), _seeds(table, vins), words, _rate_cell(table.get(bc), measure),
                          _rate_cell(table.get(vins), measure), *_diff_cells(table, vins, bc, measure),
-                         _rate_cell(table.get(always), measure), *_diff_cells(table, always, bc, measure),
+                         *_diagnostic_cells(table, regime, d), _rate_cell(table.get(always), measure), *_diff_cells(table, always, bc, measure),
                          _rate_cell(table.get(margin), measure), *_diff_cells(table, margin, bc, measure),
                          *(_paper_cell(p) for p in paper)])
     return "\n".join(markdown_table(header, rows))
@@ -372,8 +389,14 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
         write_text(root / name, text)
         written.append(root / name)
 
+    from vins_lerobot.study.jobs import HELDOUT_DEMOS, HELDOUT_SEED
+
     paper_note = "Paper numbers (HER-policy demonstrations, 10 seeds x 2000 trials, any step) in the paper columns.\n"
-    write("table1.md", "# Table 1: BC vs VINS\n\n" + header + paper_note + "\n" + "\n\n".join(
+    diagnostics_note = (f"{SEARCHES}: the training seeds on which the default's search=auto chose the search (else it acts"
+                        f" as BC); {RANKING}: its V through its M, P[V(M(s, a_expert)) > V(M(s, pi_BC(s)))] on every"
+                        f" frame of {HELDOUT_DEMOS} held-out clean expert demonstrations of the task (make_demos seed"
+                        f" {HELDOUT_SEED}), mean over seeds; 50 is chance.\n")
+    write("table1.md", "# Table 1: BC vs VINS\n\n" + header + paper_note + diagnostics_note + "\n" + "\n\n".join(
         f"### {regime} demonstrations\n\n{table1_markdown(table, regime)}" for regime in regimes) + "\n")
     write("table2.md", "# Table 2: ablations, each against VINS\n\n" + header + paper_note + "\n" + "\n\n".join(
         f"### {regime} demonstrations\n\n{table2_markdown(table, regime)}" for regime in regimes) + "\n")
