@@ -59,35 +59,22 @@ class VinsConfig(StatePolicyConfig):
     horizon: int | None = None
     reward_range: list[float] | None = None
     # Negative sampling.
-    negative_sampling: bool = True  # false: the "w/o NS" ablation (TD only)
     perturb_state_names: list[str] | None = None  # dims of s~ != s (None: every state dim, or the preset's)
     perturb_sigma: float = 0.5  # std of the gaussian perturbation, normalised units
     ns_lambda: float = 5.0  # lambda: value lost per normalised unit of distance (value in steps)
     ns_mu: float = 1.0  # mu: weight of L_ns in the value loss
-    # The value s~ is pulled towards: "target" = V_target(s) (the paper), "mc_return" = the demonstration's
-    # Monte-Carlo return G(s) (an absolute anchor; V's drop off the data then shrinks as V(s) sinks below G).
-    ns_anchor: str = "target"
     # V's level. The paper's losses give V none of its own: L_ns's spillover lowers V(s), V_target (its anchor)
     # follows, and with gamma = 1 only the episodes' last frames pull back; on noisy Push 100 V sank below every
     # return. Regressing V(s) on the demonstration's return G(s) (known exactly on demonstration states),
     # L_mc = (G(s) - V(s))^2 with this weight, holds the level while L_ns keeps its drop relative to V_target.
     # Not in the paper: 0 and clip_targets=false are the paper-literal value function.
     mc_value_weight: float = 1.0
-    # Negatives at the search's scale (not in the paper): V is also trained on the next states the search compares,
-    # V(M(s, a + delta)) -> V_target(M(s, a)) - action_ns_margin ||delta|| / alpha, delta drawn as the search draws its
-    # candidates (radius alpha, the searched dims), a the executed demonstration action, M not trained by it: an
-    # action off the demonstration by the search radius is worth action_ns_margin steps less. 0: off.
-    action_ns_margin: float = 0.0
-    # Augmentation the paper mentions: also train V on s_b = s + b (s' - s), b ~ U[0, 1], between consecutive
-    # demonstration states, with the interpolated TD target (1 - b) r + gamma V_target(s').
-    interpolate_states: bool = False
     # Dynamics model M.
     model_lr: float = 1e-3  # Adam learning rate of M
     # The dims M predicts and is trained on (None: the whole state); the others it carries over unchanged,
     # so V should read only predicted dims. E.g. V's own dims, sparing M the velocities it need not learn.
     model_state_names: list[str] | None = None
     # Induced policy (random shooting around a0).
-    use_bc_prior: bool = True  # a0 = pi_BC(s) ("option 1"); false: a0 = 0 (the "w/o BC" ablation)
     n_candidates: int | None = None  # k (None: the task preset's, or the paper's DEFAULT_N_CANDIDATES)
     alpha: float = 0.1  # search radius around a0, in action units
     # Open choices of the search (eval-time; the defaults are the paper's): the action dims it perturbs
@@ -95,10 +82,6 @@ class VinsConfig(StatePolicyConfig):
     # margin by which a candidate's V must beat V(M(s, a0)) to replace a0 (0: the plain argmax).
     search_action_names: list[str] | None = None
     search_margin: float = 0.0
-    # Steps the search looks ahead (not in the paper, which scores V(M(s, a))): each candidate is taken for the first
-    # step, then pi_BC acts in M for the remaining search_horizon - 1, and the candidate is scored by V of the last
-    # predicted state (the constant -1 a step is the same for every candidate).
-    search_horizon: int = 1
     # Whether to search at all (SEARCH_MODES). The paper's one-step search undid a good BC wherever V through M could
     # not rank next states (Meta-World, clean Pick): "auto" keeps BC's action there.
     search: str = "auto"
@@ -109,6 +92,25 @@ class VinsConfig(StatePolicyConfig):
     # checkpoints from before the choice existed did) and the one line saying why; written when a checkpoint is.
     search_chosen: bool | None = None
     search_reason: str | None = None
+    # Ablations and alternatives the study measures (results/table2.md, docs/evaluation-and-study.md); each default
+    # is the method's.
+    negative_sampling: bool = True  # false: the "w/o NS" ablation (TD only)
+    # The value s~ is pulled towards: "target" = V_target(s) (the paper), "mc_return" = the demonstration's
+    # Monte-Carlo return G(s) (an absolute anchor; V's drop off the data then shrinks as V(s) sinks below G).
+    ns_anchor: str = "target"
+    # Negatives at the search's scale (not in the paper): V is also trained on the next states the search compares,
+    # V(M(s, a + delta)) -> V_target(M(s, a)) - action_ns_margin ||delta|| / alpha, delta drawn as the search draws its
+    # candidates (radius alpha, the searched dims), a the executed demonstration action, M not trained by it: an
+    # action off the demonstration by the search radius is worth action_ns_margin steps less. 0: off.
+    action_ns_margin: float = 0.0
+    # Augmentation the paper mentions: also train V on s_b = s + b (s' - s), b ~ U[0, 1], between consecutive
+    # demonstration states, with the interpolated TD target (1 - b) r + gamma V_target(s').
+    interpolate_states: bool = False
+    use_bc_prior: bool = True  # a0 = pi_BC(s) ("option 1"); false: a0 = 0 (the "w/o BC" ablation)
+    # Steps the search looks ahead (not in the paper, which scores V(M(s, a))): each candidate is taken for the first
+    # step, then pi_BC acts in M for the remaining search_horizon - 1, and the candidate is scored by V of the last
+    # predicted state (the constant -1 a step is the same for every candidate).
+    search_horizon: int = 1
 
     n_networks = 4  # pi_BC, M, V and V's target
 
