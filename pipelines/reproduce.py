@@ -485,6 +485,7 @@ def tables_or_peers_part(a, p, part: str) -> Part:
 def tables_part(a, profile, datasets) -> Part:
     from vins_lerobot.study.jobs import (
         demo_curve_datasets,
+        finished_result,
         git_commit,
         make_heldout_datasets,
         make_study_datasets,
@@ -493,6 +494,7 @@ def tables_part(a, profile, datasets) -> Part:
         run_job,
         stale_results,
     )
+    from vins_lerobot.study.settings import PAPER_DATASETS, REGIMES
     from vins_lerobot.study.tables import time_shares, write_tables
 
     work = a.work_dir or a.out
@@ -506,9 +508,12 @@ def tables_part(a, profile, datasets) -> Part:
         make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
         make_heldout_datasets(work, sorted({task for task, _ in datasets}))
 
+    whole_plan = plan(a.out, PAPER_DATASETS, sorted(REGIMES), profile)  # what the tables, complete, are made of
+
     def write(start: float) -> list[Path]:
         meta = {"git_commit": git_commit(), "profile": asdict(profile), "command": command_line(),
-                "seconds": round(time.time() - start)}
+                "seconds": round(time.time() - start), "planned": len(whole_plan),
+                "finished": sum(finished_result(j) is not None and not missing_methods(j) for j in whole_plan)}
         paths = write_tables(a.out, meta)
         print_time_shares(time_shares([json.loads(j.result_path.read_text()) for j in jobs
                                        if j.result_path.exists()]), time.time() - start)

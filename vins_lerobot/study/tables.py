@@ -377,8 +377,9 @@ def write_tables(root: Path, meta: dict) -> list[Path]:
     results = load_results(root)
     table = collect_episodes(results)
     regimes = [r for r in REGIME_ORDER if any(k[0] == r for k in _keys(table))]
-    header = (f"Profile {meta.get('profile')}; git commit {meta.get('git_commit')}; command `{meta.get('command')}`.\n"
-              "Success % over 50-step episodes, mean ± std over training seeds; differences are paired (same training"
+    jobs = f" from the {meta['finished']} of {meta['planned']} planned jobs finished" if "planned" in meta else ""
+    header = (f"Profile {meta.get('profile')}; git commit {meta.get('git_commit')}; command `{meta.get('command')}`"
+              f"{jobs}.\nSuccess % over 50-step episodes, mean ± std over training seeds; differences are paired (same training"
               " seed index, same evaluation episodes), mean over seeds with a 95% two-level bootstrap interval (training"
               " seeds, then episodes); verdict: better / worse when the interval excludes 0, else no detectable"
               " difference (none from a single training seed, whose interval misses the spread between trainings)."
