@@ -487,12 +487,12 @@ def tables_part(a, profile, datasets) -> Part:
         demo_curve_datasets,
         finished_result,
         git_commit,
-        make_heldout_datasets,
         make_study_datasets,
         missing_methods,
         plan,
         run_job,
         stale_results,
+        unfinished,
     )
     from vins_lerobot.study.settings import PAPER_DATASETS, REGIMES
     from vins_lerobot.study.tables import time_shares, write_tables
@@ -506,7 +506,6 @@ def tables_part(a, profile, datasets) -> Part:
     def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, datasets + demo_curve_datasets(datasets, profile), a.regimes)
-        make_heldout_datasets(work, sorted({task for task, _ in datasets}))
 
     whole_plan = plan(a.out, PAPER_DATASETS, sorted(REGIMES), profile)  # what the tables, complete, are made of
 
@@ -519,7 +518,7 @@ def tables_part(a, profile, datasets) -> Part:
                                        if j.result_path.exists()]), time.time() - start)
         return paths
 
-    return Part("", jobs, run_job, missing_methods, make_datasets, write, (work / "raw", a.out / "raw"),
+    return Part("", jobs, run_job, unfinished, make_datasets, write, (work / "raw", a.out / "raw"),
                 stale=lambda: stale_line(stale_results(everywhere),
                                          f"results of another profile than {asdict(profile)}"),
                 about=f"; profile {asdict(profile)}",
@@ -530,7 +529,6 @@ def metaworld_part(a, p) -> Part:
     from vins_lerobot.study.jobs import (
         finished_result,
         git_commit,
-        make_heldout_datasets,
         make_study_datasets,
         run_job,
         stale_results,
@@ -558,7 +556,6 @@ def metaworld_part(a, p) -> Part:
     def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
-        make_heldout_datasets(work, [f"metaworld/{t}" for t in tasks])
 
     def write(start: float) -> list[Path]:
         finished = [r for r in map(finished_result, jobs) if r is not None]

@@ -140,12 +140,14 @@ def dataset_path(root: Path, task: str, n: int, regime: str) -> Path:
 
 
 def make_study_datasets(root: Path, datasets: list[tuple[str, int]], regimes: list[str]) -> None:
-    """The demonstrations, made once (seed 0) before any job starts; existing ones are kept."""
+    """The demonstrations, made once (seed 0) before any job starts, and each task's held-out ones for the ranking
+    diagnostic; existing ones are kept."""
     for task, n in datasets:
         for regime in regimes:
             out = dataset_path(root, task, n, regime)
             if not out.exists():
                 make_demos(DemoConfig(task=task, n=n, seed=0, noise=REGIMES[regime], out=out), progress=False)
+    make_heldout_datasets(root, sorted({task for task, _ in datasets}))
 
 
 # The diagnostic's held-out expert frames: clean demonstrations of a seed no training set or validation uses.
