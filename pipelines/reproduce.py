@@ -485,7 +485,6 @@ def tables_or_peers_part(a, p, part: str) -> Part:
 def tables_part(a, profile, datasets) -> Part:
     from vins_lerobot.study.jobs import (
         demo_curve_datasets,
-        finished_result,
         git_commit,
         make_study_datasets,
         missing_methods,
@@ -512,7 +511,7 @@ def tables_part(a, profile, datasets) -> Part:
     def write(start: float) -> list[Path]:
         meta = {"git_commit": git_commit(), "profile": asdict(profile), "command": command_line(),
                 "seconds": round(time.time() - start), "planned": len(whole_plan),
-                "finished": sum(finished_result(j) is not None and not missing_methods(j) for j in whole_plan)}
+                "finished": sum(not missing_methods(j) for j in whole_plan)}  # all missing where none is written
         paths = write_tables(a.out, meta)
         print_time_shares(time_shares([json.loads(j.result_path.read_text()) for j in jobs
                                        if j.result_path.exists()]), time.time() - start)

@@ -16,7 +16,7 @@ from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.envs.metaworld import FAMILY, HARD, MT10
 from vins_lerobot.study.jobs import HELDOUT_DEMOS, HELDOUT_SEED, Job
 from vins_lerobot.study.markdown import markdown_table
-from vins_lerobot.study.records import outcome_array
+from vins_lerobot.study.records import outcome_array, ranking_percent, searched
 from vins_lerobot.study.settings import (
     METAWORLD_PAPER,
     METAWORLD_PART,
@@ -82,10 +82,9 @@ def collect_results(results: list[dict]) -> dict:
             continue  # a VINS from before search=auto: not the default's row
         task = job["task"].removeprefix(f"{FAMILY}/")
         if job["variant"] == "vins":
-            table.setdefault((job["regime"], task, SEARCHES), {})[job["seed"]] = r["search"]["search_chosen"] is not False
-        if "heldout_ranking" in r:
-            table.setdefault((job["regime"], task, RANKING), {}).setdefault(job["variant"], {})[job["seed"]] = (
-                100 * r["heldout_ranking"]["ranking_accuracy"])
+            table.setdefault((job["regime"], task, SEARCHES), {})[job["seed"]] = searched(r)
+        if (ranking := ranking_percent(r)) is not None:
+            table.setdefault((job["regime"], task, RANKING), {}).setdefault(job["variant"], {})[job["seed"]] = ranking
         for method, summary in r["methods"].items():
             cell = table.setdefault((job["regime"], job["task"].removeprefix(f"{FAMILY}/"), method),
                                     {"success": {}, "final_success": {}})

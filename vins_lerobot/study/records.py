@@ -32,6 +32,16 @@ def outcome_array(outcomes: str) -> np.ndarray:
     return np.array([c == "1" for c in outcomes], dtype=float)
 
 
+def searched(result: dict) -> bool:
+    """Whether a vins result's search=auto chose the search (None, a checkpoint from before the choice, searches)."""
+    return result["search"]["search_chosen"] is not False
+
+
+def ranking_percent(result: dict) -> float | None:
+    """A vins result's V(M) ranking accuracy on held-out expert frames, % (None: not measured)."""
+    return 100 * result["heldout_ranking"]["ranking_accuracy"] if "heldout_ranking" in result else None
+
+
 def method_dir(method: str) -> str:
     return method.replace(" ", "_").replace("/", "")
 

@@ -15,7 +15,7 @@ import numpy as np
 from vins_lerobot.atomic import save_figure, write_text
 from vins_lerobot.eval.rollout import OUTCOMES
 from vins_lerobot.study.markdown import markdown_table
-from vins_lerobot.study.records import outcome_array
+from vins_lerobot.study.records import outcome_array, ranking_percent, searched
 from vins_lerobot.study.settings import (
     CURVE_METHODS,
     DEMO_CURVE_METHODS,
@@ -61,9 +61,9 @@ def collect_episodes(results: list[dict]) -> dict:
             table[TABLE_SETTINGS].add(setting)
             if job["variant"] == "vins" and "search" in r:
                 diagnostics = table[DIAGNOSTICS].setdefault(setting, {SEARCHES: {}, RANKING: {}})
-                diagnostics[SEARCHES][job["seed"]] = r["search"]["search_chosen"] is not False
-                if "heldout_ranking" in r:
-                    diagnostics[RANKING][job["seed"]] = 100 * r["heldout_ranking"]["ranking_accuracy"]
+                diagnostics[SEARCHES][job["seed"]] = searched(r)
+                if (ranking := ranking_percent(r)) is not None:
+                    diagnostics[RANKING][job["seed"]] = ranking
         summaries = [(m, None, s) for m, s in r["methods"].items()]
         summaries += [(m, (s["perturbation"]["kind"], s["perturbation"]["magnitude"]), s)
                       for m, rows in r.get("perturbed", {}).items() for s in rows]

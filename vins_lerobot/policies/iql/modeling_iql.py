@@ -60,7 +60,7 @@ class IqlPolicy(StatePolicy):
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         from tensordict import TensorDict
 
-        _c, demos = self.config, self.demos
+        demos = self.demos
         if demos is None or INDEX not in batch:
             raise ValueError("the iql policy trains on its dataset's transitions, by each frame's 'index': build it with"
                              " the dataset's metadata (make_policy(cfg, ds_meta=dataset.meta)), as lerobot-train and"
