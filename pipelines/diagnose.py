@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     if a.json is not None and a.json.exists() and not a.overwrite:
         return refused(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")
     if a.json is not None:
-        from vins_lerobot.atomic import unwritable
+        from vins_lerobot.disk import unwritable
 
         reason = unwritable(a.json)
         if reason:

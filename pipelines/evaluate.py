@@ -65,7 +65,7 @@ def check_out_dir(out: Path, overwrite: bool, n_episodes: int) -> None:
     if earlier and not overwrite:
         raise EvalError(f"--output_dir {out} holds an earlier result ({', '.join(earlier)}); pass --overwrite to replace it"
                         " or choose another --output_dir")
-    from vins_lerobot.atomic import unwritable
+    from vins_lerobot.disk import unwritable
 
     reason = unwritable(out / "summary.json")
     if reason:
@@ -79,13 +79,13 @@ def check_out_dir(out: Path, overwrite: bool, n_episodes: int) -> None:
 
 
 def main(argv=None) -> int:
-    from vins_lerobot.atomic import Busy, taken_over
     from vins_lerobot.eval.evaluate import EvalError, EvalRequest, evaluate
     from vins_lerobot.eval.perturb import (
         DEFAULT_DURATION,
         DEFAULT_STEP,
         parse_perturbation,
     )
+    from vins_lerobot.locks import Busy, taken_over
     from vins_lerobot.seeds import EVAL_SEED_STREAM, VALIDATION_SEED_STREAM
 
     @dataclass

@@ -55,7 +55,7 @@ def main(argv=None) -> int:
             raise ReplayError(f"--out {a.out} exists; pass --overwrite to replace it")
         if a.out.suffix != ".rrd":
             raise ReplayError(f"--out must be a .rrd file, got {a.out}")
-        from vins_lerobot.atomic import unwritable
+        from vins_lerobot.disk import unwritable
 
         if reason := unwritable(a.out):
             raise ReplayError(f"--out {a.out} cannot be written ({reason}); choose another path")

@@ -381,7 +381,7 @@ def main(argv=None) -> int:
         return max(main([name, *argv[1:]]) for name in PARTS if name != "all")
     if a.out is None:
         a.out = Path("results") / "quick" if getattr(a, "quick", False) else Path("results")
-    from vins_lerobot.atomic import Busy, exclusive
+    from vins_lerobot.locks import Busy, exclusive
 
     planned = part_of(a, sub, part)  # bad input is refused before anything is written
     try:  # one run a part and --out at a time (each job also locks its own folder)

@@ -117,8 +117,8 @@ def check_same_dataset(train_config: Path, root: str | None) -> None:
         from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS
         from vins_lerobot.training.in_memory import demonstration_record
 
-        seeds = train_config.parent / DEMONSTRATION_SEEDS
-        same = not seeds.is_file() or json.loads(seeds.read_text()) == demonstration_record(Path(root))
+        seeds, theirs = train_config.parent / DEMONSTRATION_SEEDS, demonstration_record(Path(root))
+        same = not seeds.is_file() or json.loads(seeds.read_text())["seeds"] == (theirs or {}).get("seeds")
     else:
         same = ours == dataset_fingerprint(Path(root))
     if not same:
@@ -142,12 +142,12 @@ def relink_last(last: Path) -> None:
 
 def main() -> int:
     """One run an --output_dir at a time: the lock is taken before anything is read or written there."""
-    from vins_lerobot.atomic import Busy, exclusive
+    from vins_lerobot.locks import Busy, exclusive
 
     out = _value(undashed(sys.argv[1:]), "output_dir")
     if out:
-        from vins_lerobot.atomic import remove_if_empty
         from vins_lerobot.cli import on_interrupt, writes_to
+        from vins_lerobot.disk import remove_if_empty
 
         writes_to(Path(out))
         if not os.path.lexists(out):  # a run interrupted before its first file leaves no folder, wherever it was

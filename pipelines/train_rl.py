@@ -22,7 +22,7 @@ def main(argv=None) -> int:
         progress: bool = True  # a progress bar (--no_progress: none)
 
     cfg = parse_config(TrainRLCommand, argv, __doc__, flags=RL_FLAGS)
-    from vins_lerobot.atomic import Busy, exclusive
+    from vins_lerobot.locks import Busy, exclusive
 
     try:
         with exclusive(cfg.output_dir, "--output_dir"):  # one run a folder; a second is refused, naming the first

@@ -15,7 +15,7 @@ def main(argv=None) -> int:
 
     cfg = parse_config(RLPDConfig, argv, __doc__, flags={"dataset.root": "dataset_root", "env": "task",
                                                           "eval.n_episodes": "eval_episodes"})
-    from vins_lerobot.atomic import Busy, exclusive
+    from vins_lerobot.locks import Busy, exclusive
     from vins_lerobot.rl.rlpd import RLError, train_rlpd, validate
     from vins_lerobot.rl.vins_rl import run_summary
 

@@ -7,7 +7,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "vins_lerobot"
 # Lowest first; a package may import its own layer's other packages only where they do not import it back.
 LAYERS = [
-    {"atomic", "disk", "seeds", "memory", "signed", "cli"},
+    {"atomic", "disk", "locks", "outputs", "seeds", "memory", "signed", "cli"},
     {"envs"},
     {"experts", "data"},
     {"policies"},

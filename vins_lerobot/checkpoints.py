@@ -163,29 +163,36 @@ def check_policy_matches_task(config: dict, task, policy_path: Path | None = Non
                               " matching --env" + (" or --dataset.root" if "dataset" in source else ""))
 
 
-DEMONSTRATION_SEEDS = "demonstration_seeds.json"  # the training dataset's env and reset seeds, beside the weights
+DEMONSTRATION_SEEDS = "demonstration_seeds.json"  # the training dataset's reset seeds, beside the weights
 
 
-def recorded_demonstrations(policy_path: Path) -> tuple[str, set[int]] | None:
-    """(env id, reset seeds) of the checkpoint's training dataset as recorded at training time, or None."""
+def recorded_seeds(policy_path: Path) -> set[int] | None:
+    """The reset seeds of the checkpoint's training dataset as recorded at training time, or None."""
     path = Path(policy_path) / DEMONSTRATION_SEEDS
-    if not path.is_file():
-        return None
-    record = read_json(path)
-    return record["env_id"], set(record["seeds"])
+    return set(read_json(path)["seeds"]) if path.is_file() else None
 
 
 def trained_env(policy_path: Path) -> tuple[str | None, str | None]:
     """The env id the checkpoint was trained on and what says so: its training dataset's provenance while that dataset
-    is there, else the record beside its weights ((None, None): a dataset of unknown origin). Every tool reads a
-    checkpoint's task through this."""
+    is there, else the checkpoint's own record, train_config.json's `env` ((None, None): a dataset of unknown origin).
+    Every tool reads a checkpoint's task through this."""
     from vins_lerobot.data.check import dataset_env_id
 
-    root = checkpoint_dataset_root(Path(policy_path))
+    policy_path = Path(policy_path)
+    root = checkpoint_dataset_root(policy_path)
     if root is not None and (root / "meta/info.json").is_file():
         return dataset_env_id(root), f"its dataset {root}"
-    recorded = recorded_demonstrations(Path(policy_path))
-    return (recorded[0], f"its {DEMONSTRATION_SEEDS}") if recorded else (None, None)
+    train_config = policy_path / "train_config.json"
+    env = read_json(train_config).get("env") if train_config.is_file() else None
+    if env:
+        from vins_lerobot.envs.lerobot_config import env_id_of
+
+        if (env_id := env_id_of(env)) is not None:
+            return env_id, f"its {train_config.name}"
+    seeds = policy_path / DEMONSTRATION_SEEDS  # where checkpoints written before train_config named the env kept it
+    if seeds.is_file() and (env_id := read_json(seeds).get("env_id")):
+        return env_id, f"its {DEMONSTRATION_SEEDS}"
+    return None, None
 
 
 def checkpoint_dataset_root(policy_path: Path) -> Path | None:

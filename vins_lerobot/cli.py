@@ -91,7 +91,7 @@ def _exit_interrupted(code: int, in_import: bool = False):
     sys.stderr.flush()
     stream.flush()
     release_named_semaphores()
-    from vins_lerobot.atomic import drop_locks
+    from vins_lerobot.locks import drop_locks
 
     drop_locks()
     os._exit(code)

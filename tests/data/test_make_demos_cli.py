@@ -119,7 +119,7 @@ def test_lerobot_dataset_viz_reads_our_dataset(push_demos, tmp_path):
 
 @pytest.mark.slow
 def test_a_second_writer_to_the_same_out_is_refused_while_the_first_runs(tmp_path):
-    from vins_lerobot.atomic import exclusive
+    from vins_lerobot.locks import exclusive
 
     out = tmp_path / "d"
     with exclusive(out, "--out"):  # a live writer holds the lock: this test process

@@ -202,3 +202,35 @@ def test_the_evaluation_stream_leaves_out_the_checkpoints_own_demonstrations_wha
         assert len(seeds) == 20 and not set(seeds) & trained_on, dataset_root
     _, seeds, _ = resolve(EvalRequest(policy_path, n_episodes=20, dataset_root=push_demos.out))
     assert not set(seeds) & dataset_seeds(push_demos.out)
+
+
+def test_a_checkpoint_records_its_env_once_and_older_ones_are_still_read(push_demos, train_config, tmp_path):
+    import json
+    import shutil
+
+    from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS, recorded_seeds, trained_env
+    from vins_lerobot.data.demos import dataset_seeds
+    from vins_lerobot.envs.lerobot_config import FetchEnvConfig
+    from vins_lerobot.training.in_memory import TrainingError, train
+
+    result = train(train_config("bc", push_demos.out, tmp_path / "run", steps=2), progress=False)
+    policy_path = result.output_dir / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads((policy_path / DEMONSTRATION_SEEDS).read_text()) == {"seeds": sorted(dataset_seeds(push_demos.out))}
+    assert json.loads((policy_path / "train_config.json").read_text())["env"]["task"] == "FetchPush-v4"
+    moved = tmp_path / "moved"  # the dataset gone: the checkpoint's one record names the env
+    shutil.copytree(policy_path, moved)
+    config = json.loads((moved / "train_config.json").read_text())
+    config["dataset"]["root"] = str(tmp_path / "gone")
+    (moved / "train_config.json").write_text(json.dumps(config))
+    assert trained_env(moved) == ("FetchPush-v4", "its train_config.json")
+    assert recorded_seeds(moved) == dataset_seeds(push_demos.out)
+    config["env"] = None  # written before train_config named the env: the seeds' record did
+    (moved / "train_config.json").write_text(json.dumps(config))
+    (moved / DEMONSTRATION_SEEDS).write_text(json.dumps({"env_id": "FetchPickAndPlace-v4", "seeds": [1, 2]}))
+    assert trained_env(moved) == ("FetchPickAndPlace-v4", f"its {DEMONSTRATION_SEEDS}")
+    assert recorded_seeds(moved) == {1, 2}
+    other = train_config("bc", push_demos.out, tmp_path / "other", steps=2)
+    other.env = FetchEnvConfig(task="FetchReach-v4")
+    with pytest.raises(TrainingError, match="^--env names FetchReach-v4, but the dataset's demonstrations are Fetch"):
+        train(other, progress=False)
+    assert not (tmp_path / "other").exists()

@@ -176,7 +176,7 @@ def test_with_its_dataset_gone_a_checkpoint_s_own_record_names_the_task_as_for_e
     train_config = json.loads((moved / "train_config.json").read_text())
     train_config["dataset"]["root"] = str(tmp_path / "gone")
     (moved / "train_config.json").write_text(json.dumps(train_config))
-    assert trained_env(moved) == ("FetchPush-v4", "its demonstration_seeds.json")
+    assert trained_env(moved) == ("FetchPush-v4", "its train_config.json")
     out = tmp_path / "bc.rrd"
     result = replay("--policy.path", moved, "--seed", "5", "--out", out)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -229,7 +229,7 @@ def test_profiles_without_an_interval_or_with_bad_sizes_exit_2_before_any_work(t
 
 @pytest.mark.slow
 def test_a_shared_work_dir_and_a_dead_ray_address_are_refused_in_one_line_before_any_work(tmp_path):
-    from vins_lerobot.atomic import exclusive
+    from vins_lerobot.locks import exclusive
 
     base = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "tables", "--quick", "--datasets", "reach:2"]
     with exclusive(tmp_path / "work" / "tables", "--work_dir"):  # another run working there
@@ -270,7 +270,7 @@ def test_a_result_renamed_from_another_variant_does_not_take_that_variants_check
 
 
 def test_a_search_kept_without_confirmation_makes_a_vins_result_retrain(tmp_path):
-    from vins_lerobot.atomic import write_csv
+    from vins_lerobot.outputs import write_csv
     from vins_lerobot.study.jobs import SEARCH_RULE, Job, finished_result, write_json
 
     job = Job("push", 3, "clean", "vins", 0, str(tmp_path), {}, part="tables")

@@ -6,7 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from vins_lerobot.atomic import Busy, name_too_long, taken_over
+from vins_lerobot.disk import name_too_long
+from vins_lerobot.locks import Busy, taken_over
 
 REQUIRED_META = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
 

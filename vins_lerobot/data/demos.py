@@ -9,19 +9,18 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import Busy, name_too_long, taken_over, unwritable
 from vins_lerobot.data.features import DEFAULT_VIDEO_SIZE, demo_features
 from vins_lerobot.data.rollout import rollout
 from vins_lerobot.data.writer import EpisodeWriter
-from vins_lerobot.disk import NoSpace, check_space
+from vins_lerobot.disk import NoSpace, check_space, name_too_long, unwritable
 from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.experts import make_expert
+from vins_lerobot.locks import Busy, taken_over
 from vins_lerobot.seeds import reset_seeds
 
 PROVENANCE_KEY = "vins_lerobot"  # the key of our record in meta/info.json
 DEFAULT_DATASETS_DIR = Path("datasets")
-_VERSIONED_PACKAGES = ("lerobot_policy_vins", "lerobot", "mujoco", "gymnasium", "gymnasium-robotics", "metaworld",
-                       "numpy")
+_VERSIONED_PACKAGES = ("lerobot_policy_vins", "lerobot", "mujoco", "gymnasium", "numpy")  # and the task family's
 
 
 class DemoError(ValueError):
@@ -124,9 +123,12 @@ def dataset_bytes(features: dict, frames: int) -> float:
     return frames * (4 * values + 8 * 5) + META_BYTES
 
 
-def package_versions() -> dict[str, str]:
+def package_versions(family: str) -> dict[str, str]:
+    """The versions of what made a dataset: ours, LeRobot's, the simulator's and the task family's own packages."""
+    from vins_lerobot.envs.tasks import FAMILIES
+
     versions = {}
-    for name in _VERSIONED_PACKAGES:
+    for name in (*_VERSIONED_PACKAGES, *getattr(FAMILIES[family], "PACKAGES", ())):
         try:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
@@ -226,7 +228,7 @@ def provenance(cfg: DemoConfig, expert, report: DemoReport, attempted_seeds: lis
         # env.reset seed of each kept episode, by episode_index; evaluation must use other seeds.
         "episode_seeds": report.episode_seeds,
         "attempted_seeds": attempted_seeds,
-        "package_versions": package_versions(),
+        "package_versions": package_versions(get_task(report.env_id).family),
     }
 
 

@@ -49,7 +49,7 @@ class EpisodeWriter:
 
     Until `commit()`, nothing exists at `root`; `abort()` (or an exception inside `with`) removes the
     temporary folder. `overwrite=False` refuses an existing `root` before anything is written. The caller holds
-    `atomic.exclusive(root)`: one writer a dataset.
+    `locks.exclusive(root)`: one writer a dataset.
     """
 
     def __init__(

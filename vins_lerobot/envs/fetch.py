@@ -16,6 +16,7 @@ OBS_ACHIEVED_GOAL = "observation.achieved_goal"  # the datasets' key for achieve
 
 # Fetch steps at 25 Hz: 0.002 s timestep x 20 substeps.
 FAMILY = "fetch"
+PACKAGES = ("gymnasium-robotics",)  # what its envs come from: a dataset records their versions
 FPS = 25
 ACTION_DIM = 4
 ACTION_SCALE = 0.05  # m: one unit of dx, dy or dz moves the gripper's mocap target this far

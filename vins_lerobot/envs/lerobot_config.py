@@ -103,6 +103,24 @@ class MetaWorldStateEnvConfig(EnvConfig):
         return {"render_mode": self.render_mode, "width": self.render_size, "height": self.render_size}
 
 
-# A task family (its module's FAMILY, spelled here: those modules load gymnasium) -> the LeRobot env config of a task.
-ENV_CONFIGS = {"fetch": lambda task: FetchEnvConfig(task=task.env_id),
-               "metaworld": lambda task: MetaWorldStateEnvConfig(task=task.name)}
+# A task family (its module's FAMILY, spelled here: those modules load gymnasium) -> its LeRobot env config, made
+# from a task's env id.
+ENV_CONFIGS = {"fetch": FetchEnvConfig, "metaworld": MetaWorldStateEnvConfig}
+
+
+def env_config(task) -> EnvConfig | None:
+    """The LeRobot env config of a task record; None for a family lerobot-eval cannot run."""
+    return ENV_CONFIGS[task.family](task=task.env_id) if task.family in ENV_CONFIGS else None
+
+
+def env_id_of(env: dict) -> str | None:
+    """The env id a train_config.json's `env` ({"type": ..., "task": ...}) names; None for a type of no family here."""
+    from vins_lerobot.envs.tasks import FAMILIES
+
+    family = next((f for f, cls in ENV_CONFIGS.items() if EnvConfig.get_choice_name(cls) == env.get("type")), None)
+    if family is None or not env.get("task"):
+        return None
+    try:
+        return FAMILIES[family].get_task(env["task"]).env_id
+    except ValueError:
+        return None

@@ -23,6 +23,7 @@ from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from vins_lerobot.envs.simulate import candidate_steps
 
 FAMILY = "metaworld"
+PACKAGES = ("metaworld",)  # what its envs come from: a dataset records their versions
 FPS = 80  # 0.0025 s timestep x frame_skip 5
 EPISODE_STEPS = 500  # Meta-World's max_path_length
 ACTION_DIM = 4

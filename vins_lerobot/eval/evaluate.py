@@ -23,7 +23,7 @@ from vins_lerobot.checkpoints import (
     checkpoint_dataset_root,
     load_policy,
     policy_config,
-    recorded_demonstrations,
+    recorded_seeds,
     trained_env,
 )
 from vins_lerobot.cli import as_completed
@@ -85,7 +85,7 @@ def resolve(request: EvalRequest):
         except CheckpointError as e:
             raise EvalError(str(e)) from None
         root = request.dataset_root or checkpoint_dataset_root(Path(request.policy_path))
-    recorded = None if request.expert else recorded_demonstrations(Path(request.policy_path))
+    recorded = None if request.expert else recorded_seeds(Path(request.policy_path))
     if (request.dataset_root is None and recorded is not None and root is not None
             and not (Path(root) / "meta/info.json").is_file()):
         root = None  # the training dataset is gone: the checkpoint's own record of its env and seeds serves
@@ -125,7 +125,7 @@ def resolve(request: EvalRequest):
     # Every dataset the checkpoint names is left out of the stream, whatever --dataset.root says.
     exclude = set(dataset_seeds(Path(root))) if root is not None else set()
     if recorded:
-        exclude |= set(recorded[1])
+        exclude |= recorded
     own = None if request.expert else checkpoint_dataset_root(Path(request.policy_path))
     if own is not None and (Path(own) / "meta/info.json").is_file() and (root is None or Path(own) != Path(root)):
         exclude |= set(dataset_seeds(Path(own)))

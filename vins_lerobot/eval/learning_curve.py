@@ -18,7 +18,6 @@ import numpy as np
 import torch
 from lerobot.datasets.utils import load_info
 
-from vins_lerobot.atomic import save_figure, write_csv
 from vins_lerobot.data.demos import PROVENANCE_KEY, dataset_seeds
 from vins_lerobot.data.features import REWARD, SUCCESS, observation_features
 from vins_lerobot.data.rollout import rollout
@@ -26,6 +25,7 @@ from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.eval.evaluate import BATCH_ENVS
 from vins_lerobot.eval.rollout import PolicyActor, run_episodes
 from vins_lerobot.experts import make_expert
+from vins_lerobot.outputs import save_figure, write_csv
 from vins_lerobot.policies.transitions import frame_rewards, return_to_go
 from vins_lerobot.policies.vins.value_report import ValueReport, value_report
 from vins_lerobot.seeds import VALIDATION_SEED_STREAM, evaluation_seeds

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vins_lerobot.atomic import save_figure
 from vins_lerobot.data.demos import PROVENANCE_KEY
 from vins_lerobot.data.features import ACTION, OBS_IMAGE, OBS_STATE, REWARD, SUCCESS, observation_features
 from vins_lerobot.data.features import observation_frames as env_frames
 from vins_lerobot.envs.tasks import get_task, make_env
 from vins_lerobot.eval.rollout import PolicyActor, run_episodes
+from vins_lerobot.outputs import save_figure
 from vins_lerobot.replay.recording import EpisodeRecorder, Frame, recording_file
 from vins_lerobot.replay.value_map import (
     ValueMap,

@@ -129,9 +129,9 @@ def save_checkpoint(model, curve: list[dict], run_dir: Path) -> None:
     """The agent (weights, optimizers, step count), its replay buffer and the curve so far, as one folder."""
     import json
 
-    from vins_lerobot.atomic import writing
+    from vins_lerobot.atomic import writing_folder
 
-    with writing(Path(run_dir) / CHECKPOINT) as partial:
+    with writing_folder(Path(run_dir) / CHECKPOINT) as partial:
         partial.mkdir(parents=True)
         model.save(partial / "model.zip")
         model.save_replay_buffer(partial / "replay_buffer.pkl")

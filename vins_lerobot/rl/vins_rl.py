@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vins_lerobot.atomic import save_figure, write_csv, writing
+from vins_lerobot.atomic import writing_folder
 from vins_lerobot.envs.tasks import get_task, make_env
+from vins_lerobot.outputs import save_figure, write_csv
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
 from vins_lerobot.seeds import RL_SEED_STREAM
@@ -151,7 +152,7 @@ def validate(cfg: RLConfig) -> tuple:
     out = Path(cfg.output_dir)
     if out.exists() and not (out / "checkpoints" / "last").is_dir() and any(out.iterdir()):
         raise RLError(f"--output_dir {out} exists and holds no VINS+RL checkpoint; pick a new folder")
-    from vins_lerobot.atomic import unwritable
+    from vins_lerobot.disk import unwritable
 
     if reason := unwritable(out / "checkpoints"):
         raise RLError(f"--output_dir {out} cannot be written ({reason}); choose another --output_dir")
@@ -332,7 +333,7 @@ def save(output_dir: Path, env_steps: int, policy, preprocessor, postprocessor, 
 
     final = output_dir / "checkpoints" / f"{env_steps:07d}"  # fixed width: the same names when resumed with another total
     previous = (output_dir / "checkpoints" / "last").resolve() if (output_dir / "checkpoints" / "last").exists() else None
-    with writing(final) as partial:
+    with writing_folder(final) as partial:
         pretrained = partial / "pretrained_model"
         policy.save_pretrained(pretrained)
         preprocessor.save_pretrained(pretrained)

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import save_figure, write_json, write_text
+from vins_lerobot.atomic import write_json, write_text
+from vins_lerobot.outputs import save_figure
 from vins_lerobot.study.jobs import TrainingJob, dataset_path, git_commit, policy_config
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.settings import DIFFUSION_FIELDS, PEER_BATCH_SIZES, REGIMES, TASK_TITLES

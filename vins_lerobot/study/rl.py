@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vins_lerobot.atomic import save_figure, write_json, write_text
+from vins_lerobot.atomic import write_json, write_text
+from vins_lerobot.outputs import save_figure
 from vins_lerobot.study.jobs import dataset_path, train_policy
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.settings import QUICK, STANDARD, Profile
@@ -103,7 +104,7 @@ def vins_checkpoint(job: RLJob) -> Path:
     rule's best checkpoint). The tables study's, where its result for this seed names one trained alike; otherwise
     trained here once (`--rl_set offline_steps=N`: N steps of the quick profile, for tests). The RL jobs of one task
     and seed share it: the second waits for the first."""
-    from vins_lerobot.atomic import exclusive
+    from vins_lerobot.locks import exclusive
 
     n, regime = job.n_demos, RL_REGIME
     dataset = f"{job.task}_{n}_{regime}"

@@ -30,9 +30,11 @@ from lerobot.utils.train_utils import (
     save_checkpoint,
 )
 
-from vins_lerobot.atomic import exclusive, name_too_long, remove_if_empty, signals_held, write_text
+from vins_lerobot.atomic import signals_held, write_text
 from vins_lerobot.checkpoints import NON_FINITE_MARK
 from vins_lerobot.data.features import EXECUTED_ACTION, REWARD
+from vins_lerobot.disk import name_too_long, remove_if_empty
+from vins_lerobot.locks import exclusive
 
 OBS_PREFIX = "observation."
 NOISE_RNG_STATE = "noise_rng_state.safetensors"  # a policy's own random stream, beside LeRobot's RNG states
@@ -212,9 +214,9 @@ def save_checkpoint_atomically(checkpoint_dir: Path, step: int, cfg, policy, opt
                                postprocessor, demonstrations: dict | None = None) -> None:
     """LeRobot's save_checkpoint into a hidden sibling, renamed into place when every file is written: a kill
     mid-save leaves no half checkpoint (the hidden one is replaced by the next save)."""
-    from vins_lerobot.atomic import writing
+    from vins_lerobot.atomic import writing_folder
 
-    with writing(checkpoint_dir) as partial:
+    with writing_folder(checkpoint_dir) as partial:
         save_checkpoint(partial, step, cfg, policy, optimizer, scheduler, preprocessor, postprocessor)
         noise = getattr(policy, "_noise", None)  # vins's own random stream (search=auto): resumed as LeRobot's are
         if noise is not None:
@@ -238,13 +240,22 @@ def demonstration_record(root: Path) -> dict | None:
     return None if env_id is None else {"env_id": env_id, "seeds": sorted(dataset_seeds(root))}
 
 
+def check_env_matches_dataset(env, env_id: str) -> None:
+    """An --env.type/--env.task naming another task than the dataset's is refused: the checkpoint records one env."""
+    from vins_lerobot.envs.lerobot_config import env_id_of
+
+    named = env_id_of({"type": env.type, "task": getattr(env, "task", None)})
+    if named != env_id:
+        raise TrainingError(f"--env names {named or env.type}, but the dataset's demonstrations are {env_id}: drop"
+                            " --env (the dataset's env is recorded), or train on a dataset of that task")
+
+
 def env_config(env_id: str):
     """The LeRobot env config of a task (a dataset's provenance env id); None for a family lerobot-eval cannot run."""
-    from vins_lerobot.envs.lerobot_config import ENV_CONFIGS
+    from vins_lerobot.envs import lerobot_config
     from vins_lerobot.envs.tasks import get_task
 
-    task = get_task(env_id)
-    return ENV_CONFIGS[task.family](task) if task.family in ENV_CONFIGS else None
+    return lerobot_config.env_config(get_task(env_id))
 
 
 def update_last_link(checkpoint_dir: Path) -> None:
@@ -328,8 +339,12 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     check_learning_curve_flags(cfg)
     check_output_dir_writable(Path(cfg.output_dir))
     demonstrations = demonstration_record(root)  # read once: every checkpoint keeps a copy
-    if cfg.env is None and demonstrations is not None:  # in train_config.json: the checkpoint names its env
+    if cfg.env is None and demonstrations is not None:  # train_config.json's env: where the checkpoint names its env
         cfg.env = env_config(demonstrations["env_id"])
+    elif cfg.env is not None and demonstrations is not None:
+        check_env_matches_dataset(cfg.env, demonstrations["env_id"])
+    if demonstrations is not None and cfg.env is not None:  # named once: the seeds' record keeps only the seeds
+        demonstrations = {"seeds": demonstrations["seeds"]}
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
