@@ -250,14 +250,6 @@ def check_env_matches_dataset(env, env_id: str) -> None:
                             " --env (the dataset's env is recorded), or train on a dataset of that task")
 
 
-def env_config(env_id: str):
-    """The LeRobot env config of a task (a dataset's provenance env id); None for a family lerobot-eval cannot run."""
-    from vins_lerobot.envs import lerobot_config
-    from vins_lerobot.envs.tasks import get_task
-
-    return lerobot_config.env_config(get_task(env_id))
-
-
 def update_last_link(checkpoint_dir: Path) -> None:
     """Point checkpoints/last at `checkpoint_dir` in one rename (LeRobot's own update unlinks, then links: a kill
     between the two leaves no `last`)."""
@@ -340,7 +332,10 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     check_output_dir_writable(Path(cfg.output_dir))
     demonstrations = demonstration_record(root)  # read once: every checkpoint keeps a copy
     if cfg.env is None and demonstrations is not None:  # train_config.json's env: where the checkpoint names its env
-        cfg.env = env_config(demonstrations["env_id"])
+        from vins_lerobot.envs.lerobot_config import env_config
+        from vins_lerobot.envs.tasks import get_task
+
+        cfg.env = env_config(get_task(demonstrations["env_id"]))
     elif cfg.env is not None and demonstrations is not None:
         check_env_matches_dataset(cfg.env, demonstrations["env_id"])
     if demonstrations is not None and cfg.env is not None:  # named once: the seeds' record keeps only the seeds
