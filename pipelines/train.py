@@ -114,11 +114,11 @@ def check_same_dataset(train_config: Path, root: str | None) -> None:
         return
     ours = dataset_fingerprint(Path(recorded))
     if ours is None:  # the run's dataset has moved: what the checkpoint recorded of its demonstrations must match
-        from vins_lerobot.checkpoints import DEMONSTRATION_SEEDS
+        from vins_lerobot.checkpoints import recorded_seeds
         from vins_lerobot.training.in_memory import demonstration_record
 
-        seeds, theirs = train_config.parent / DEMONSTRATION_SEEDS, demonstration_record(Path(root))
-        same = not seeds.is_file() or json.loads(seeds.read_text())["seeds"] == (theirs or {}).get("seeds")
+        recorded, theirs = recorded_seeds(train_config.parent), demonstration_record(Path(root))
+        same = recorded is None or recorded == set((theirs or {}).get("seeds", []))
     else:
         same = ours == dataset_fingerprint(Path(root))
     if not same:

@@ -67,7 +67,7 @@ def writing_folder(path: Path) -> Iterator[Path]:
     """The hidden folder to write the folder `path` (a checkpoint) into, made by the caller: moved into place whole
     (`replace_folder`) when the block ends, removed if it raises; one a killed run left is removed by the next."""
     path = Path(path)
-    partial = path.with_name(f".{fitting(path.name, len('..partial'))}.partial")
+    partial = sibling(path, ".partial")
     _remove(partial)
     partial.parent.mkdir(parents=True, exist_ok=True)
     try:

@@ -331,15 +331,16 @@ def train_in_memory(cfg: TrainPipelineConfig, progress: bool = True, stop_at_cei
     check_learning_curve_flags(cfg)
     check_output_dir_writable(Path(cfg.output_dir))
     demonstrations = demonstration_record(root)  # read once: every checkpoint keeps a copy
-    if cfg.env is None and demonstrations is not None:  # train_config.json's env: where the checkpoint names its env
-        from vins_lerobot.envs.lerobot_config import env_config
-        from vins_lerobot.envs.tasks import get_task
+    if demonstrations is not None:
+        if cfg.env is None:  # train_config.json's env: where the checkpoint names its env
+            from vins_lerobot.envs.lerobot_config import env_config
+            from vins_lerobot.envs.tasks import get_task
 
-        cfg.env = env_config(get_task(demonstrations["env_id"]))
-    elif cfg.env is not None and demonstrations is not None:
-        check_env_matches_dataset(cfg.env, demonstrations["env_id"])
-    if demonstrations is not None and cfg.env is not None:  # named once: the seeds' record keeps only the seeds
-        demonstrations = {"seeds": demonstrations["seeds"]}
+            cfg.env = env_config(get_task(demonstrations["env_id"]))
+        else:
+            check_env_matches_dataset(cfg.env, demonstrations["env_id"])
+        if cfg.env is not None:  # named once: the seeds' record keeps only the seeds
+            demonstrations = {"seeds": demonstrations["seeds"]}
     if cfg.seed is not None:
         set_seed(cfg.seed)
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=root, episodes=cfg.dataset.episodes)
