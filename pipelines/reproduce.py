@@ -409,6 +409,7 @@ def part_of(a, sub, part: str) -> Part:
 def foreign_part(a, p) -> Part:
     from vins_lerobot.study.foreign import make_foreign_datasets, plan_foreign, run_foreign_job, write_foreign
     from vins_lerobot.study.jobs import git_commit
+    from vins_lerobot.study.settings import REGIMES
 
     tasks = metaworld_tasks(a, p)
     seeds = 3 if a.seeds is None else a.seeds
@@ -418,13 +419,16 @@ def foreign_part(a, p) -> Part:
                 " --trials >= 1")
     work, out = (a.work_dir or a.out), a.out
     jobs = plan_foreign(work / "foreign", work / "metaworld", tasks, a.regimes, seeds, trials)
+    # The table covers every task and regime with results, whichever this run ran.
+    shown_tasks, shown_regimes = study_tasks_and(tasks), tuple(REGIMES)
+    whole_plan = plan_foreign(work / "foreign", work / "metaworld", shown_tasks, list(shown_regimes), seeds, trials)
 
     def write(start: float) -> list[Path]:
-        finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
+        finished = [json.loads(j.result_path.read_text()) for j in whole_plan if j.result_path.exists()]
         core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
         header = ("# A dataset written by someone else: BC and VINS with no policy flags and no env\n\nWritten by"
-                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"
-                  f" jobs finished under {work / 'foreign' / 'raw'} ({core_hours:.1f} core-hours by the jobs' own"
+                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(whole_plan)}"
+                  f" planned jobs finished under {work / 'foreign' / 'raw'} ({core_hours:.1f} core-hours by the jobs' own"
                   " timings). The Meta-World study's 10 demonstrations a task (seed 0, clean and `--noise 0.2`)"
                   " re-saved with `LeRobotDataset.create`: one `observation.state` without names (the env's state"
                   " features concatenated), the action label, no robot type, no reward or success column, each"
@@ -432,7 +436,7 @@ def foreign_part(a, p) -> Part:
                   f" {jobs[0].steps} steps (the last checkpoint: no env is known, so nothing validates), {seeds}"
                   f" training seeds x {trials} evaluation episodes of 500 steps on the Meta-World study's evaluation"
                   " seeds.")
-        return write_foreign(work / "foreign", out, header, tasks, tuple(a.regimes))
+        return write_foreign(work / "foreign", out, header, shown_tasks, shown_regimes)
 
     return Part("foreign-dataset ", jobs, run_foreign_job, lambda j: not j.result_path.exists(),
                 lambda: make_foreign_datasets(jobs), write, (work / "foreign" / "raw", out / "foreign" / "raw"),
@@ -452,6 +456,13 @@ def metaworld_tasks(a, p) -> list[str]:
         p.error(f"unknown --metaworld_tasks {unknown}: name Meta-World v3 tasks such as push-v3 (vins_lerobot/envs/"
                 "metaworld.py: task_names() lists them)")
     return tasks
+
+
+def study_tasks_and(tasks: list[str]) -> list[str]:
+    """The study's 14 tasks, then any other of `tasks`: what a Meta-World table shows where results exist."""
+    from vins_lerobot.study.metaworld import METAWORLD_TASKS
+
+    return list(dict.fromkeys([*METAWORLD_TASKS, *tasks]))
 
 
 def tables_or_peers_part(a, p, part: str) -> Part:
@@ -539,6 +550,7 @@ def metaworld_part(a, p) -> Part:
         plan_metaworld,
         write_metaworld,
     )
+    from vins_lerobot.study.settings import REGIMES
     from vins_lerobot.study.tables import time_shares
 
     tasks = metaworld_tasks(a, p)
@@ -551,23 +563,26 @@ def metaworld_part(a, p) -> Part:
         p.error(str(e))
     work, out = (a.work_dir or a.out) / "metaworld", a.out / "metaworld"
     jobs = plan_metaworld(work, tasks, a.regimes, profile)
+    # The table covers every task and regime with results, whichever this run ran.
+    shown_tasks, shown_regimes = study_tasks_and(tasks), tuple(REGIMES)
+    whole_plan = plan_metaworld(work, shown_tasks, list(shown_regimes), profile)
 
     def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
 
     def write(start: float) -> list[Path]:
-        finished = [r for r in map(finished_result, jobs) if r is not None]
+        finished = [r for r in map(finished_result, whole_plan) if r is not None]
         core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
         header = (f"# Meta-World: BC vs VINS from {METAWORLD_DEMOS} demonstrations a task\n\nWritten by"
-                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"
+                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(whole_plan)} planned"
                   f" jobs finished under {work / 'raw'} ({core_hours:.1f} core-hours by the jobs' own timings)."
                   f" Profile: {profile.seeds} training seeds x {profile.trials} evaluation episodes of 500 steps (each"
                   " episode one of the task's goals, drawn by its seed; disjoint from the demonstrations'),"
                   f" {profile.steps} training steps with the stopping rule validating every {profile.eval_freq} steps"
                   f" on {profile.eval_episodes} episodes. Scripted demonstrations act for all 500 steps (past"
                   " success); one that never reaches the goal is dropped and counted.")
-        paths = write_metaworld(out, a.out, header, tasks, tuple(a.regimes))
+        paths = write_metaworld(out, a.out, header, shown_tasks, shown_regimes)
         print_time_shares(time_shares(finished), time.time() - start)
         return paths
 

@@ -62,3 +62,8 @@ def test_cli_trains_bc_and_vins_with_no_flags_and_writes_the_table(tmp_path):
     assert config["state_names"][0] == "observation.state[0]"
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "4 foreign-dataset jobs, 4 already done" in again.stdout
+    other_regime = [*args[:args.index("--regimes") + 1], "clean", *args[args.index("--seeds"):], "--tables_only"]
+    rewritten = subprocess.run(other_regime, capture_output=True, text=True, timeout=300)
+    assert rewritten.returncode == 0, rewritten.stderr[-3000:]
+    kept = (tmp_path / "out/foreign.md").read_text()  # a run of one regime keeps the other's table
+    assert has_row(kept, "reach-v3", "2 x 2") and "No finished clean jobs yet." in kept
