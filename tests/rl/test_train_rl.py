@@ -148,6 +148,36 @@ def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_acti
     assert torch.equal(buffer.data["a_label"][-3:], own["a"])
 
 
+def test_exploration_noise_is_reproducible_and_stays_in_the_demonstrations_range(trained_checkpoints):
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.envs.tasks import get_task, make_env
+    from vins_lerobot.rl.vins_rl import collect
+
+    policy, pre, post = load_policy(trained_checkpoints["vins"], {"use_bc_prior": True, "search": "off"})
+    task = get_task("push")
+    envs = [make_env(task) for _ in range(2)]
+    low, high = torch.tensor([-0.5, -1.0, -1.0, -1.0]), torch.tensor([0.5, 1.0, 1.0, 0.2])
+    plain, noisy, again = (collect(policy, pre, post, task, envs, [11, 12], explore_std=std, action_range=(low, high))
+                           for std in (0.0, 0.3, 0.3))
+    assert torch.equal(noisy["a"], again["a"]) and torch.equal(noisy["s"], again["s"])  # the same seeds, the same noise
+    assert (noisy["a"] >= low).all() and (noisy["a"] <= high).all()  # clipped to the demonstrations' range
+    first = policy.bc(plain["s"][:2], plain["g"][:2])
+    assert torch.allclose(plain["a"][:2], first)  # without noise, BC's action (the search off)
+    assert (noisy["a"][:2] - first).abs().max() > 0.05
+
+
+def test_the_agent_acts_as_the_offline_vins_chose_with_search_checkpoint(trained_checkpoints, tmp_path):
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.rl.vins_rl import RLConfig, start_overrides
+
+    chose = RLConfig(trained_checkpoints["vins"], tmp_path, around_bc=True, search="checkpoint")
+    assert start_overrides(chose) == {"use_bc_prior": True}  # the checkpoint's own search rule
+    refused = {"search": "auto", "search_chosen": False}
+    assert not load_policy(trained_checkpoints["vins"], {**refused, **start_overrides(chose)})[0].config.searches
+    paper = RLConfig(trained_checkpoints["vins"], tmp_path)  # Algorithm 3 searches around a = 0, whatever was chosen
+    assert load_policy(trained_checkpoints["vins"], {**refused, **start_overrides(paper)})[0].config.searches
+
+
 @pytest.mark.slow
 def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints):
     out, _ = full_run
@@ -274,7 +304,8 @@ def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_pa
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
-                                  "negative_her_k", "frozen_value_with_td_options"])
+                                  "negative_her_k", "frozen_value_with_td_options", "unknown_search",
+                                  "checkpoint_search_around_zero", "negative_explore_std"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -294,6 +325,11 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "frozen_value_with_td_options": (trained_checkpoints["vins"], ["--freeze_value", "--gamma", "0.98",
                                                                        "--bootstrap_time_limit", "--clip_targets"],
                                          "so --gamma, --bootstrap_time_limit, --clip_targets (which only train V)"),
+        "unknown_search": (trained_checkpoints["vins"], ["--search", "sometimes"],
+                           "--search must be one of ('on', 'checkpoint'), got 'sometimes'"),
+        "checkpoint_search_around_zero": (trained_checkpoints["vins"], ["--search", "checkpoint"], "needs --around_bc"),
+        "negative_explore_std": (trained_checkpoints["vins"], ["--explore_std", "-0.1"],
+                                 "--explore_std must be a number >= 0"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

@@ -21,6 +21,7 @@ import torch
 
 from vins_lerobot.atomic import writing_folder
 from vins_lerobot.envs.tasks import get_task, make_env
+from vins_lerobot.eval.rollout import PolicyActor
 from vins_lerobot.outputs import save_figure, write_csv
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
@@ -39,7 +40,8 @@ def flag(field: str) -> str:
 
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                  "bc_on_successes", "her_k", "mc_mu", "freeze_value")
+                  "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std")
+SEARCH_CHOICES = ("on", "checkpoint")
 
 
 class RLError(ValueError):
@@ -53,6 +55,9 @@ class RLConfig:
     task: str | None = None  # default: the policy's dataset's
     env_steps: int = 100_000
     around_bc: bool = False  # search around pi_BC(s) instead of a = 0 (the paper's RL phase searches around 0)
+    # "on": the agent acts by the search (Algorithm 3); "checkpoint": as the offline VINS's search=auto chose, the
+    # search or BC's action (around BC only), so VINS+RL starts from the policy `vins` gives
+    search: str = "on"
     alpha: float | None = None  # search radius; default 1.0 around 0, the checkpoint's own around BC
     n_collect: int = 1000  # n_t: env steps per stage
     n_inner: int = 500  # N_inner: minibatch updates of V and M per stage
@@ -77,6 +82,10 @@ class RLConfig:
     # Goal relabelling (HER's "future" strategy, not in the paper): each collected transition is also stored her_k
     # times with the goal an achieved goal of a later step of its episode, and the reward that goal gives.
     her_k: int = 0
+    # Gaussian noise on each collected action, its std this fraction of half the demonstrations' range of each action
+    # dim, clipped to that range: other actions than its own for self-imitation to keep where they end at the goal
+    # (not in the paper; evaluation acts without it)
+    explore_std: float = 0.0
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -98,7 +107,7 @@ def validate(cfg: RLConfig) -> tuple:
             raise RLError(f"{flag(name)} must be positive, got {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
-    for name in ("ns_mu", "mc_mu"):
+    for name in ("ns_mu", "mc_mu", "explore_std"):
         if not math.isfinite(getattr(cfg, name)) or getattr(cfg, name) < 0:
             raise RLError(f"--{name} must be a number >= 0, got {getattr(cfg, name)}")
     if cfg.alpha is not None and (not math.isfinite(cfg.alpha) or cfg.alpha <= 0):
@@ -118,6 +127,11 @@ def validate(cfg: RLConfig) -> tuple:
                       " has no finite value); e.g. --gamma 0.98")
     if cfg.clip_targets and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
+    if cfg.search not in SEARCH_CHOICES:
+        raise RLError(f"--search must be one of {SEARCH_CHOICES}, got {cfg.search!r}")
+    if cfg.search == "checkpoint" and not cfg.around_bc:
+        raise RLError("--search checkpoint acts as the offline VINS chose, the search or BC's action; it needs"
+                      " --around_bc (around a = 0 there is no BC action to keep)")
     if cfg.bc_on_successes and not cfg.around_bc:
         raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
     if cfg.her_k < 0:
@@ -198,6 +212,12 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
             "imitate": torch.ones(len(states), dtype=torch.bool), "mc_return": demos.mc_return}
 
 
+def action_range_of(demos: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The demonstrations' normalised action range per dim, labels and executed actions together."""
+    actions = torch.cat([demos["a_label"], demos["a"]])
+    return actions.min(dim=0).values, actions.max(dim=0).values
+
+
 def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
               ns_mu: float = 0.0, v_min: float | None = None,
               bc_batch: dict[str, torch.Tensor] | None = None, mc_mu: float = 0.0,
@@ -240,12 +260,15 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
 
 @torch.no_grad()
 def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
-            bootstrap_time_limit: bool = False, her_k: int = 0) -> dict[str, torch.Tensor]:
-    """One batch of whole episodes in lockstep with the induced policy, through the evaluator's loop; their
-    transitions, normalised. The reward is the policy's own (the paper's -1 a step until success, or the env's
-    with reward="dataset"). With her_k, each transition is followed by its her_k relabelled copies (`relabelled`)."""
+            bootstrap_time_limit: bool = False, her_k: int = 0, explore_std: float = 0.0,
+            action_range: tuple[torch.Tensor, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+    """One batch of whole episodes in lockstep with the induced policy (with explore_std, plus noise of that fraction
+    of half the demonstrations' `action_range`, normalised (low, high) per dim),
+    through the evaluator's loop; their transitions, normalised. The reward is the policy's own (the paper's -1 a
+    step until success, or the env's with reward="dataset"). With her_k, each transition is followed by its her_k
+    relabelled copies (`relabelled`)."""
     from vins_lerobot.data.features import observation_batch
-    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
+    from vins_lerobot.eval.rollout import run_episodes
 
     c = policy.config
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
@@ -266,8 +289,9 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             achieved.append(np.stack([s[0]["achieved_goal"] for s in steps]))
 
     # A fresh search noise for every batch, reproducible from its seeds.
-    run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs, on_step=record,
-                 reset_seed=seeds[0])
+    actor = (ExploringActor(policy, preprocessor, postprocessor, explore_std, action_range, seeds[0]) if explore_std > 0
+             else PolicyActor(policy, preprocessor, postprocessor))
+    run_episodes(actor, task, seeds, envs=envs, on_step=record, reset_seed=seeds[0])
     out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
     block = {k: torch.cat(v) for k, v in out.items()}
     if her_k:
@@ -277,6 +301,24 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
         block = relabelled(block, np.stack(achieved), her_k, envs[0].unwrapped.compute_reward, normalised_goal,
                            np.random.default_rng(seeds[0]))
     return block
+
+
+class ExploringActor(PolicyActor):
+    """The induced policy's action plus Gaussian noise of `fraction` x half the demonstrations' range of each action
+    dim (`action_range`: normalised low and high), clipped to that range; drawn from `seed`, so a batch of the same
+    seeds gives the same episodes."""
+
+    def __init__(self, policy, preprocessor, postprocessor, fraction: float,
+                 action_range: tuple[torch.Tensor, torch.Tensor], seed: int):
+        super().__init__(policy, preprocessor, postprocessor)
+        self.low, self.high = action_range
+        self.std = fraction * (self.high - self.low) / 2
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def choose(self, task, envs: list, observations: list, batch: dict) -> torch.Tensor:
+        action = super().choose(task, envs, observations, batch)
+        noisy = action + self.std * torch.randn(action.shape, generator=self.generator)
+        return torch.minimum(torch.maximum(noisy, self.low), self.high)
 
 
 def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, compute_reward, normalise_goal,
@@ -297,7 +339,7 @@ def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, com
 
 
 def evaluate_now(policy, preprocessor, postprocessor, task, seeds: list[int], envs) -> dict:
-    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
+    from vins_lerobot.eval.rollout import run_episodes
 
     records = run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs)
     return {"success_rate": float(np.mean([r.success for r in records])),
@@ -398,6 +440,17 @@ def make_optimizer(policy, train_bc: bool = False, train_value: bool = True):
     return torch.optim.Adam(groups)
 
 
+def start_overrides(cfg: RLConfig) -> dict:
+    """The offline checkpoint's config fields the agent acts with: Algorithm 3 acts by the search whatever VINS chose
+    (with --search checkpoint, as VINS chose), around a = 0 with alpha 1 unless around BC."""
+    overrides = {"use_bc_prior": cfg.around_bc, **({"search": "on"} if cfg.search == "on" else {})}
+    if cfg.alpha is not None or not cfg.around_bc:
+        overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
+    if cfg.gamma is not None:
+        overrides["gamma"] = cfg.gamma
+    return overrides
+
+
 def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     """Run (or resume) VINS+RL into cfg.output_dir; returns the learning curve and throughput."""
     from lerobot.datasets.utils import load_info
@@ -414,12 +467,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     if resuming:
         policy, pre, post = load_policy(last / "pretrained_model")
     else:
-        overrides = {"use_bc_prior": cfg.around_bc, "search": "on"}  # Algorithm 3 acts by the search, whatever VINS chose
-        if cfg.alpha is not None or not cfg.around_bc:
-            overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
-        if cfg.gamma is not None:
-            overrides["gamma"] = cfg.gamma
-        policy, pre, post = load_policy(cfg.policy_path, overrides)
+        policy, pre, post = load_policy(cfg.policy_path, start_overrides(cfg))
         torch.manual_seed(cfg.seed)
     optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes, train_value=not cfg.freeze_value)
     if resuming:
@@ -431,10 +479,11 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps * (1 + cfg.her_k), demos["s"].shape[1], demos["g"].shape[1],
                               demos["a"].shape[1])
         buffer.add(**demos)
-    if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0:
-        demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["mc_return"]
-    else:
-        demo_returns = None
+    needs_demos = cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 or cfg.explore_std > 0
+    if needs_demos and resuming:
+        demos = demo_transitions(policy, pre, root)
+    demo_returns = demos["mc_return"] if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 else None
+    action_range = action_range_of(demos) if cfg.explore_std > 0 else None
     v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
@@ -458,7 +507,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             for i in range(0, cfg.n_collect, cfg.n_envs * task.episode_steps):
                 first = (step + i) // task.episode_steps
                 buffer.add(**collect(policy, pre, post, task, envs, collect_seeds[first:first + cfg.n_envs],
-                                     cfg.bootstrap_time_limit, cfg.her_k))
+                                     cfg.bootstrap_time_limit, cfg.her_k, cfg.explore_std, action_range))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
             imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
