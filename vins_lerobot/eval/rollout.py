@@ -28,6 +28,18 @@ class EpisodeRecord:
         return asdict(self)
 
 
+def episode_outcomes(records: list[EpisodeRecord]) -> dict:
+    """Every episode's outcome, in evaluation-seed order, as '0'/'1' strings (for paired differences)."""
+    return {"first_seed": records[0].seed if records else None,
+            "success": "".join("01"[r.success] for r in records),
+            "final_success": "".join("01"[r.final_success] for r in records)}
+
+
+def outcome_array(outcomes: str) -> np.ndarray:
+    """One measure's '0'/'1' string from `episode_outcomes`, back as a float array an episode an entry."""
+    return np.array([c == "1" for c in outcomes], dtype=float)
+
+
 def classify(first_success: int | None, final_success: bool, object_path: np.ndarray | None,
              off_table_z: float | None = 0.3) -> str:
     """Where an episode ended up; for Reach (no object) only the success classes and 'moved_not_to_goal'."""
@@ -144,4 +156,5 @@ def run_episodes(act, task, seeds: list[int], envs: list | None = None, perturba
                 env.close()
 
 
-__all__ = ["OUTCOMES", "EpisodeRecord", "ExpertActor", "PolicyActor", "classify", "run_episodes"]
+__all__ = ["OUTCOMES", "EpisodeRecord", "ExpertActor", "PolicyActor", "classify", "episode_outcomes", "outcome_array",
+           "run_episodes"]

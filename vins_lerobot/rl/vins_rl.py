@@ -40,8 +40,9 @@ def flag(field: str) -> str:
 
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                  "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std")
+                  "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std", "collect_with")
 SEARCH_CHOICES = ("on", "checkpoint")
+COLLECTORS = ("policy", "bc")
 
 
 class RLError(ValueError):
@@ -86,6 +87,10 @@ class RLConfig:
     # dim, clipped to that range: other actions than its own for self-imitation to keep where they end at the goal
     # (not in the paper; evaluation acts without it)
     explore_std: float = 0.0
+    # "policy": the collected episodes act as the agent does; "bc": by pi_BC's action alone (plus explore_std), so
+    # self-imitation learns from BC's own successes and not the search's corrections, which the search around the
+    # new prior would apply a second time (not in the paper; evaluation acts as the agent does)
+    collect_with: str = "policy"
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -129,6 +134,10 @@ def validate(cfg: RLConfig) -> tuple:
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
     if cfg.search not in SEARCH_CHOICES:
         raise RLError(f"--search must be one of {SEARCH_CHOICES}, got {cfg.search!r}")
+    if cfg.collect_with not in COLLECTORS:
+        raise RLError(f"--collect_with must be one of {COLLECTORS}, got {cfg.collect_with!r}")
+    if cfg.collect_with == "bc" and not cfg.around_bc:
+        raise RLError("--collect_with bc collects with pi_BC's action; it needs --around_bc (the agent's prior)")
     if cfg.search == "checkpoint" and not cfg.around_bc:
         raise RLError("--search checkpoint acts as the offline VINS chose, the search or BC's action; it needs"
                       " --around_bc (around a = 0 there is no BC action to keep)")
@@ -261,9 +270,9 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
 @torch.no_grad()
 def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             bootstrap_time_limit: bool = False, her_k: int = 0, explore_std: float = 0.0,
-            action_range: tuple[torch.Tensor, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
-    """One batch of whole episodes in lockstep with the induced policy (with explore_std, plus noise of that fraction
-    of half the demonstrations' `action_range`, normalised (low, high) per dim),
+            action_range: tuple[torch.Tensor, torch.Tensor] | None = None, by_bc: bool = False) -> dict[str, torch.Tensor]:
+    """One batch of whole episodes in lockstep with the induced policy (by_bc: pi_BC's action; with explore_std, plus
+    noise of that fraction of half the demonstrations' `action_range`, normalised (low, high) per dim),
     through the evaluator's loop; their transitions, normalised. The reward is the policy's own (the paper's -1 a
     step until success, or the env's with reward="dataset"). With her_k, each transition is followed by its her_k
     relabelled copies (`relabelled`)."""
@@ -289,8 +298,8 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             achieved.append(np.stack([s[0]["achieved_goal"] for s in steps]))
 
     # A fresh search noise for every batch, reproducible from its seeds.
-    actor = (ExploringActor(policy, preprocessor, postprocessor, explore_std, action_range, seeds[0]) if explore_std > 0
-             else PolicyActor(policy, preprocessor, postprocessor))
+    actor = (ExploringActor(policy, preprocessor, postprocessor, explore_std, action_range, seeds[0], by_bc)
+             if explore_std > 0 or by_bc else PolicyActor(policy, preprocessor, postprocessor))
     run_episodes(actor, task, seeds, envs=envs, on_step=record, reset_seed=seeds[0])
     out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
     block = {k: torch.cat(v) for k, v in out.items()}
@@ -304,21 +313,24 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
 
 
 class ExploringActor(PolicyActor):
-    """The induced policy's action plus Gaussian noise of `fraction` x half the demonstrations' range of each action
-    dim (`action_range`: normalised low and high), clipped to that range; drawn from `seed`, so a batch of the same
-    seeds gives the same episodes."""
+    """The induced policy's action (`by_bc`: pi_BC's) plus Gaussian noise of `fraction` x half the demonstrations'
+    range of each action dim (`action_range`: normalised low and high), clipped to that range; drawn from `seed`, so
+    a batch of the same seeds gives the same episodes."""
 
     def __init__(self, policy, preprocessor, postprocessor, fraction: float,
-                 action_range: tuple[torch.Tensor, torch.Tensor], seed: int):
+                 action_range: tuple[torch.Tensor, torch.Tensor] | None, seed: int, by_bc: bool = False):
         super().__init__(policy, preprocessor, postprocessor)
-        self.low, self.high = action_range
-        self.std = fraction * (self.high - self.low) / 2
+        self.fraction, self.action_range, self.by_bc = fraction, action_range, by_bc
         self.generator = torch.Generator().manual_seed(seed)
 
     def choose(self, task, envs: list, observations: list, batch: dict) -> torch.Tensor:
-        action = super().choose(task, envs, observations, batch)
-        noisy = action + self.std * torch.randn(action.shape, generator=self.generator)
-        return torch.minimum(torch.maximum(noisy, self.low), self.high)
+        p = self.policy
+        action = p.bc(p.state(batch), p.goal(batch)) if self.by_bc else super().choose(task, envs, observations, batch)
+        if self.fraction == 0:
+            return action
+        low, high = self.action_range
+        noisy = action + self.fraction * (high - low) / 2 * torch.randn(action.shape, generator=self.generator)
+        return torch.minimum(torch.maximum(noisy, low), high)
 
 
 def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, compute_reward, normalise_goal,
@@ -339,12 +351,14 @@ def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, com
 
 
 def evaluate_now(policy, preprocessor, postprocessor, task, seeds: list[int], envs) -> dict:
-    from vins_lerobot.eval.rollout import run_episodes
+    """A curve point: the rates on the evaluation seeds, and each episode's outcome (`episodes`, for differences
+    paired by episode)."""
+    from vins_lerobot.eval.rollout import episode_outcomes, run_episodes
 
     records = run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs)
     return {"success_rate": float(np.mean([r.success for r in records])),
             "final_success_rate": float(np.mean([r.final_success for r in records])),
-            "mean_return": float(np.mean([r.episode_return for r in records]))}
+            "mean_return": float(np.mean([r.episode_return for r in records])), "episodes": episode_outcomes(records)}
 
 
 def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
@@ -355,7 +369,7 @@ def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
     import matplotlib.pyplot as plt
 
     csv_path, png_path = output_dir / "learning_curve.csv", output_dir / "learning_curve.png"
-    write_csv(csv_path, curve)
+    write_csv(csv_path, [{k: v for k, v in row.items() if k != "episodes"} for row in curve])
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([r["env_steps"] for r in curve], [100 * r["success_rate"] for r in curve], marker="o")
     ax.set_xlabel("env steps")
@@ -484,6 +498,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         demos = demo_transitions(policy, pre, root)
     demo_returns = demos["mc_return"] if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 else None
     action_range = action_range_of(demos) if cfg.explore_std > 0 else None
+    by_bc = cfg.collect_with == "bc"
     v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
@@ -507,7 +522,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             for i in range(0, cfg.n_collect, cfg.n_envs * task.episode_steps):
                 first = (step + i) // task.episode_steps
                 buffer.add(**collect(policy, pre, post, task, envs, collect_seeds[first:first + cfg.n_envs],
-                                     cfg.bootstrap_time_limit, cfg.her_k, cfg.explore_std, action_range))
+                                     cfg.bootstrap_time_limit, cfg.her_k, cfg.explore_std, action_range, by_bc))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
             imitate = buffer.imitation_indices() if cfg.bc_on_successes else None

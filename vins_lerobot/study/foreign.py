@@ -154,9 +154,9 @@ def run_foreign_job(job: ForeignJob) -> dict:
     from vins_lerobot.atomic import write_json
     from vins_lerobot.data.demos import dataset_seeds
     from vins_lerobot.envs.tasks import get_task
+    from vins_lerobot.eval.rollout import episode_outcomes
     from vins_lerobot.seeds import evaluation_seeds
     from vins_lerobot.study.jobs import git_commit, policy_config, search_record
-    from vins_lerobot.study.records import episode_outcomes
     from vins_lerobot.training.in_memory import train
 
     shutil.rmtree(job.run_dir, ignore_errors=True)  # an interrupted job starts over

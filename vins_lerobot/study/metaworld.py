@@ -14,10 +14,11 @@ import numpy as np
 
 from vins_lerobot.atomic import write_text
 from vins_lerobot.envs.metaworld import FAMILY, HARD, MT10
+from vins_lerobot.eval.rollout import outcome_array
 from vins_lerobot.outputs import save_figure
 from vins_lerobot.study.jobs import HELDOUT_DEMOS, HELDOUT_SEED, Job
 from vins_lerobot.study.markdown import markdown_table
-from vins_lerobot.study.records import outcome_array, ranking_percent, searched
+from vins_lerobot.study.records import ranking_percent, searched
 from vins_lerobot.study.settings import (
     METAWORLD_PAPER,
     METAWORLD_PART,

@@ -7,8 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import numpy as np
-
+from vins_lerobot.eval.rollout import episode_outcomes
 from vins_lerobot.study.settings import (
     CURVE_METHODS,
     EXPERT,
@@ -18,18 +17,6 @@ from vins_lerobot.study.settings import (
     PEER_METHODS,
     Profile,
 )
-
-
-def episode_outcomes(records: list) -> dict:
-    """Every episode's outcome, in evaluation-seed order, as '0'/'1' strings (for paired differences)."""
-    return {"first_seed": records[0].seed if records else None,
-            "success": "".join("01"[r.success] for r in records),
-            "final_success": "".join("01"[r.final_success] for r in records)}
-
-
-def outcome_array(outcomes: str) -> np.ndarray:
-    """One measure's '0'/'1' string from `episode_outcomes`, back as a float array an episode an entry."""
-    return np.array([c == "1" for c in outcomes], dtype=float)
 
 
 def searched(result: dict) -> bool:

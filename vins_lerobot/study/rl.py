@@ -12,19 +12,21 @@ import numpy as np
 
 from vins_lerobot.atomic import write_json, write_text
 from vins_lerobot.outputs import save_figure
-from vins_lerobot.study.jobs import dataset_path, train_policy
+from vins_lerobot.study.jobs import Job, dataset_path, train_policy
 from vins_lerobot.study.markdown import markdown_table
 from vins_lerobot.study.settings import QUICK, STANDARD, Profile
 
-RL_TASKS = ("push", "pick")
+RL_TASKS = ("push", "pick")  # the default; any Fetch task or metaworld/<task> may be named (--rl_tasks)
 RL_DEMOS, RL_REGIME = 100, "clean"  # the study's dataset the agents start from (demonstrations, regime)
+# The SAC + HER rows relabel goals, which only Fetch's goal-conditioned tasks have.
+GOAL_RELABELLING_METHODS = ("sac_her", "sac_her_demos")
 RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation",
               "VINS+RL + HER goal relabelling": "vins_rl_her", "VINS+RL, V frozen (M learns)": "vins_rl_model_only",
               "VINS+RL, the paper's Algorithm 3": "vins_rl_paper",
               "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
-CHECKPOINT_STEPS = (10_000, 20_000, 50_000, 100_000)
+CHECKPOINT_STEPS = (10_000, 20_000, 30_000, 50_000, 100_000)  # the table's columns, those some run reached
 LONG_RUN_STEPS = (300_000,)  # the SAC rows' own end, a column once some run gets there
 # The study's VINS+RL (docs/rl.md, "The study's variant"): search around BC (around a = 0 starts from the weak w/o-BC
 # policy here), bootstrap past the time limit (gamma 0.98), keep L_ns on the demonstration states anchored to
@@ -59,8 +61,23 @@ class RLJob:
     extra: dict = field(hash=False, compare=False, default_factory=dict)  # e.g. smaller stages for tests
 
     @property
+    def task_dir(self) -> str:
+        return self.task.replace("/", "_")
+
+    @property
     def result_path(self) -> Path:
-        return Path(self.root) / "rl" / "raw" / self.task / self.method / f"seed{self.seed}.json"
+        return Path(self.root) / "rl" / "raw" / self.task_dir / self.method / f"seed{self.seed}.json"
+
+
+def job_dir(job: RLJob, method: str) -> Path:
+    """Where a method's run (or the offline start trained for the RL part, "offline_vins") of the job's task and seed
+    lives."""
+    return Path(job.root) / "rl" / "runs" / job.task_dir / method / f"seed{job.seed}"
+
+
+# VINS+RL's stages where the RLConfig defaults (1,000 env steps of 10 Fetch episodes) do not fit the episodes: whole
+# 500-step episodes on Meta-World, at the same 0.5 updates an env step.
+METAWORLD_STAGES = {"n_envs": 10, "n_collect": 5000, "n_inner": 2500}
 
 
 # The keys `reproduce.py rl --rl_set KEY=N` takes: VINS+RL's stages, the SAC rows', the RLPD peer's and the offline start's.
@@ -68,18 +85,27 @@ RL_EXTRA_KEYS = tuple(dict.fromkeys(("n_collect", "n_inner", "n_envs", "batch_si
                                      "offline_steps", *RLPD_EXTRA)))
 
 
+def is_metaworld(task: str) -> bool:
+    return task.startswith("metaworld/")
+
+
 def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
             extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None,
-            baseline_env_steps: int | None = None):
+            baseline_env_steps: int | None = None, tasks: tuple[str, ...] = RL_TASKS):
     """Every (task, method, seed) job, seed by seed (a cut-short run still compares every method) and within a
     seed the slow SAC baselines first so that the two kinds share the workers. The SAC rows run on to
-    `baseline_env_steps` (default: env_steps), so a reader sees where each ends up."""
+    `baseline_env_steps` (default: env_steps), so a reader sees where each ends up; they run on Fetch only (they
+    relabel goals). A Meta-World task starts from the Meta-World study's demonstrations (METAWORLD_DEMOS)."""
+    from vins_lerobot.study.metaworld import METAWORLD_DEMOS
+
     methods = list(methods or RL_METHODS.values())
     n_seeds = {m: seeds if m in VINS_RL_VARIANTS or baseline_seeds is None else baseline_seeds for m in methods}
     steps = {m: env_steps if m in VINS_RL_VARIANTS or baseline_env_steps is None else baseline_env_steps
              for m in methods}
-    jobs = [RLJob(task, method, seed, str(root), steps[method], eval_freq, eval_episodes, n_demos, dict(extra or {}))
-            for method in methods for seed in range(n_seeds[method]) for task in RL_TASKS]
+    jobs = [RLJob(task, method, seed, str(root), steps[method], eval_freq, eval_episodes,
+                  METAWORLD_DEMOS if is_metaworld(task) else n_demos, dict(extra or {}))
+            for method in methods for seed in range(n_seeds[method]) for task in tasks
+            if not (is_metaworld(task) and method in GOAL_RELABELLING_METHODS)]
     return sorted(jobs, key=lambda j: (j.seed, j.method in VINS_RL_VARIANTS))
 
 
@@ -87,10 +113,31 @@ TRAINING_FIELDS = ("steps", "batch_size", "eval_freq", "eval_episodes")  # what 
 
 
 def start_profile(job: RLJob) -> dict:
-    """The profile VINS+RL's offline start is trained by: the standard one, or (`--rl_set offline_steps=N`, for
-    tests) N steps of the quick one."""
+    """The profile VINS+RL's offline start is trained by: its study's (Fetch: the standard one; Meta-World: the
+    Meta-World study's), or (`--rl_set offline_steps=N`, for tests) N steps of the quick one."""
+    from vins_lerobot.study.metaworld import METAWORLD_PROFILE
+
     steps = job.extra.get("offline_steps")
-    return asdict(STANDARD if steps is None else replace(QUICK, steps=steps))
+    if steps is not None:
+        return asdict(replace(QUICK, steps=steps))
+    return asdict(METAWORLD_PROFILE if is_metaworld(job.task) else STANDARD)
+
+
+def offline_job(job: RLJob) -> Job:
+    """The offline study's vins job of the same task, demonstrations and seed: its dataset, result and checkpoint
+    are VINS+RL's start (Fetch: the tables study under the root; Meta-World: the Meta-World study under root/metaworld)."""
+    from vins_lerobot.study.metaworld import METAWORLD_PART
+
+    if is_metaworld(job.task):
+        return Job(job.task, job.n_demos, RL_REGIME, "vins", job.seed, str(Path(job.root) / "metaworld"),
+                   start_profile(job), part=METAWORLD_PART)
+    return Job(job.task, job.n_demos, RL_REGIME, "vins", job.seed, job.root, start_profile(job))
+
+
+def start_data(job: RLJob) -> Path:
+    """The demonstrations the agents of `job` start from."""
+    offline = offline_job(job)
+    return dataset_path(Path(offline.root), job.task, job.n_demos, RL_REGIME)
 
 
 def start_fields(job: RLJob) -> dict:
@@ -106,23 +153,20 @@ def vins_checkpoint(job: RLJob) -> Path:
     and seed share it: the second waits for the first."""
     from vins_lerobot.locks import exclusive
 
-    n, regime = job.n_demos, RL_REGIME
-    dataset = f"{job.task}_{n}_{regime}"
     profile = start_profile(job)
-    study = Path(job.root) / "raw" / dataset / "vins" / f"seed{job.seed}.json"
+    study = offline_job(job).result_path
     if study.is_file():
         result = json.loads(study.read_text())
         path = Path(result["methods"]["VINS"]["policy_path"])
         if (all(result["job"]["profile"].get(k) == profile[k] for k in TRAINING_FIELDS)
                 and (path / "model.safetensors").is_file()):
             return path
-    run_dir = Path(job.root) / "rl" / "runs" / job.task / "offline_vins" / f"seed{job.seed}"
+    run_dir = job_dir(job, "offline_vins")
     done = run_dir.parent / f"{run_dir.name}.finished.json"  # beside it: a killed training leaves checkpoints too
     with exclusive(run_dir, "--work_dir", wait=True):
         if done.is_file():
             return run_dir / "checkpoints" / json.loads(done.read_text())["checkpoint"] / "pretrained_model"
-        trained = train_policy(dataset_path(Path(job.root), job.task, n, regime), run_dir, "vins", {},
-                               Profile(**profile), job.seed)
+        trained = train_policy(start_data(job), run_dir, "vins", {}, Profile(**profile), job.seed)
         chosen = "best" if trained.best_step is not None else "last"  # the stopping rule's choice, if it ran
         write_json(done, {"checkpoint": chosen, "best_step": trained.best_step, "steps": trained.steps,
                           "profile": profile})
@@ -136,22 +180,20 @@ def run_rl_job(job: RLJob) -> dict:
     from vins_lerobot.rl.vins_rl import RLConfig, train_rl
     from vins_lerobot.seeds import evaluation_seeds
 
-    n, regime = job.n_demos, RL_REGIME
-    data = dataset_path(Path(job.root), job.task, n, regime)
+    data = start_data(job)
     if job.method in VINS_RL_VARIANTS:
-        run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
+        run_dir = job_dir(job, job.method)
         if not (run_dir / "checkpoints" / "last").is_dir():
             shutil.rmtree(run_dir, ignore_errors=True)  # killed before its first checkpoint: start over
         cfg = RLConfig(**VINS_RL_VARIANTS[job.method], policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
                        eval_freq=job.eval_freq, eval_episodes=job.eval_episodes, seed=job.seed, dataset_root=data,
-                       output_dir=run_dir,
-                       **{k: v for k, v in job.extra.items() if k in ("n_collect", "n_inner", "n_envs", "batch_size")})
+                       output_dir=run_dir, **stages(job))
         result = train_rl(cfg, progress=False, log=lambda *_: None)  # resumes a killed job from its checkpoint
         curve, seconds = result["curve"], result["collect_seconds"] + result["update_seconds"]
     elif job.method == "rlpd":
         from vins_lerobot.rl.rlpd import RLPDConfig, train_rlpd
 
-        run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
+        run_dir = job_dir(job, job.method)
         cfg = RLPDConfig(data, run_dir, task=job.task, env_steps=job.env_steps, eval_freq=job.eval_freq,
                          eval_episodes=job.eval_episodes, seed=job.seed,
                          **{k: v for k, v in job.extra.items() if k in RLPD_EXTRA})
@@ -162,7 +204,7 @@ def run_rl_job(job: RLJob) -> dict:
         cfg = BaselineConfig(job.method, env_steps=job.env_steps, eval_freq=job.eval_freq,
                              eval_episodes=job.eval_episodes, seed=job.seed,
                              **{k: v for k, v in job.extra.items() if k in ("bc_steps", "learning_starts")})
-        run_dir = Path(job.root) / "rl" / "runs" / job.task / job.method / f"seed{job.seed}"
+        run_dir = job_dir(job, job.method)
         result = run_baseline(cfg, get_task(job.task), data, seeds, run_dir)  # resumes a killed job
         curve, seconds = result["curve"], result["train_seconds"]
     out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
@@ -170,6 +212,12 @@ def run_rl_job(job: RLJob) -> dict:
         out["options"], out["start"] = VINS_RL_VARIANTS[job.method], start_fields(job)
     write_json(job.result_path, out)
     return out
+
+
+def stages(job: RLJob) -> dict:
+    """VINS+RL's stage options for the job: its family's, then `--rl_set`'s."""
+    own = METAWORLD_STAGES if is_metaworld(job.task) else {}
+    return {**own, **{k: v for k, v in job.extra.items() if k in ("n_collect", "n_inner", "n_envs", "batch_size")}}
 
 
 def stale_results(jobs: list[RLJob]) -> list[Path]:
@@ -200,43 +248,82 @@ def mean_std_cell(values: list[float | None]) -> str:
     return f"{100 * np.mean(values):.1f}{spread}" if values else "-"
 
 
+def outcomes_at(curves: dict[int, list[dict]], steps: int, metric: str) -> dict[int, np.ndarray]:
+    """Each seed's episode outcomes (1 / 0) at its evaluation of `steps` env steps, where it recorded them."""
+    from vins_lerobot.eval.rollout import outcome_array
+
+    points = {seed: [p for p in curve if p["env_steps"] == steps and "episodes" in p] for seed, curve in curves.items()}
+    return {seed: outcome_array(found[0]["episodes"][metric]) for seed, found in points.items() if found}
+
+
+def differences_table(task_runs: dict[str, dict[int, list[dict]]], columns: list[int], metric: str) -> list[str]:
+    """Each row's change from its own start at the last evaluation all its seeds reached, and its difference from
+    the RLPD-style peer there, both paired by seed and episode with a 95% interval (rows whose curves keep no
+    episode outcomes are left out)."""
+    from vins_lerobot.study.stats import difference
+
+    names = {v: k for k, v in RL_METHODS.items()}
+    peer = task_runs.get("rlpd", {})
+    body = []
+    for method, curves in task_runs.items():
+        last = [s for s in columns if all(c[-1]["env_steps"] >= s for c in curves.values())]
+        if not last:
+            continue
+        at, start = outcomes_at(curves, last[-1], metric), outcomes_at(curves, 0, metric)
+        change = difference(at, start)
+        if change is None:
+            continue
+        versus = difference(at, outcomes_at(peer, last[-1], metric)) if method != "rlpd" else None
+        body.append([names[method], f"{change.n_seeds} x {change.n_episodes}", f"{last[-1]:,}",
+                     f"{100 * np.mean([a.mean() for a in start.values()]):.1f}",
+                     f"{100 * np.mean([a.mean() for a in at.values()]):.1f}", change.cell(), change.verdict,
+                     versus.cell() if versus else "", versus.verdict if versus else ""])
+    if not body:
+        return []
+    return [f"Change from its own start and difference from the RLPD-style peer ({METRICS[metric].split(',')[0]};"
+            " paired by seed and episode, 95% interval):", "",
+            *markdown_table(["method", "seeds x episodes", "at env steps", "start", "then", "then - start", "verdict",
+                             "then - RLPD-style peer", "verdict"], body), ""]
+
+
 def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
-    """results/rl_table.md (success at 2e4, 5e4, 1e5 env steps) and results/rl_curves.png; `meta` says how
-    they were made."""
+    """results/rl_table.md (success at each evaluation some run reached, and each row's paired change from its
+    start) and results/rl_curves.png; `meta` says how they were made."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs: dict = {}
+    runs: dict = {}  # (task, method) -> seed -> curve
     for path in sorted((Path(root) / "rl" / "raw").glob("*/*/seed*.json")):
         r = json.loads(path.read_text())
-        runs.setdefault((r["job"]["task"], r["job"]["method"]), []).append(r["curve"])
+        runs.setdefault((r["job"]["task"], r["job"]["method"]), {})[r["job"]["seed"]] = r["curve"]
     names = {v: k for k, v in RL_METHODS.items()}
     lines = ["# VINS+RL against RL baselines", "", f"Success %, mean ± std over seeds; {meta}.", "", PAPER_CLAIM, ""]
-    reached = {c[-1]["env_steps"] for curves in runs.values() for c in curves}
-    columns = [*CHECKPOINT_STEPS, *(s for s in LONG_RUN_STEPS if max(reached, default=0) >= s)]
+    reached = max((c[-1]["env_steps"] for curves in runs.values() for c in curves.values()), default=0)
+    columns = [s for s in (*CHECKPOINT_STEPS, *LONG_RUN_STEPS) if s <= reached]
     header = [f"{s:,} env steps" for s in columns]
-    for task in [t for t in RL_TASKS if any(k[0] == t for k in runs)]:
+    tasks = [*(t for t in RL_TASKS if any(k[0] == t for k in runs)), *sorted({k[0] for k in runs} - set(RL_TASKS))]
+    for task in tasks:
         lines += [f"## {task}", ""]
+        task_runs = {m: runs[(task, m)] for m in RL_METHODS.values() if (task, m) in runs}
         for metric, meaning in METRICS.items():
             lines += [f"### {meaning}", ""]
             rows = []
-            for method in RL_METHODS.values():
-                curves = runs.get((task, method))
-                if not curves:
-                    continue
-                cells = [mean_std_cell([success_at(c, steps, metric) for c in curves])
+            for method, curves in task_runs.items():
+                cells = [mean_std_cell([success_at(c, steps, metric) for c in curves.values()])
                          for steps in [0, *columns]]
                 rows.append([names[method], str(len(curves)), *cells])
             lines += markdown_table(["method", "seeds", "start", *header], rows) + [""]
+            lines += differences_table(task_runs, columns, metric)
     table = Path(out) / "rl_table.md"
     write_text(table, "\n".join(lines))
-    fig, axes = plt.subplots(1, len(RL_TASKS), figsize=(6 * len(RL_TASKS), 4), squeeze=False)
+    panels = tasks or list(RL_TASKS)
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4), squeeze=False)
     colors = {method: f"C{i}" for i, method in enumerate(RL_METHODS.values())}  # one colour per method on every panel
-    for ax, task in zip(axes[0], RL_TASKS, strict=True):
+    for ax, task in zip(axes[0], panels, strict=True):
         for method in RL_METHODS.values():
-            curves = runs.get((task, method))
+            curves = list(runs.get((task, method), {}).values())
             if not curves:
                 continue
             length = min(len(c) for c in curves)

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from vins_lerobot.atomic import write_text
-from vins_lerobot.eval.rollout import OUTCOMES
+from vins_lerobot.eval.rollout import OUTCOMES, outcome_array
 from vins_lerobot.outputs import save_figure
 from vins_lerobot.study.markdown import markdown_table
-from vins_lerobot.study.records import outcome_array, ranking_percent, searched
+from vins_lerobot.study.records import ranking_percent, searched
 from vins_lerobot.study.settings import (
     CURVE_METHODS,
     DEMO_CURVE_METHODS,
