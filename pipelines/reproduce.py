@@ -122,14 +122,14 @@ def command_line() -> str:
 
 
 def rl_part(a, p) -> Part:
-    from vins_lerobot.study.jobs import git_commit, make_study_datasets
+    from vins_lerobot.study.jobs import git_commit
     from vins_lerobot.study.rl import (
         RL_EXTRA_KEYS,
         RL_METHODS,
-        RL_REGIME,
-        RL_TASKS,
         VINS_RL_VARIANTS,
+        make_rl_datasets,
         plan_rl,
+        rl_tasks,
         run_rl_job,
         stale_results,
         write_rl_results,
@@ -152,13 +152,17 @@ def rl_part(a, p) -> Part:
     unknown = sorted({k for k, _ in a.rl_extra} - set(RL_EXTRA_KEYS))
     if unknown:
         p.error(f"unknown --rl_set key {unknown[0]!r}; choose from {', '.join(RL_EXTRA_KEYS)}")
+    try:
+        tasks = rl_tasks(a.rl_tasks)
+    except ValueError as e:
+        p.error(str(e))
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
-                   a.rl_methods, baseline_seeds, baseline_steps)
+                   a.rl_methods, baseline_seeds, baseline_steps, tasks)
     meta = (f"written at git commit {git_commit()} by `{command_line()}` from every result in {a.out / 'rl' / 'raw'}"
             f" (the seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
             " episodes per point")
     return Part("RL ", jobs, run_rl_job, lambda j: not j.result_path.exists(),
-                lambda: make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME]),
+                lambda: make_rl_datasets(jobs),
                 lambda start: write_rl_results(a.out, a.out, meta), (work / "rl" / "raw", a.out / "rl" / "raw"),
                 stale=lambda: stale_line(stale_results(jobs), f"VINS+RL results made with other options than"
                                                             f" {VINS_RL_VARIANTS} or from another offline start than"
@@ -262,7 +266,10 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "tables_only": (("--tables_only",), dict(action="store_true",
                                                  help="rewrite the tables and figures from the finished jobs, running"
                                                       " none")),
-        "rl_demos": (("--rl_demos",), dict(type=int, default=100, help="demonstrations per task the agents start from")),
+        "rl_demos": (("--rl_demos",), dict(type=int, default=100, help="demonstrations per Fetch task the agents start"
+                                                                      " from (a Meta-World task: its study's 10)")),
+        "rl_tasks": (("--rl_tasks",), dict(nargs="+", default=None, metavar="TASK",
+                                           help="Fetch tasks and metaworld/<task> ones (default: push pick)")),
         "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=100_000)),
         "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=10_000)),
         "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=200)),
@@ -303,9 +310,10 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
     "curves": ("learning curves (validation success, V's bias), Push 100 and Pick 100 (--seeds 2, --steps 50000;"
                " results/curves/)",
                ("seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes", "curve_methods")),
-    "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick, clean demonstrations"
-           " (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps; results/rl_*)",
-           ("seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
+    "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick (--rl_tasks), clean"
+           " demonstrations (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps;"
+           " results/rl_*)",
+           ("seeds", "rl_tasks", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
             "rl_baseline_seeds", "rl_baseline_env_steps", "rl_extra")),
     "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"
                   " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",

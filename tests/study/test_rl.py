@@ -17,25 +17,51 @@ def test_the_table_has_any_step_and_last_step_success_with_the_spread_over_seeds
         path = tmp_path / "rl/raw/push/vins_rl" / f"seed{seed}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         curve = [point(s, reached, held) for s in (0, 20_000, 50_000, 100_000)]
-        path.write_text(json.dumps({"job": {"task": "push", "method": "vins_rl"}, "curve": curve}))
+        path.write_text(json.dumps({"job": {"task": "push", "method": "vins_rl", "seed": seed}, "curve": curve}))
     short = tmp_path / "rl/raw/push/sac_her/seed0.json"  # stopped at 2e4: later cells stay empty
     short.parent.mkdir(parents=True)
-    short.write_text(json.dumps({"job": {"task": "push", "method": "sac_her"},
+    short.write_text(json.dumps({"job": {"task": "push", "method": "sac_her", "seed": 0},
                                  "curve": [point(0, 0.1, 0.0), point(20_000, 0.3, 0.1)]}))
     table, png = write_rl_results(tmp_path, tmp_path / "out", "test")
     text = table.read_text()
     reached, held = text.split("### goal held at the last step")
-    assert has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 5)
-    assert has_row(held, "VINS+RL", "2", *["30.0 ± 14.1"] * 5)
-    assert has_row(reached, "SAC + HER", "1", "10.0", "10.0", "30.0", "-", "-")  # 1e4: the last point before it
-    assert has_row(held, "SAC + HER", "1", "0.0", "0.0", "10.0", "-", "-")
+    # start, 1e4, 2e4, 3e4, 5e4, 1e5: the columns some run reached
+    assert has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 6)
+    assert has_row(held, "VINS+RL", "2", *["30.0 ± 14.1"] * 6)
+    assert has_row(reached, "SAC + HER", "1", "10.0", "10.0", "30.0", "-", "-", "-")  # 1e4: the last point before it
+    assert has_row(held, "SAC + HER", "1", "0.0", "0.0", "10.0", "-", "-", "-")
     assert "## pick" not in text and png.is_file() and "300,000 env steps" not in text
     # A SAC row run on to 3e5 adds that column; the rows that stopped at 1e5 show none there.
     long = tmp_path / "rl/raw/push/sac_her/seed1.json"
-    long.write_text(json.dumps({"job": {"task": "push", "method": "sac_her"},
+    long.write_text(json.dumps({"job": {"task": "push", "method": "sac_her", "seed": 1},
                                 "curve": [point(s, 0.5, 0.5) for s in (0, 100_000, 300_000)]}))
     reached = write_rl_results(tmp_path, tmp_path / "out", "test")[0].read_text().split("### goal held")[0]
-    assert rows(reached)[0][-1] == "300,000 env steps" and has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 5, "-")
+    assert rows(reached)[0][-1] == "300,000 env steps" and has_row(reached, "VINS+RL", "2", *["70.0 ± 14.1"] * 6, "-")
+
+
+def with_episodes(steps: int, success: str, held: str) -> dict:
+    return {**point(steps, success.count("1") / len(success), held.count("1") / len(held)),
+            "episodes": {"first_seed": 0, "success": success, "final_success": held}}
+
+
+def test_each_row_s_change_from_its_start_is_paired_by_seed_and_episode(tmp_path):
+    for method, later in (("vins_rl_model_only", "1111111111"), ("rlpd", "0000011111")):
+        for seed in range(3):
+            path = tmp_path / "rl/raw/metaworld_reach-v3" / method / f"seed{seed}.json"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            curve = [with_episodes(0, "0000011111", "0000000000"), with_episodes(10_000, later, "0000000000")]
+            path.write_text(json.dumps({"job": {"task": "metaworld/reach-v3", "method": method, "seed": seed},
+                                        "curve": curve}))
+    text = write_rl_results(tmp_path, tmp_path / "out", "test")[0].read_text()
+    assert "## metaworld/reach-v3" in text and "20,000 env steps" not in text  # only the columns some run reached
+    reached, held = text.split("### goal held at the last step")
+    # +50 points on every seed and episode pair that changed: an interval above 0; RLPD-style peer held its start.
+    assert has_row(reached, "VINS+RL, V frozen (M learns)", "3 x 10", "10,000", "50.0", "100.0", "+50.0 [+33.3, +70.0]",
+                   "better", "+50.0 [+33.3, +70.0]", "better")
+    assert has_row(reached, "RLPD-style SAC (LeRobot)", "3 x 10", "10,000", "50.0", "50.0", "+0.0 [+0.0, +0.0]",
+                   "no detectable difference", "", "")
+    assert has_row(held, "VINS+RL, V frozen (M learns)", "3 x 10", "10,000", "0.0", "0.0", "+0.0 [+0.0, +0.0]",
+                   "no detectable difference", "+0.0 [+0.0, +0.0]", "no detectable difference")
 
 
 @pytest.mark.slow
@@ -103,6 +129,25 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
     assert {(j.method in ("sac_her", "sac_her_demos", "rlpd"), j.env_steps) for j in long} == {(True, 300), (False, 100)}
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
     assert len(only) == 4 and {j.method for j in only} == {"vins_rl"}
+
+
+def test_a_meta_world_task_starts_from_its_study_and_has_no_goal_relabelling_rows(tmp_path):
+    from vins_lerobot.study.rl import offline_job, plan_rl, rl_tasks, stages, start_data
+
+    jobs = plan_rl(tmp_path, seeds=1, env_steps=100, eval_freq=100, eval_episodes=2,
+                   tasks=rl_tasks(["push", "metaworld/reach-v3"]))
+    reach = [j for j in jobs if j.task == "metaworld/reach-v3"]
+    assert {j.method for j in reach} == {"rlpd", "vins_rl", "vins_rl_self_imitation", "vins_rl_her",
+                                         "vins_rl_model_only", "vins_rl_paper"}  # no SAC + HER: no goals to relabel
+    job = next(j for j in reach if j.method == "vins_rl")
+    assert job.n_demos == 10 and start_data(job) == tmp_path / "metaworld/datasets/metaworld_reach-v3_10_clean"
+    assert offline_job(job).result_path == tmp_path / "metaworld/raw/metaworld_reach-v3_10_clean/vins/seed0.json"
+    assert job.result_path == tmp_path / "rl/raw/metaworld_reach-v3/vins_rl/seed0.json"
+    assert stages(job) == {"n_envs": 10, "n_collect": 5000, "n_inner": 2500}  # whole 500-step episodes
+    push = next(j for j in jobs if j.task == "push" and j.method == "vins_rl")
+    assert push.n_demos == 100 and stages(push) == {} and start_data(push) == tmp_path / "datasets/fetch_push_100_clean"
+    with pytest.raises(ValueError, match="unknown --rl_tasks 'metaworld/pushh-v3'"):
+        rl_tasks(["metaworld/pushh-v3"])
 
 
 @pytest.mark.slow

@@ -89,6 +89,22 @@ def is_metaworld(task: str) -> bool:
     return task.startswith("metaworld/")
 
 
+def rl_tasks(names: list[str] | None) -> tuple[str, ...]:
+    """The study's tasks (`--rl_tasks`): Fetch ones and metaworld/<task> ones, each once; ValueError names one that
+    is neither."""
+    from vins_lerobot.envs.tasks import get_task
+
+    if not names:
+        return RL_TASKS
+    for name in names:
+        try:
+            get_task(name)
+        except (KeyError, ValueError):
+            raise ValueError(f"unknown --rl_tasks {name!r}: name a Fetch task (push, pick, reach) or"
+                             " metaworld/<task> (e.g. metaworld/reach-v3)") from None
+    return tuple(dict.fromkeys(names))
+
+
 def plan_rl(root: Path, seeds: int, env_steps: int, eval_freq: int, eval_episodes: int, n_demos: int = RL_DEMOS,
             extra: dict | None = None, methods: list[str] | None = None, baseline_seeds: int | None = None,
             baseline_env_steps: int | None = None, tasks: tuple[str, ...] = RL_TASKS):
@@ -214,6 +230,14 @@ def run_rl_job(job: RLJob) -> dict:
     return out
 
 
+def make_rl_datasets(jobs: list[RLJob]) -> None:
+    """The demonstrations every job starts from, made where missing, in its offline study's folder."""
+    from vins_lerobot.study.jobs import make_study_datasets
+
+    for job in {(j.task, j.n_demos): j for j in jobs}.values():
+        make_study_datasets(Path(offline_job(job).root), [(job.task, job.n_demos)], [RL_REGIME])
+
+
 def stages(job: RLJob) -> dict:
     """VINS+RL's stage options for the job: its family's, then `--rl_set`'s."""
     own = METAWORLD_STAGES if is_metaworld(job.task) else {}
@@ -253,7 +277,8 @@ def outcomes_at(curves: dict[int, list[dict]], steps: int, metric: str) -> dict[
     from vins_lerobot.eval.rollout import outcome_array
 
     points = {seed: [p for p in curve if p["env_steps"] == steps and "episodes" in p] for seed, curve in curves.items()}
-    return {seed: outcome_array(found[0]["episodes"][metric]) for seed, found in points.items() if found}
+    measure = metric.removesuffix("_rate")  # episode_outcomes names the measures without it
+    return {seed: outcome_array(found[0]["episodes"][measure]) for seed, found in points.items() if found}
 
 
 def differences_table(task_runs: dict[str, dict[int, list[dict]]], columns: list[int], metric: str) -> list[str]:
