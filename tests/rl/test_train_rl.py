@@ -164,6 +164,9 @@ def test_exploration_noise_is_reproducible_and_stays_in_the_demonstrations_range
     first = policy.bc(plain["s"][:2], plain["g"][:2])
     assert torch.allclose(plain["a"][:2], first)  # without noise, BC's action (the search off)
     assert (noisy["a"][:2] - first).abs().max() > 0.05
+    searching, _, _ = load_policy(trained_checkpoints["vins"], {"use_bc_prior": True, "search": "on"})
+    by_bc = collect(searching, pre, post, task, envs, [11, 12], by_bc=True)  # --collect_with bc: the search not asked
+    assert torch.allclose(by_bc["a"], plain["a"]) and torch.equal(by_bc["s"], plain["s"])
 
 
 def test_the_agent_acts_as_the_offline_vins_chose_with_search_checkpoint(trained_checkpoints, tmp_path):
@@ -305,7 +308,8 @@ def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_pa
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
                                   "negative_her_k", "frozen_value_with_td_options", "unknown_search",
-                                  "checkpoint_search_around_zero", "negative_explore_std"])
+                                  "checkpoint_search_around_zero", "negative_explore_std", "unknown_collector",
+                                  "bc_collector_around_zero"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -330,6 +334,9 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "checkpoint_search_around_zero": (trained_checkpoints["vins"], ["--search", "checkpoint"], "needs --around_bc"),
         "negative_explore_std": (trained_checkpoints["vins"], ["--explore_std", "-0.1"],
                                  "--explore_std must be a number >= 0"),
+        "unknown_collector": (trained_checkpoints["vins"], ["--collect_with", "expert"],
+                              "--collect_with must be one of ('policy', 'bc'), got 'expert'"),
+        "bc_collector_around_zero": (trained_checkpoints["vins"], ["--collect_with", "bc"], "needs --around_bc"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]
