@@ -124,6 +124,7 @@ def command_line() -> str:
 def rl_part(a, p) -> Part:
     from vins_lerobot.study.jobs import git_commit
     from vins_lerobot.study.rl import (
+        BUDGET,
         RL_EXTRA_KEYS,
         RL_METHODS,
         VINS_RL_VARIANTS,
@@ -135,6 +136,11 @@ def rl_part(a, p) -> Part:
         write_rl_results,
     )
 
+    if a.rl_budget:  # the study this machine can run: what the flags leave unset
+        for name, value in BUDGET.items():
+            if getattr(a, name) is None:
+                setattr(a, name, value)
+    a.rl_env_steps = 100_000 if a.rl_env_steps is None else a.rl_env_steps
     seeds = 5 if a.seeds is None else a.seeds  # an explicit 0 is refused below, never replaced
     baseline_seeds = min(seeds, 3) if a.rl_baseline_seeds is None else a.rl_baseline_seeds
     if min(seeds, baseline_seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
@@ -144,7 +150,7 @@ def rl_part(a, p) -> Part:
     if unknown:
         p.error(f"unknown --rl_methods {unknown}; choose from {sorted(RL_METHODS.values())}")
     work = a.work_dir or a.out
-    default_steps = 300_000 if a.rl_env_steps == 100_000 else a.rl_env_steps  # the profile's SAC rows run on to 3e5
+    default_steps = 300_000 if a.rl_env_steps == 100_000 and not a.rl_budget else a.rl_env_steps  # the SAC rows: 3e5
     baseline_steps = default_steps if a.rl_baseline_env_steps is None else a.rl_baseline_env_steps
     if baseline_steps < a.rl_env_steps:
         p.error(f"--rl_baseline_env_steps ({baseline_steps}) must be at least --rl_env_steps ({a.rl_env_steps}): the SAC"
@@ -270,7 +276,12 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
                                                                       " from (a Meta-World task: its study's 10)")),
         "rl_tasks": (("--rl_tasks",), dict(nargs="+", default=None, metavar="TASK",
                                            help="Fetch tasks and metaworld/<task> ones (default: push pick)")),
-        "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=100_000)),
+        "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=None, help="default: 100,000")),
+        "rl_budget": (("--rl_budget",), dict(action="store_true",
+                                             help="the study at this machine's budget: Push and metaworld/reach-v3,"
+                                                  " 3 seeds x 30,000 env steps, VINS+RL from the default and its"
+                                                  " ablations, the paper's Algorithm 3 and the RLPD-style peer"
+                                                  " (flags given override it)")),
         "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=10_000)),
         "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=200)),
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
@@ -313,7 +324,7 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
     "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick (--rl_tasks), clean"
            " demonstrations (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps;"
            " results/rl_*)",
-           ("seeds", "rl_tasks", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
+           ("seeds", "rl_budget", "rl_tasks", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
             "rl_baseline_seeds", "rl_baseline_env_steps", "rl_extra")),
     "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"
                   " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",

@@ -209,6 +209,25 @@ def test_self_imitation_fits_bc_to_the_demos_and_the_episodes_that_end_at_the_go
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("imitate", ["--bc_on_successes", "--bc_on_demos"])
+def test_from_the_default_with_v_frozen_only_bc_and_m_learn_and_each_point_keeps_its_episodes(
+        imitate, trained_checkpoints, tmp_path):
+    out = tmp_path / "own_successes"
+    result = train_rl(trained_checkpoints["vins"], out, "--env_steps", "200", "--around_bc", "--search", "checkpoint",
+                      "--freeze_value", imitate, "--explore_std", "0.1", "--collect_with", "bc")
+    assert result.returncode == 0, result.stderr[-3000:]
+    before, after = load_file(str(trained_checkpoints["vins"] / "model.safetensors")), last_weights(out)
+    assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("value."))
+    for part in ("bc.", "model."):
+        assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith(part))
+    points = json.loads((out / "checkpoints/last/training_state/learning_curve.json").read_text())
+    assert [len(p["episodes"]["success"]) for p in points] == [4, 4, 4]  # paired differences need them
+    assert "episodes" not in curve(out)[0]  # the CSV keeps the rates
+    options = json.loads((out / "checkpoints/last/training_state/rl_options.json").read_text())
+    assert options["search"] == "checkpoint" and options["collect_with"] == "bc" and options["explore_std"] == 0.1
+
+
+@pytest.mark.slow
 def test_a_killed_run_resumes_with_the_same_curve_and_weights(full_run, trained_checkpoints, tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, str(ROOT / "pipelines/train_rl.py"), "--policy.path", str(trained_checkpoints["vins"]),
@@ -309,7 +328,7 @@ def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_pa
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
                                   "negative_her_k", "frozen_value_with_td_options", "unknown_search",
                                   "checkpoint_search_around_zero", "negative_explore_std", "unknown_collector",
-                                  "bc_collector_around_zero"])
+                                  "bc_collector_around_zero", "both_imitation_sources", "demos_only_around_zero"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -337,6 +356,9 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "unknown_collector": (trained_checkpoints["vins"], ["--collect_with", "expert"],
                               "--collect_with must be one of ('policy', 'bc'), got 'expert'"),
         "bc_collector_around_zero": (trained_checkpoints["vins"], ["--collect_with", "bc"], "needs --around_bc"),
+        "both_imitation_sources": (trained_checkpoints["vins"], ["--around_bc", "--bc_on_successes", "--bc_on_demos"],
+                                   "two choices of what pi_BC fits; pass one"),
+        "demos_only_around_zero": (trained_checkpoints["vins"], ["--bc_on_demos"], "--bc_on_demos trains the BC prior"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]

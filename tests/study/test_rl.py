@@ -77,12 +77,13 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
             "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
     result = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "16 RL jobs, 0 already done" in result.stdout
+    assert "24 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
     for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL + HER goal relabelling",
                    "VINS+RL, V frozen (M learns)", "VINS+RL, the paper's Algorithm 3", "SAC + HER",
-                   "SAC + HER + demos + BC",
-                   "RLPD-style SAC (LeRobot)"):
+                   "SAC + HER + demos + BC", "RLPD-style SAC (LeRobot)", "VINS+RL, self-imitation of BC's own successes",
+                   "VINS+RL, self-imitation w/o exploration noise", "VINS+RL, BC trained on the demonstrations alone",
+                   "VINS+RL from the default, V frozen (M learns)"):
         assert has_row(table, method, "1")
     assert (tmp_path / "rl_curves.png").is_file()
     import json
@@ -96,7 +97,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     start = json.loads((tmp_path / "rl/runs/push/offline_vins/seed0.finished.json").read_text())
     assert start["steps"] == 20 and start["checkpoint"] == "last"
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "16 RL jobs, 16 already done" in again.stdout
+    assert again.returncode == 0 and "24 RL jobs, 24 already done" in again.stdout
     # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
     path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
     r = json.loads(path.read_text())
@@ -117,14 +118,14 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
 
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]
-    vins = (("vins_rl",) * 2 + ("vins_rl_self_imitation",) * 2 + ("vins_rl_her",) * 2 + ("vins_rl_model_only",) * 2
-            + ("vins_rl_paper",) * 2)
+    variants = ("vins_rl", "vins_rl_self_imitation", "vins_rl_her", "vins_rl_model_only", "vins_rl_paper",
+                "vins_rl_own_successes", "vins_rl_own_successes_no_noise", "vins_rl_bc_on_demos", "vins_rl_default_frozen")
+    vins = tuple(m for m in variants for _ in range(2))
     each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("rlpd",) * 2 + vins] * 2 + [vins]
     assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]
     assert {(j.task, j.method, j.seed) for j in jobs} == (
         {(t, m, s) for t in ("push", "pick") for m in ("sac_her", "sac_her_demos", "rlpd") for s in range(2)}
-        | {(t, m, s) for t in ("push", "pick") for s in range(3)
-           for m in ("vins_rl", "vins_rl_self_imitation", "vins_rl_her", "vins_rl_model_only", "vins_rl_paper")})
+        | {(t, m, s) for t in ("push", "pick") for s in range(3) for m in variants})
     long = plan_rl(tmp_path, seeds=1, env_steps=100, eval_freq=100, eval_episodes=2, baseline_env_steps=300)
     assert {(j.method in ("sac_her", "sac_her_demos", "rlpd"), j.env_steps) for j in long} == {(True, 300), (False, 100)}
     only = plan_rl(tmp_path, seeds=2, env_steps=100, eval_freq=100, eval_episodes=2, methods=["vins_rl"])
@@ -137,8 +138,7 @@ def test_a_meta_world_task_starts_from_its_study_and_has_no_goal_relabelling_row
     jobs = plan_rl(tmp_path, seeds=1, env_steps=100, eval_freq=100, eval_episodes=2,
                    tasks=rl_tasks(["push", "metaworld/reach-v3"]))
     reach = [j for j in jobs if j.task == "metaworld/reach-v3"]
-    assert {j.method for j in reach} == {"rlpd", "vins_rl", "vins_rl_self_imitation", "vins_rl_her",
-                                         "vins_rl_model_only", "vins_rl_paper"}  # no SAC + HER: no goals to relabel
+    assert {j.method for j in reach} == {j.method for j in jobs} - {"sac_her", "sac_her_demos"}  # no goals to relabel
     job = next(j for j in reach if j.method == "vins_rl")
     assert job.n_demos == 10 and start_data(job) == tmp_path / "metaworld/datasets/metaworld_reach-v3_10_clean"
     assert offline_job(job).result_path == tmp_path / "metaworld/raw/metaworld_reach-v3_10_clean/vins/seed0.json"

@@ -40,7 +40,8 @@ def flag(field: str) -> str:
 
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                  "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std", "collect_with")
+                  "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std", "collect_with",
+                  "bc_on_demos")
 SEARCH_CHOICES = ("on", "checkpoint")
 COLLECTORS = ("policy", "bc")
 
@@ -80,6 +81,9 @@ class RLConfig:
     # Self-imitation (not in the paper): pi_BC also fits the demonstrations and the agent's episodes that end at
     # the goal, so the search around BC starts from what has worked; needs around_bc.
     bc_on_successes: bool = False
+    # The control of self-imitation: pi_BC takes the same L_bc steps on the demonstrations alone, so what the agent's
+    # own episodes add is the difference between the two (needs around_bc)
+    bc_on_demos: bool = False
     # Goal relabelling (HER's "future" strategy, not in the paper): each collected transition is also stored her_k
     # times with the goal an achieved goal of a later step of its episode, and the reward that goal gives.
     her_k: int = 0
@@ -141,8 +145,11 @@ def validate(cfg: RLConfig) -> tuple:
     if cfg.search == "checkpoint" and not cfg.around_bc:
         raise RLError("--search checkpoint acts as the offline VINS chose, the search or BC's action; it needs"
                       " --around_bc (around a = 0 there is no BC action to keep)")
-    if cfg.bc_on_successes and not cfg.around_bc:
-        raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
+    for name in ("bc_on_successes", "bc_on_demos"):
+        if getattr(cfg, name) and not cfg.around_bc:
+            raise RLError(f"--{name} trains the BC prior the search starts from; it needs --around_bc")
+    if cfg.bc_on_successes and cfg.bc_on_demos:
+        raise RLError("--bc_on_successes and --bc_on_demos are two choices of what pi_BC fits; pass one")
     if cfg.her_k < 0:
         raise RLError(f"--her_k must be >= 0 (relabelled copies of each transition), got {cfg.her_k}")
     try:
@@ -483,7 +490,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     else:
         policy, pre, post = load_policy(cfg.policy_path, start_overrides(cfg))
         torch.manual_seed(cfg.seed)
-    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes, train_value=not cfg.freeze_value)
+    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes or cfg.bc_on_demos, train_value=not cfg.freeze_value)
     if resuming:
         step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps * (1 + cfg.her_k), log,
                                                       done=lambda step: step * (1 + cfg.her_k))
@@ -525,7 +532,8 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                                      cfg.bootstrap_time_limit, cfg.her_k, cfg.explore_std, action_range, by_bc))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
-            imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
+            imitate = (buffer.imitation_indices() if cfg.bc_on_successes
+                       else torch.arange(n_demo_frames) if cfg.bc_on_demos else None)
             for _ in range(cfg.n_inner):
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if on_demos else None
                 if demo_returns is not None:

@@ -23,6 +23,10 @@ GOAL_RELABELLING_METHODS = ("sac_her", "sac_her_demos")
 RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self_imitation",
               "VINS+RL + HER goal relabelling": "vins_rl_her", "VINS+RL, V frozen (M learns)": "vins_rl_model_only",
               "VINS+RL, the paper's Algorithm 3": "vins_rl_paper",
+              "VINS+RL, self-imitation of BC's own successes": "vins_rl_own_successes",
+              "VINS+RL, self-imitation w/o exploration noise": "vins_rl_own_successes_no_noise",
+              "VINS+RL, BC trained on the demonstrations alone": "vins_rl_bc_on_demos",
+              "VINS+RL from the default, V frozen (M learns)": "vins_rl_default_frozen",
               "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
@@ -43,6 +47,25 @@ VINS_RL_OPTIONS = {"around_bc": True, "ns_mu": 1.0, "ns_anchor": "target", "gamm
 VINS_RL_VARIANTS = {"vins_rl": VINS_RL_OPTIONS, "vins_rl_self_imitation": {**VINS_RL_OPTIONS, "bc_on_successes": True},
                     "vins_rl_her": {**VINS_RL_OPTIONS, "her_k": 4},
                     "vins_rl_model_only": {"around_bc": True, "freeze_value": True}, "vins_rl_paper": {}}
+# From the default VINS (the search where search=auto chose it, else BC's action), V frozen: with V learning every
+# standard-profile pilot lost points (docs/rl.md). pi_BC fits the demonstrations and the episodes that end at the
+# goal, collected by pi_BC itself with noise (10% of half the demonstrations' action range): other actions than its
+# own, and not the search's corrections, which the search would apply a second time around the new prior. Its
+# ablations: no noise; the same L_bc steps on the demonstrations alone (what interaction adds); no BC updates.
+OWN_SUCCESSES = {"around_bc": True, "search": "checkpoint", "freeze_value": True, "bc_on_successes": True,
+                 "explore_std": 0.1, "collect_with": "bc"}
+VINS_RL_VARIANTS |= {
+    "vins_rl_own_successes": OWN_SUCCESSES,
+    "vins_rl_own_successes_no_noise": {**OWN_SUCCESSES, "explore_std": 0.0},
+    "vins_rl_bc_on_demos": {**{k: v for k, v in OWN_SUCCESSES.items() if k != "bc_on_successes"}, "bc_on_demos": True},
+    "vins_rl_default_frozen": {"around_bc": True, "search": "checkpoint", "freeze_value": True},
+}
+# The study at this machine's budget (`reproduce.py rl --rl_budget`, docs/rl.md): VINS+RL from the default and its
+# ablations, the paper's Algorithm 3 and the RLPD-style peer on Push and a Meta-World task where BC has room
+# (reach-v3: BC reaches the goal in 63% of episodes and holds it in 17%), 3 seeds x 3e4 env steps.
+BUDGET = {"rl_tasks": ["push", "metaworld/reach-v3"], "seeds": 3, "rl_env_steps": 30_000,
+          "rl_methods": ["vins_rl_own_successes", "vins_rl_own_successes_no_noise", "vins_rl_bc_on_demos",
+                         "vins_rl_default_frozen", "vins_rl_paper", "rlpd"]}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")
