@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -326,9 +327,7 @@ def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_pa
 @pytest.mark.parametrize("case", ["bc_checkpoint", "zero_steps", "wrong_env", "not_a_checkpoint", "partial_stage",
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
-                                  "negative_her_k", "frozen_value_with_td_options", "unknown_search",
-                                  "checkpoint_search_around_zero", "negative_explore_std", "unknown_collector",
-                                  "bc_collector_around_zero", "both_imitation_sources", "demos_only_around_zero"])
+                                  "negative_her_k", "frozen_value_with_td_options"])
 def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     out = tmp_path / "out"
     path, extra, message = {
@@ -348,19 +347,25 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
         "frozen_value_with_td_options": (trained_checkpoints["vins"], ["--freeze_value", "--gamma", "0.98",
                                                                        "--bootstrap_time_limit", "--clip_targets"],
                                          "so --gamma, --bootstrap_time_limit, --clip_targets (which only train V)"),
-        "unknown_search": (trained_checkpoints["vins"], ["--search", "sometimes"],
-                           "--search must be one of ('on', 'checkpoint'), got 'sometimes'"),
-        "checkpoint_search_around_zero": (trained_checkpoints["vins"], ["--search", "checkpoint"], "needs --around_bc"),
-        "negative_explore_std": (trained_checkpoints["vins"], ["--explore_std", "-0.1"],
-                                 "--explore_std must be a number >= 0"),
-        "unknown_collector": (trained_checkpoints["vins"], ["--collect_with", "expert"],
-                              "--collect_with must be one of ('policy', 'bc'), got 'expert'"),
-        "bc_collector_around_zero": (trained_checkpoints["vins"], ["--collect_with", "bc"], "needs --around_bc"),
-        "both_imitation_sources": (trained_checkpoints["vins"], ["--around_bc", "--bc_on_successes", "--bc_on_demos"],
-                                   "two choices of what pi_BC fits; pass one"),
-        "demos_only_around_zero": (trained_checkpoints["vins"], ["--bc_on_demos"], "--bc_on_demos trains the BC prior"),
     }[case]
     result = train_rl(path, out, *extra)
     assert result.returncode == 2, result.stderr[-2000:]
     assert message in result.stderr.strip().splitlines()[-1]
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"search": "sometimes"}, "--search must be one of ('on', 'checkpoint'), got 'sometimes'"),
+    ({"search": "checkpoint"}, "--search checkpoint acts as the offline VINS chose"),
+    ({"explore_std": -0.1}, "--explore_std must be a number >= 0"),
+    ({"collect_with": "expert"}, "--collect_with must be one of ('policy', 'bc'), got 'expert'"),
+    ({"collect_with": "bc"}, "--collect_with bc collects with pi_BC's action; it needs --around_bc"),
+    ({"around_bc": True, "bc_on_successes": True, "bc_on_demos": True}, "two choices of what pi_BC fits; pass one"),
+    ({"bc_on_demos": True}, "--bc_on_demos trains the BC prior the search starts from; it needs --around_bc"),
+])
+def test_the_options_from_the_default_refuse_what_cannot_work_before_any_work(options, message, tmp_path):
+    from vins_lerobot.rl.vins_rl import RLConfig, RLError, validate
+
+    with pytest.raises(RLError, match=re.escape(message)):
+        validate(RLConfig(tmp_path / "no_checkpoint", tmp_path / "out", env_steps=1000, **options))
+    assert not (tmp_path / "out").exists()
