@@ -64,7 +64,7 @@ def writing(path: Path) -> Iterator[Path]:
 
 @contextlib.contextmanager
 def writing_folder(path: Path) -> Iterator[Path]:
-    """The hidden folder to write the folder `path` (a checkpoint) into, made by the caller: moved into place whole
+    """The hidden folder to write the folder `path` (a checkpoint, a dataset) into, made by the caller: moved into place whole
     (`replace_folder`) when the block ends, removed if it raises; one a killed run left is removed by the next."""
     path = Path(path)
     partial = sibling(path, ".partial")

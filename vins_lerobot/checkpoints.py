@@ -179,12 +179,12 @@ def trained_env(policy_path: Path) -> tuple[str | None, str | None]:
     from vins_lerobot.data.check import dataset_env_id
 
     policy_path = Path(policy_path)
-    root = checkpoint_dataset_root(policy_path)
+    train_config = policy_path / "train_config.json"
+    config = read_json(train_config) if train_config.is_file() else {}
+    root = dataset_root_in(config)
     if root is not None and (root / "meta/info.json").is_file():
         return dataset_env_id(root), f"its dataset {root}"
-    train_config = policy_path / "train_config.json"
-    env = read_json(train_config).get("env") if train_config.is_file() else None
-    if env:
+    if env := config.get("env"):
         from vins_lerobot.envs.lerobot_config import env_id_of
 
         if (env_id := env_id_of(env)) is not None:
@@ -198,9 +198,12 @@ def trained_env(policy_path: Path) -> tuple[str | None, str | None]:
 def checkpoint_dataset_root(policy_path: Path) -> Path | None:
     """The dataset the checkpoint was trained on, as its train_config.json names it (None if it names none)."""
     train_config = Path(policy_path) / "train_config.json"
-    if not train_config.is_file():
-        return None
-    root = read_json(train_config).get("dataset", {}).get("root")
+    return dataset_root_in(read_json(train_config)) if train_config.is_file() else None
+
+
+def dataset_root_in(train_config: dict) -> Path | None:
+    """The dataset root a train_config.json's contents name, if any."""
+    root = (train_config.get("dataset") or {}).get("root")
     return Path(root) if root else None
 
 

@@ -35,6 +35,8 @@ def write_foreign_dataset(src: Path, out: Path) -> Path:
     """Re-save `src` (a make_demos dataset) as a foreign one at `out` (written beside it, then renamed)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from vins_lerobot.atomic import writing_folder
+
     parts = state_parts(src)
     info = json.loads((Path(src) / "meta" / "info.json").read_text())
     keys = [*parts, "action", EPISODE_INDEX, SUCCESS]
@@ -43,20 +45,17 @@ def write_foreign_dataset(src: Path, out: Path) -> Path:
     action = columns["action"].reshape(len(state), -1).astype(np.float32)
     features = {FOREIGN_STATE: {"dtype": "float32", "shape": (state.shape[1],), "names": None},
                 "action": {"dtype": "float32", "shape": (action.shape[1],), "names": None}}
-    partial = Path(out).with_name(Path(out).name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    ds = LeRobotDataset.create(FOREIGN_REPO_ID, info["fps"], features, root=partial, use_videos=False)
     episode, success = columns[EPISODE_INDEX].reshape(-1), columns[SUCCESS].reshape(-1).astype(bool)
-    for e in np.unique(episode):
-        rows = np.flatnonzero(episode == e)
-        hits = np.flatnonzero(success[rows])
-        rows = rows[: hits[0] + 1] if len(hits) else rows  # the demonstration stops at success
-        for r in rows:
-            ds.add_frame({FOREIGN_STATE: state[r], "action": action[r], "task": "demonstration"})
-        ds.save_episode()
-    ds.finalize()
-    shutil.rmtree(out, ignore_errors=True)
-    partial.rename(out)
+    with writing_folder(out) as partial:
+        ds = LeRobotDataset.create(FOREIGN_REPO_ID, info["fps"], features, root=partial, use_videos=False)
+        for e in np.unique(episode):
+            rows = np.flatnonzero(episode == e)
+            hits = np.flatnonzero(success[rows])
+            rows = rows[: hits[0] + 1] if len(hits) else rows  # the demonstration stops at success
+            for r in rows:
+                ds.add_frame({FOREIGN_STATE: state[r], "action": action[r], "task": "demonstration"})
+            ds.save_episode()
+        ds.finalize()
     return Path(out)
 
 
