@@ -170,10 +170,11 @@ def rl_part(a, p) -> Part:
     return Part("RL ", jobs, run_rl_job, lambda j: not j.result_path.exists(),
                 lambda: make_rl_datasets(jobs),
                 lambda start: write_rl_results(a.out, a.out, meta), (work / "rl" / "raw", a.out / "rl" / "raw"),
-                stale=lambda: stale_line(stale_results(jobs), f"VINS+RL results made with other options than"
-                                                            f" {VINS_RL_VARIANTS} or from another offline start than"
-                                                            " the standard profile's vins checkpoint"),
-                describe=lambda j: f"{j.task} {j.method} seed {j.seed}",
+                stale=lambda: stale_line(stale_results(jobs), "VINS+RL results made with other options than their"
+                                                            " method's (VINS_RL_VARIANTS in vins_lerobot/study/rl.py)"
+                                                            " or from another offline start than its study's vins"
+                                                            " checkpoint"),
+                describe=lambda j: f"{j.task} {j.method} seed {j.seed}", tables_only=a.tables_only,
                 report=lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
                                  f" {r['curve'][-1]['env_steps']} env steps")
 
@@ -324,7 +325,7 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
     "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick (--rl_tasks), clean"
            " demonstrations (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps;"
            " results/rl_*)",
-           ("seeds", "rl_budget", "rl_tasks", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
+           ("seeds", "rl_budget", "rl_tasks", "tables_only", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
             "rl_baseline_seeds", "rl_baseline_env_steps", "rl_extra")),
     "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"
                   " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",

@@ -183,3 +183,26 @@ def test_vins_rl_starts_from_the_tables_study_s_checkpoint_when_it_was_trained_a
     done.parent.mkdir(parents=True)
     done.write_text(json.dumps({"checkpoint": "best"}))
     assert vins_checkpoint(job) == tmp_path / "rl/runs/push/offline_vins/seed0/checkpoints/best/pretrained_model"
+
+
+def test_the_budget_study_plans_its_rows_and_rewrites_its_table_from_what_finished(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    done = tmp_path / "rl/raw/metaworld_reach-v3/vins_rl_own_successes/seed0.json"
+    done.parent.mkdir(parents=True)
+    from vins_lerobot.study.rl import VINS_RL_VARIANTS, plan_rl, rl_tasks, start_fields
+
+    job = next(j for j in plan_rl(tmp_path, 1, 30_000, 10_000, 200, tasks=rl_tasks(["metaworld/reach-v3"]))
+               if j.method == "vins_rl_own_successes")
+    done.write_text(json.dumps({"job": {"task": job.task, "method": job.method, "seed": 0},
+                                "options": VINS_RL_VARIANTS[job.method], "start": start_fields(job),
+                                "curve": [point(0, 0.5, 0.1), point(10_000, 0.7, 0.3)]}))
+    result = subprocess.run([sys.executable, str(root / "pipelines/reproduce.py"), "rl", "--rl_budget", "--tables_only",
+                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "36 RL jobs, 1 already done; writing the tables only" in result.stdout  # 6 rows x 3 seeds x 2 tasks
+    table = (tmp_path / "rl_table.md").read_text()
+    assert has_row(table, "VINS+RL, self-imitation of BC's own successes", "1", "50.0", "70.0")
