@@ -127,7 +127,6 @@ def rl_part(a, p) -> Part:
         BUDGET,
         RL_EXTRA_KEYS,
         RL_METHODS,
-        VINS_RL_VARIANTS,
         make_rl_datasets,
         plan_rl,
         rl_tasks,
@@ -165,8 +164,7 @@ def rl_part(a, p) -> Part:
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
                    a.rl_methods, baseline_seeds, baseline_steps, tasks)
     meta = (f"written at git commit {git_commit()} by `{command_line()}` from every result in {a.out / 'rl' / 'raw'}"
-            f" (the seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
-            " episodes per point")
+            f" (the seeds column counts them); {a.rl_eval_episodes} evaluation episodes per point")
     return Part("RL ", jobs, run_rl_job, lambda j: not j.result_path.exists(),
                 lambda: make_rl_datasets(jobs),
                 lambda start: write_rl_results(a.out, a.out, meta), (work / "rl" / "raw", a.out / "rl" / "raw"),

@@ -206,3 +206,5 @@ def test_the_budget_study_plans_its_rows_and_rewrites_its_table_from_what_finish
     assert "36 RL jobs, 1 already done; writing the tables only" in result.stdout  # 6 rows x 3 seeds x 2 tasks
     table = (tmp_path / "rl_table.md").read_text()
     assert has_row(table, "VINS+RL, self-imitation of BC's own successes", "1", "50.0", "70.0")
+    assert ("- VINS+RL, self-imitation of BC's own successes: --around_bc --search checkpoint --freeze_value"
+            " --bc_on_successes --explore_std 0.1 --collect_with bc") in table  # what the row ran, as flags

@@ -334,6 +334,19 @@ def differences_table(task_runs: dict[str, dict[int, list[dict]]], columns: list
                              "then - RLPD-style peer", "verdict"], body), ""]
 
 
+def option_flags(options: dict) -> list[str]:
+    """RLConfig options as train_rl.py's flags (a flag off, or at its default, is left out)."""
+    from vins_lerobot.rl.vins_rl import RLConfig, flag
+
+    defaults = {k: f.default for k, f in RLConfig.__dataclass_fields__.items()}
+    out = []
+    for key, value in options.items():
+        if value == defaults.get(key):
+            continue
+        out.append(flag(key) if value is True else f"{flag(key)} {value}")
+    return out
+
+
 def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
     """results/rl_table.md (success at each evaluation some run reached, and each row's paired change from its
     start) and results/rl_curves.png; `meta` says how they were made."""
@@ -352,6 +365,10 @@ def write_rl_results(root: Path, out: Path, meta: str) -> list[Path]:
     columns = [s for s in (*CHECKPOINT_STEPS, *LONG_RUN_STEPS) if s <= reached]
     header = [f"{s:,} env steps" for s in columns]
     tasks = [*(t for t in RL_TASKS if any(k[0] == t for k in runs)), *sorted({k[0] for k in runs} - set(RL_TASKS))]
+    shown = [m for m in VINS_RL_VARIANTS if any(k[1] == m for k in runs)]
+    if shown:
+        lines += ["The VINS+RL rows' `train_rl.py` options (none: the paper's Algorithm 3):", "",
+                  *(f"- {names[m]}: {' '.join(option_flags(VINS_RL_VARIANTS[m])) or 'none'}" for m in shown), ""]
     for task in tasks:
         lines += [f"## {task}", ""]
         task_runs = {m: runs[(task, m)] for m in RL_METHODS.values() if (task, m) in runs}
