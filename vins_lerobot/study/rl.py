@@ -213,12 +213,15 @@ def vins_checkpoint(job: RLJob) -> Path:
 
 
 def run_rl_job(job: RLJob) -> dict:
+    import time
+
     from vins_lerobot.data.demos import dataset_seeds
     from vins_lerobot.envs.fetch import get_task
     from vins_lerobot.rl.baselines import BaselineConfig, run_baseline
     from vins_lerobot.rl.vins_rl import RLConfig, train_rl
     from vins_lerobot.seeds import evaluation_seeds
 
+    tic = time.perf_counter()
     data = start_data(job)
     if job.method in VINS_RL_VARIANTS:
         run_dir = job_dir(job, job.method)
@@ -228,7 +231,7 @@ def run_rl_job(job: RLJob) -> dict:
                        eval_freq=job.eval_freq, eval_episodes=job.eval_episodes, seed=job.seed, dataset_root=data,
                        output_dir=run_dir, **stages(job))
         result = train_rl(cfg, progress=False, log=lambda *_: None)  # resumes a killed job from its checkpoint
-        curve, seconds = result["curve"], result["collect_seconds"] + result["update_seconds"]
+        curve = result["curve"]
     elif job.method == "rlpd":
         from vins_lerobot.rl.rlpd import RLPDConfig, train_rlpd
 
@@ -237,7 +240,7 @@ def run_rl_job(job: RLJob) -> dict:
                          eval_episodes=job.eval_episodes, seed=job.seed,
                          **{k: v for k, v in job.extra.items() if k in RLPD_EXTRA})
         result = train_rlpd(cfg, log=lambda *_: None)  # resumes a killed job from its checkpoint
-        curve, seconds = result["curve"], result["collect_seconds"] + result["update_seconds"]
+        curve = result["curve"]
     else:
         seeds = evaluation_seeds(job.eval_episodes, dataset_seeds(data))  # the same seeds as train_rl's
         cfg = BaselineConfig(job.method, env_steps=job.env_steps, eval_freq=job.eval_freq,
@@ -245,8 +248,10 @@ def run_rl_job(job: RLJob) -> dict:
                              **{k: v for k, v in job.extra.items() if k in ("bc_steps", "learning_starts")})
         run_dir = job_dir(job, job.method)
         result = run_baseline(cfg, get_task(job.task), data, seeds, run_dir)  # resumes a killed job
-        curve, seconds = result["curve"], result["train_seconds"]
-    out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve, "seconds": seconds}
+        curve = result["curve"]
+    # This run's wall time, evaluations included (a resumed job's: since it resumed)
+    out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve,
+           "seconds": time.perf_counter() - tic}
     if job.method in VINS_RL_VARIANTS:
         out["options"], out["start"] = VINS_RL_VARIANTS[job.method], start_fields(job)
     write_json(job.result_path, out)
