@@ -122,19 +122,24 @@ def command_line() -> str:
 
 
 def rl_part(a, p) -> Part:
-    from vins_lerobot.study.jobs import git_commit, make_study_datasets
+    from vins_lerobot.study.jobs import git_commit
     from vins_lerobot.study.rl import (
+        BUDGET,
         RL_EXTRA_KEYS,
         RL_METHODS,
-        RL_REGIME,
-        RL_TASKS,
-        VINS_RL_VARIANTS,
+        make_rl_datasets,
         plan_rl,
+        rl_tasks,
         run_rl_job,
         stale_results,
         write_rl_results,
     )
 
+    if a.rl_budget:  # the study this machine can run: what the flags leave unset
+        for name, value in BUDGET.items():
+            if getattr(a, name) is None:
+                setattr(a, name, value)
+    a.rl_env_steps = 100_000 if a.rl_env_steps is None else a.rl_env_steps
     seeds = 5 if a.seeds is None else a.seeds  # an explicit 0 is refused below, never replaced
     baseline_seeds = min(seeds, 3) if a.rl_baseline_seeds is None else a.rl_baseline_seeds
     if min(seeds, baseline_seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos) <= 0:
@@ -144,7 +149,7 @@ def rl_part(a, p) -> Part:
     if unknown:
         p.error(f"unknown --rl_methods {unknown}; choose from {sorted(RL_METHODS.values())}")
     work = a.work_dir or a.out
-    default_steps = 300_000 if a.rl_env_steps == 100_000 else a.rl_env_steps  # the profile's SAC rows run on to 3e5
+    default_steps = 300_000 if a.rl_env_steps == 100_000 and not a.rl_budget else a.rl_env_steps  # the SAC rows: 3e5
     baseline_steps = default_steps if a.rl_baseline_env_steps is None else a.rl_baseline_env_steps
     if baseline_steps < a.rl_env_steps:
         p.error(f"--rl_baseline_env_steps ({baseline_steps}) must be at least --rl_env_steps ({a.rl_env_steps}): the SAC"
@@ -152,18 +157,22 @@ def rl_part(a, p) -> Part:
     unknown = sorted({k for k, _ in a.rl_extra} - set(RL_EXTRA_KEYS))
     if unknown:
         p.error(f"unknown --rl_set key {unknown[0]!r}; choose from {', '.join(RL_EXTRA_KEYS)}")
+    try:
+        tasks = rl_tasks(a.rl_tasks)
+    except ValueError as e:
+        p.error(str(e))
     jobs = plan_rl(work, seeds, a.rl_env_steps, a.rl_eval_freq, a.rl_eval_episodes, a.rl_demos, dict(a.rl_extra),
-                   a.rl_methods, baseline_seeds, baseline_steps)
+                   a.rl_methods, baseline_seeds, baseline_steps, tasks)
     meta = (f"written at git commit {git_commit()} by `{command_line()}` from every result in {a.out / 'rl' / 'raw'}"
-            f" (the seeds column counts them); VINS+RL variants {VINS_RL_VARIANTS}; {a.rl_eval_episodes} evaluation"
-            " episodes per point")
+            f" (the seeds column counts them); {a.rl_eval_episodes} evaluation episodes per point")
     return Part("RL ", jobs, run_rl_job, lambda j: not j.result_path.exists(),
-                lambda: make_study_datasets(work, [(t, a.rl_demos) for t in RL_TASKS], [RL_REGIME]),
+                lambda: make_rl_datasets(jobs),
                 lambda start: write_rl_results(a.out, a.out, meta), (work / "rl" / "raw", a.out / "rl" / "raw"),
-                stale=lambda: stale_line(stale_results(jobs), f"VINS+RL results made with other options than"
-                                                            f" {VINS_RL_VARIANTS} or from another offline start than"
-                                                            " the standard profile's vins checkpoint"),
-                describe=lambda j: f"{j.task} {j.method} seed {j.seed}",
+                stale=lambda: stale_line(stale_results(jobs), "VINS+RL results made with other options than their"
+                                                            " method's (VINS_RL_VARIANTS in vins_lerobot/study/rl.py)"
+                                                            " or from another offline start than its study's vins"
+                                                            " checkpoint"),
+                describe=lambda j: f"{j.task} {j.method} seed {j.seed}", tables_only=a.tables_only,
                 report=lambda r: f"{r['curve'][0]['success_rate']:.0%} -> {r['curve'][-1]['success_rate']:.0%} at"
                                  f" {r['curve'][-1]['env_steps']} env steps")
 
@@ -262,8 +271,16 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "tables_only": (("--tables_only",), dict(action="store_true",
                                                  help="rewrite the tables and figures from the finished jobs, running"
                                                       " none")),
-        "rl_demos": (("--rl_demos",), dict(type=int, default=100, help="demonstrations per task the agents start from")),
-        "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=100_000)),
+        "rl_demos": (("--rl_demos",), dict(type=int, default=100, help="demonstrations per Fetch task the agents start"
+                                                                      " from (a Meta-World task: its study's 10)")),
+        "rl_tasks": (("--rl_tasks",), dict(nargs="+", default=None, metavar="TASK",
+                                           help="Fetch tasks and metaworld/<task> ones (default: push pick)")),
+        "rl_env_steps": (("--rl_env_steps",), dict(type=int, default=None, help="default: 100,000")),
+        "rl_budget": (("--rl_budget",), dict(action="store_true",
+                                             help="the study at this machine's budget: Push and metaworld/reach-v3,"
+                                                  " 3 seeds x 30,000 env steps, VINS+RL from the default and its"
+                                                  " ablations, the paper's Algorithm 3 and the RLPD-style peer"
+                                                  " (flags given override it)")),
         "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=10_000)),
         "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=200)),
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
@@ -303,9 +320,10 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
     "curves": ("learning curves (validation success, V's bias), Push 100 and Pick 100 (--seeds 2, --steps 50000;"
                " results/curves/)",
                ("seeds", "steps", "eval_freq", "eval_episodes", "datasets", "regimes", "curve_methods")),
-    "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick, clean demonstrations"
-           " (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps; results/rl_*)",
-           ("seeds", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
+    "rl": ("VINS+RL against SAC + HER baselines and an RLPD-style peer, Push and Pick (--rl_tasks), clean"
+           " demonstrations (--seeds 5, --rl_baseline_seeds 3, 200 evaluation episodes every 10,000 env steps;"
+           " results/rl_*)",
+           ("seeds", "rl_budget", "rl_tasks", "tables_only", "rl_demos", "rl_env_steps", "rl_eval_freq", "rl_eval_episodes", "rl_methods",
             "rl_baseline_seeds", "rl_baseline_env_steps", "rl_extra")),
     "metaworld": ("BC, VINS and VINS w/o NS on 14 Meta-World tasks from 10 demonstrations a task (--seeds 3, --trials"
                   " 50, --steps 5000, --eval_freq 2500, --eval_episodes 10; results/metaworld.md)",
@@ -409,6 +427,7 @@ def part_of(a, sub, part: str) -> Part:
 def foreign_part(a, p) -> Part:
     from vins_lerobot.study.foreign import make_foreign_datasets, plan_foreign, run_foreign_job, write_foreign
     from vins_lerobot.study.jobs import git_commit
+    from vins_lerobot.study.settings import REGIMES
 
     tasks = metaworld_tasks(a, p)
     seeds = 3 if a.seeds is None else a.seeds
@@ -418,13 +437,16 @@ def foreign_part(a, p) -> Part:
                 " --trials >= 1")
     work, out = (a.work_dir or a.out), a.out
     jobs = plan_foreign(work / "foreign", work / "metaworld", tasks, a.regimes, seeds, trials)
+    # The table covers every task and regime with results, whichever this run ran.
+    shown_tasks, shown_regimes = study_tasks_and(tasks), tuple(REGIMES)
+    whole_plan = plan_foreign(work / "foreign", work / "metaworld", shown_tasks, list(shown_regimes), seeds, trials)
 
     def write(start: float) -> list[Path]:
-        finished = [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.exists()]
+        finished = [json.loads(j.result_path.read_text()) for j in whole_plan if j.result_path.exists()]
         core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
         header = ("# A dataset written by someone else: BC and VINS with no policy flags and no env\n\nWritten by"
-                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"
-                  f" jobs finished under {work / 'foreign' / 'raw'} ({core_hours:.1f} core-hours by the jobs' own"
+                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(whole_plan)}"
+                  f" planned jobs finished under {work / 'foreign' / 'raw'} ({core_hours:.1f} core-hours by the jobs' own"
                   " timings). The Meta-World study's 10 demonstrations a task (seed 0, clean and `--noise 0.2`)"
                   " re-saved with `LeRobotDataset.create`: one `observation.state` without names (the env's state"
                   " features concatenated), the action label, no robot type, no reward or success column, each"
@@ -432,7 +454,7 @@ def foreign_part(a, p) -> Part:
                   f" {jobs[0].steps} steps (the last checkpoint: no env is known, so nothing validates), {seeds}"
                   f" training seeds x {trials} evaluation episodes of 500 steps on the Meta-World study's evaluation"
                   " seeds.")
-        return write_foreign(work / "foreign", out, header, tasks, tuple(a.regimes))
+        return write_foreign(work / "foreign", out, header, shown_tasks, shown_regimes)
 
     return Part("foreign-dataset ", jobs, run_foreign_job, lambda j: not j.result_path.exists(),
                 lambda: make_foreign_datasets(jobs), write, (work / "foreign" / "raw", out / "foreign" / "raw"),
@@ -452,6 +474,13 @@ def metaworld_tasks(a, p) -> list[str]:
         p.error(f"unknown --metaworld_tasks {unknown}: name Meta-World v3 tasks such as push-v3 (vins_lerobot/envs/"
                 "metaworld.py: task_names() lists them)")
     return tasks
+
+
+def study_tasks_and(tasks: list[str]) -> list[str]:
+    """The study's 14 tasks, then any other of `tasks`: what a Meta-World table shows where results exist."""
+    from vins_lerobot.study.metaworld import METAWORLD_TASKS
+
+    return list(dict.fromkeys([*METAWORLD_TASKS, *tasks]))
 
 
 def tables_or_peers_part(a, p, part: str) -> Part:
@@ -539,6 +568,7 @@ def metaworld_part(a, p) -> Part:
         plan_metaworld,
         write_metaworld,
     )
+    from vins_lerobot.study.settings import REGIMES
     from vins_lerobot.study.tables import time_shares
 
     tasks = metaworld_tasks(a, p)
@@ -551,23 +581,26 @@ def metaworld_part(a, p) -> Part:
         p.error(str(e))
     work, out = (a.work_dir or a.out) / "metaworld", a.out / "metaworld"
     jobs = plan_metaworld(work, tasks, a.regimes, profile)
+    # The table covers every task and regime with results, whichever this run ran.
+    shown_tasks, shown_regimes = study_tasks_and(tasks), tuple(REGIMES)
+    whole_plan = plan_metaworld(work, shown_tasks, list(shown_regimes), profile)
 
     def make_datasets() -> None:
         print(f"datasets under {work / 'datasets'} ...", flush=True)
         make_study_datasets(work, [(f"metaworld/{t}", METAWORLD_DEMOS) for t in tasks], a.regimes)
 
     def write(start: float) -> list[Path]:
-        finished = [r for r in map(finished_result, jobs) if r is not None]
+        finished = [r for r in map(finished_result, whole_plan) if r is not None]
         core_hours = sum(sum(r["seconds"].values()) for r in finished) / 3600
         header = (f"# Meta-World: BC vs VINS from {METAWORLD_DEMOS} demonstrations a task\n\nWritten by"
-                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(jobs)} planned"
+                  f" `{command_line()}` at git commit {git_commit()} from the {len(finished)} of {len(whole_plan)} planned"
                   f" jobs finished under {work / 'raw'} ({core_hours:.1f} core-hours by the jobs' own timings)."
                   f" Profile: {profile.seeds} training seeds x {profile.trials} evaluation episodes of 500 steps (each"
                   " episode one of the task's goals, drawn by its seed; disjoint from the demonstrations'),"
                   f" {profile.steps} training steps with the stopping rule validating every {profile.eval_freq} steps"
                   f" on {profile.eval_episodes} episodes. Scripted demonstrations act for all 500 steps (past"
                   " success); one that never reaches the goal is dropped and counted.")
-        paths = write_metaworld(out, a.out, header, tasks, tuple(a.regimes))
+        paths = write_metaworld(out, a.out, header, shown_tasks, shown_regimes)
         print_time_shares(time_shares(finished), time.time() - start)
         return paths
 

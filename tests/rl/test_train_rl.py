@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -148,6 +149,39 @@ def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_acti
     assert torch.equal(buffer.data["a_label"][-3:], own["a"])
 
 
+def test_exploration_noise_is_reproducible_and_stays_in_the_demonstrations_range(trained_checkpoints):
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.envs.tasks import get_task, make_env
+    from vins_lerobot.rl.vins_rl import collect
+
+    policy, pre, post = load_policy(trained_checkpoints["vins"], {"use_bc_prior": True, "search": "off"})
+    task = get_task("push")
+    envs = [make_env(task) for _ in range(2)]
+    low, high = torch.tensor([-0.5, -1.0, -1.0, -1.0]), torch.tensor([0.5, 1.0, 1.0, 0.2])
+    plain, noisy, again = (collect(policy, pre, post, task, envs, [11, 12], explore_std=std, action_range=(low, high))
+                           for std in (0.0, 0.3, 0.3))
+    assert torch.equal(noisy["a"], again["a"]) and torch.equal(noisy["s"], again["s"])  # the same seeds, the same noise
+    assert (noisy["a"] >= low).all() and (noisy["a"] <= high).all()  # clipped to the demonstrations' range
+    first = policy.bc(plain["s"][:2], plain["g"][:2])
+    assert torch.allclose(plain["a"][:2], first)  # without noise, BC's action (the search off)
+    assert (noisy["a"][:2] - first).abs().max() > 0.05
+    searching, _, _ = load_policy(trained_checkpoints["vins"], {"use_bc_prior": True, "search": "on"})
+    by_bc = collect(searching, pre, post, task, envs, [11, 12], by_bc=True)  # --collect_with bc: the search not asked
+    assert torch.allclose(by_bc["a"], plain["a"]) and torch.equal(by_bc["s"], plain["s"])
+
+
+def test_the_agent_acts_as_the_offline_vins_chose_with_search_checkpoint(trained_checkpoints, tmp_path):
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.rl.vins_rl import RLConfig, start_overrides
+
+    chose = RLConfig(trained_checkpoints["vins"], tmp_path, around_bc=True, search="checkpoint")
+    assert start_overrides(chose) == {"use_bc_prior": True}  # the checkpoint's own search rule
+    refused = {"search": "auto", "search_chosen": False}
+    assert not load_policy(trained_checkpoints["vins"], {**refused, **start_overrides(chose)})[0].config.searches
+    paper = RLConfig(trained_checkpoints["vins"], tmp_path)  # Algorithm 3 searches around a = 0, whatever was chosen
+    assert load_policy(trained_checkpoints["vins"], {**refused, **start_overrides(paper)})[0].config.searches
+
+
 @pytest.mark.slow
 def test_v_and_m_change_but_the_bc_prior_does_not(full_run, trained_checkpoints):
     out, _ = full_run
@@ -173,6 +207,25 @@ def test_self_imitation_fits_bc_to_the_demos_and_the_episodes_that_end_at_the_go
     imitate, r = (buffer[k][n_demo_frames:].reshape(-1, 50, 2) for k in ("imitate", "r"))
     assert torch.equal(imitate, (r[:, -1:] == 0).expand_as(imitate))
     assert json.loads((out / "checkpoints/last/training_state/rl_options.json").read_text())["bc_on_successes"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("imitate", ["--bc_on_successes", "--bc_on_demos"])
+def test_from_the_default_with_v_frozen_only_bc_and_m_learn_and_each_point_keeps_its_episodes(
+        imitate, trained_checkpoints, tmp_path):
+    out = tmp_path / "own_successes"
+    result = train_rl(trained_checkpoints["vins"], out, "--env_steps", "200", "--around_bc", "--search", "checkpoint",
+                      "--freeze_value", imitate, "--explore_std", "0.1", "--collect_with", "bc")
+    assert result.returncode == 0, result.stderr[-3000:]
+    before, after = load_file(str(trained_checkpoints["vins"] / "model.safetensors")), last_weights(out)
+    assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("value."))
+    for part in ("bc.", "model."):
+        assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith(part))
+    points = json.loads((out / "checkpoints/last/training_state/learning_curve.json").read_text())
+    assert [len(p["episodes"]["success"]) for p in points] == [4, 4, 4]  # paired differences need them
+    assert "episodes" not in curve(out)[0]  # the CSV keeps the rates
+    options = json.loads((out / "checkpoints/last/training_state/rl_options.json").read_text())
+    assert options["search"] == "checkpoint" and options["collect_with"] == "bc" and options["explore_std"] == 0.1
 
 
 @pytest.mark.slow
@@ -299,3 +352,20 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
     assert result.returncode == 2, result.stderr[-2000:]
     assert message in result.stderr.strip().splitlines()[-1]
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"search": "sometimes"}, "--search must be one of ('on', 'checkpoint'), got 'sometimes'"),
+    ({"search": "checkpoint"}, "--search checkpoint acts as the offline VINS chose"),
+    ({"explore_std": -0.1}, "--explore_std must be a number >= 0"),
+    ({"collect_with": "expert"}, "--collect_with must be one of ('policy', 'bc'), got 'expert'"),
+    ({"collect_with": "bc"}, "--collect_with bc collects with pi_BC's action; it needs --around_bc"),
+    ({"around_bc": True, "bc_on_successes": True, "bc_on_demos": True}, "two choices of what pi_BC fits; pass one"),
+    ({"bc_on_demos": True}, "--bc_on_demos trains the BC prior the search starts from; it needs --around_bc"),
+])
+def test_the_options_from_the_default_refuse_what_cannot_work_before_any_work(options, message, tmp_path):
+    from vins_lerobot.rl.vins_rl import RLConfig, RLError, validate
+
+    with pytest.raises(RLError, match=re.escape(message)):
+        validate(RLConfig(tmp_path / "no_checkpoint", tmp_path / "out", env_steps=1000, **options))
+    assert not (tmp_path / "out").exists()

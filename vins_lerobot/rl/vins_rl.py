@@ -21,6 +21,7 @@ import torch
 
 from vins_lerobot.atomic import writing_folder
 from vins_lerobot.envs.tasks import get_task, make_env
+from vins_lerobot.eval.rollout import PolicyActor
 from vins_lerobot.outputs import save_figure, write_csv
 from vins_lerobot.policies.vins.configuration_vins import NS_ANCHORS
 from vins_lerobot.rl.buffer import ReplayBuffer
@@ -39,7 +40,10 @@ def flag(field: str) -> str:
 
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
-                  "bc_on_successes", "her_k", "mc_mu", "freeze_value")
+                  "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std", "collect_with",
+                  "bc_on_demos")
+SEARCH_CHOICES = ("on", "checkpoint")
+COLLECTORS = ("policy", "bc")
 
 
 class RLError(ValueError):
@@ -53,6 +57,9 @@ class RLConfig:
     task: str | None = None  # default: the policy's dataset's
     env_steps: int = 100_000
     around_bc: bool = False  # search around pi_BC(s) instead of a = 0 (the paper's RL phase searches around 0)
+    # "on": the agent acts by the search (Algorithm 3); "checkpoint": as the offline VINS's search=auto chose, the
+    # search or BC's action (around BC only), so VINS+RL starts from the policy `vins` gives
+    search: str = "on"
     alpha: float | None = None  # search radius; default 1.0 around 0, the checkpoint's own around BC
     n_collect: int = 1000  # n_t: env steps per stage
     n_inner: int = 500  # N_inner: minibatch updates of V and M per stage
@@ -74,9 +81,20 @@ class RLConfig:
     # Self-imitation (not in the paper): pi_BC also fits the demonstrations and the agent's episodes that end at
     # the goal, so the search around BC starts from what has worked; needs around_bc.
     bc_on_successes: bool = False
+    # The control of self-imitation: pi_BC takes the same L_bc steps on the demonstrations alone, so what the agent's
+    # own episodes add is the difference between the two (needs around_bc)
+    bc_on_demos: bool = False
     # Goal relabelling (HER's "future" strategy, not in the paper): each collected transition is also stored her_k
     # times with the goal an achieved goal of a later step of its episode, and the reward that goal gives.
     her_k: int = 0
+    # Gaussian noise on each collected action, its std this fraction of half the demonstrations' range of each action
+    # dim, clipped to that range: other actions than its own for self-imitation to keep where they end at the goal
+    # (not in the paper; evaluation acts without it)
+    explore_std: float = 0.0
+    # "policy": the collected episodes act as the agent does; "bc": by pi_BC's action alone (plus explore_std), so
+    # self-imitation learns from BC's own successes and not the search's corrections, which the search around the
+    # new prior would apply a second time (not in the paper; evaluation acts as the agent does)
+    collect_with: str = "policy"
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -98,7 +116,7 @@ def validate(cfg: RLConfig) -> tuple:
             raise RLError(f"{flag(name)} must be positive, got {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
-    for name in ("ns_mu", "mc_mu"):
+    for name in ("ns_mu", "mc_mu", "explore_std"):
         if not math.isfinite(getattr(cfg, name)) or getattr(cfg, name) < 0:
             raise RLError(f"--{name} must be a number >= 0, got {getattr(cfg, name)}")
     if cfg.alpha is not None and (not math.isfinite(cfg.alpha) or cfg.alpha <= 0):
@@ -118,8 +136,20 @@ def validate(cfg: RLConfig) -> tuple:
                       " has no finite value); e.g. --gamma 0.98")
     if cfg.clip_targets and (cfg.gamma is None or cfg.gamma >= 1):
         raise RLError("--clip_targets needs --gamma < 1 (it clips to [-1 / (1 - gamma), 0]); e.g. --gamma 0.98")
-    if cfg.bc_on_successes and not cfg.around_bc:
-        raise RLError("--bc_on_successes trains the BC prior the search starts from; it needs --around_bc")
+    if cfg.search not in SEARCH_CHOICES:
+        raise RLError(f"--search must be one of {SEARCH_CHOICES}, got {cfg.search!r}")
+    if cfg.collect_with not in COLLECTORS:
+        raise RLError(f"--collect_with must be one of {COLLECTORS}, got {cfg.collect_with!r}")
+    if cfg.collect_with == "bc" and not cfg.around_bc:
+        raise RLError("--collect_with bc collects with pi_BC's action; it needs --around_bc (the agent's prior)")
+    if cfg.search == "checkpoint" and not cfg.around_bc:
+        raise RLError("--search checkpoint acts as the offline VINS chose, the search or BC's action; it needs"
+                      " --around_bc (around a = 0 there is no BC action to keep)")
+    for name in ("bc_on_successes", "bc_on_demos"):
+        if getattr(cfg, name) and not cfg.around_bc:
+            raise RLError(f"--{name} trains the BC prior the search starts from; it needs --around_bc")
+    if cfg.bc_on_successes and cfg.bc_on_demos:
+        raise RLError("--bc_on_successes and --bc_on_demos are two choices of what pi_BC fits; pass one")
     if cfg.her_k < 0:
         raise RLError(f"--her_k must be >= 0 (relabelled copies of each transition), got {cfg.her_k}")
     try:
@@ -198,6 +228,12 @@ def demo_transitions(policy, preprocessor, root: Path) -> dict[str, torch.Tensor
             "imitate": torch.ones(len(states), dtype=torch.bool), "mc_return": demos.mc_return}
 
 
+def action_range_of(demos: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The demonstrations' normalised action range per dim, labels and executed actions together."""
+    actions = torch.cat([demos["a_label"], demos["a"]])
+    return actions.min(dim=0).values, actions.max(dim=0).values
+
+
 def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
               ns_mu: float = 0.0, v_min: float | None = None,
               bc_batch: dict[str, torch.Tensor] | None = None, mc_mu: float = 0.0,
@@ -240,12 +276,15 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
 
 @torch.no_grad()
 def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
-            bootstrap_time_limit: bool = False, her_k: int = 0) -> dict[str, torch.Tensor]:
-    """One batch of whole episodes in lockstep with the induced policy, through the evaluator's loop; their
-    transitions, normalised. The reward is the policy's own (the paper's -1 a step until success, or the env's
-    with reward="dataset"). With her_k, each transition is followed by its her_k relabelled copies (`relabelled`)."""
+            bootstrap_time_limit: bool = False, her_k: int = 0, explore_std: float = 0.0,
+            action_range: tuple[torch.Tensor, torch.Tensor] | None = None, by_bc: bool = False) -> dict[str, torch.Tensor]:
+    """One batch of whole episodes in lockstep with the induced policy (by_bc: pi_BC's action; with explore_std, plus
+    noise of that fraction of half the demonstrations' `action_range`, normalised (low, high) per dim),
+    through the evaluator's loop; their transitions, normalised. The reward is the policy's own (the paper's -1 a
+    step until success, or the env's with reward="dataset"). With her_k, each transition is followed by its her_k
+    relabelled copies (`relabelled`)."""
     from vins_lerobot.data.features import observation_batch
-    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
+    from vins_lerobot.eval.rollout import run_episodes
 
     c = policy.config
     out: dict[str, list] = {k: [] for k in ("s", "s_next", "g", "a", "r", "terminal")}
@@ -266,8 +305,9 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
             achieved.append(np.stack([s[0]["achieved_goal"] for s in steps]))
 
     # A fresh search noise for every batch, reproducible from its seeds.
-    run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs, on_step=record,
-                 reset_seed=seeds[0])
+    actor = (ExploringActor(policy, preprocessor, postprocessor, explore_std, action_range, seeds[0], by_bc)
+             if explore_std > 0 or by_bc else PolicyActor(policy, preprocessor, postprocessor))
+    run_episodes(actor, task, seeds, envs=envs, on_step=record, reset_seed=seeds[0])
     out["imitate"] = [torch.tensor(ended_at_goal)] * task.episode_steps
     block = {k: torch.cat(v) for k, v in out.items()}
     if her_k:
@@ -277,6 +317,27 @@ def collect(policy, preprocessor, postprocessor, task, envs, seeds: list[int],
         block = relabelled(block, np.stack(achieved), her_k, envs[0].unwrapped.compute_reward, normalised_goal,
                            np.random.default_rng(seeds[0]))
     return block
+
+
+class ExploringActor(PolicyActor):
+    """The induced policy's action (`by_bc`: pi_BC's) plus Gaussian noise of `fraction` x half the demonstrations'
+    range of each action dim (`action_range`: normalised low and high), clipped to that range; drawn from `seed`, so
+    a batch of the same seeds gives the same episodes."""
+
+    def __init__(self, policy, preprocessor, postprocessor, fraction: float,
+                 action_range: tuple[torch.Tensor, torch.Tensor] | None, seed: int, by_bc: bool = False):
+        super().__init__(policy, preprocessor, postprocessor)
+        self.fraction, self.action_range, self.by_bc = fraction, action_range, by_bc
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def choose(self, task, envs: list, observations: list, batch: dict) -> torch.Tensor:
+        p = self.policy
+        action = p.bc(p.state(batch), p.goal(batch)) if self.by_bc else super().choose(task, envs, observations, batch)
+        if self.fraction == 0:
+            return action
+        low, high = self.action_range
+        noisy = action + self.fraction * (high - low) / 2 * torch.randn(action.shape, generator=self.generator)
+        return torch.minimum(torch.maximum(noisy, low), high)
 
 
 def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, compute_reward, normalise_goal,
@@ -297,12 +358,14 @@ def relabelled(block: dict[str, torch.Tensor], achieved: np.ndarray, k: int, com
 
 
 def evaluate_now(policy, preprocessor, postprocessor, task, seeds: list[int], envs) -> dict:
-    from vins_lerobot.eval.rollout import PolicyActor, run_episodes
+    """A curve point: the rates on the evaluation seeds, and each episode's outcome (`episodes`, for differences
+    paired by episode)."""
+    from vins_lerobot.eval.rollout import episode_outcomes, run_episodes
 
     records = run_episodes(PolicyActor(policy, preprocessor, postprocessor), task, seeds, envs=envs)
     return {"success_rate": float(np.mean([r.success for r in records])),
             "final_success_rate": float(np.mean([r.final_success for r in records])),
-            "mean_return": float(np.mean([r.episode_return for r in records]))}
+            "mean_return": float(np.mean([r.episode_return for r in records])), "episodes": episode_outcomes(records)}
 
 
 def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
@@ -313,7 +376,7 @@ def write_curve(output_dir: Path, curve: list[dict], title: str) -> None:
     import matplotlib.pyplot as plt
 
     csv_path, png_path = output_dir / "learning_curve.csv", output_dir / "learning_curve.png"
-    write_csv(csv_path, curve)
+    write_csv(csv_path, [{k: v for k, v in row.items() if k != "episodes"} for row in curve])
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([r["env_steps"] for r in curve], [100 * r["success_rate"] for r in curve], marker="o")
     ax.set_xlabel("env steps")
@@ -398,6 +461,17 @@ def make_optimizer(policy, train_bc: bool = False, train_value: bool = True):
     return torch.optim.Adam(groups)
 
 
+def start_overrides(cfg: RLConfig) -> dict:
+    """The offline checkpoint's config fields the agent acts with: Algorithm 3 acts by the search whatever VINS chose
+    (with --search checkpoint, as VINS chose), around a = 0 with alpha 1 unless around BC."""
+    overrides = {"use_bc_prior": cfg.around_bc, **({"search": "on"} if cfg.search == "on" else {})}
+    if cfg.alpha is not None or not cfg.around_bc:
+        overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
+    if cfg.gamma is not None:
+        overrides["gamma"] = cfg.gamma
+    return overrides
+
+
 def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     """Run (or resume) VINS+RL into cfg.output_dir; returns the learning curve and throughput."""
     from lerobot.datasets.utils import load_info
@@ -414,14 +488,9 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     if resuming:
         policy, pre, post = load_policy(last / "pretrained_model")
     else:
-        overrides = {"use_bc_prior": cfg.around_bc, "search": "on"}  # Algorithm 3 acts by the search, whatever VINS chose
-        if cfg.alpha is not None or not cfg.around_bc:
-            overrides["alpha"] = 1.0 if cfg.alpha is None else cfg.alpha
-        if cfg.gamma is not None:
-            overrides["gamma"] = cfg.gamma
-        policy, pre, post = load_policy(cfg.policy_path, overrides)
+        policy, pre, post = load_policy(cfg.policy_path, start_overrides(cfg))
         torch.manual_seed(cfg.seed)
-    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes, train_value=not cfg.freeze_value)
+    optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes or cfg.bc_on_demos, train_value=not cfg.freeze_value)
     if resuming:
         step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps * (1 + cfg.her_k), log,
                                                       done=lambda step: step * (1 + cfg.her_k))
@@ -431,10 +500,12 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps * (1 + cfg.her_k), demos["s"].shape[1], demos["g"].shape[1],
                               demos["a"].shape[1])
         buffer.add(**demos)
-    if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0:
-        demo_returns = (demo_transitions(policy, pre, root) if resuming else demos)["mc_return"]
-    else:
-        demo_returns = None
+    needs_demos = cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 or cfg.explore_std > 0
+    if needs_demos and resuming:
+        demos = demo_transitions(policy, pre, root)
+    demo_returns = demos["mc_return"] if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 else None
+    action_range = action_range_of(demos) if cfg.explore_std > 0 else None
+    by_bc = cfg.collect_with == "bc"
     v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
@@ -458,10 +529,11 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
             for i in range(0, cfg.n_collect, cfg.n_envs * task.episode_steps):
                 first = (step + i) // task.episode_steps
                 buffer.add(**collect(policy, pre, post, task, envs, collect_seeds[first:first + cfg.n_envs],
-                                     cfg.bootstrap_time_limit, cfg.her_k))
+                                     cfg.bootstrap_time_limit, cfg.her_k, cfg.explore_std, action_range, by_bc))
             collect_s += time.perf_counter() - start
             start = time.perf_counter()
-            imitate = buffer.imitation_indices() if cfg.bc_on_successes else None
+            imitate = (buffer.imitation_indices() if cfg.bc_on_successes
+                       else torch.arange(n_demo_frames) if cfg.bc_on_demos else None)
             for _ in range(cfg.n_inner):
                 demo_batch = buffer.sample(cfg.batch_size, end=n_demo_frames) if on_demos else None
                 if demo_returns is not None:
