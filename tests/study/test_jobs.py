@@ -198,7 +198,7 @@ def test_a_job_without_its_dataset_fails_cleanly_instead_of_asking_the_hub(tmp_p
     # A flag the chosen part does not read is refused, never silently ignored.
     (["rl", "--trials", "50"], "--trials has no effect with `reproduce.py rl` (only tables, peers, metaworld, foreign"
                                   " read it)"),
-    (["rl", "--tables_only"], "--tables_only has no effect with `reproduce.py rl`"),
+    (["rl", "--regimes", "clean"], "--regimes has no effect with `reproduce.py rl`"),
     (["curves", "--rl"], "--rl has no effect with `reproduce.py curves`: run one part at a time"),
     (["--rl_env_steps", "1000"], "--rl_env_steps has no effect with `reproduce.py tables`"),
     (["tables", "--bogus", "3"], "unrecognized arguments: --bogus 3"),
