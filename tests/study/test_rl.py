@@ -64,8 +64,11 @@ def test_each_row_s_change_from_its_start_is_paired_by_seed_and_episode(tmp_path
                    "no detectable difference", "+0.0 [+0.0, +0.0]", "no detectable difference")
 
 
+METHODS = ["vins_rl", "vins_rl_self_imitation", "vins_rl_model_only", "vins_rl_paper", "vins_rl_own_successes", "rlpd"]
+
+
 @pytest.mark.slow
-def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path):
+def test_reproduce_rl_runs_its_methods_and_writes_the_table_and_curves(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
@@ -74,17 +77,17 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     args = [sys.executable, str(root / "pipelines/reproduce.py"), "rl", "--out", str(tmp_path), "--seeds", "1", "--rl_demos", "3",
             "--rl_env_steps", "100", "--rl_eval_freq", "100", "--rl_eval_episodes", "2", "--workers", "1",
             "--rl_set", "n_collect=100", "--rl_set", "n_inner=5", "--rl_set", "n_envs=2", "--rl_set", "bc_steps=5",
-            "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32"]
+            "--rl_set", "learning_starts=50", "--rl_set", "offline_steps=20", "--rl_set", "batch_size=32",
+            "--rl_tasks", "push", "--rl_methods", *METHODS]  # one of each kind of row: the others are train_rl's tests
     result = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "24 RL jobs, 0 already done" in result.stdout
+    assert "6 RL jobs, 0 already done" in result.stdout
     table = (tmp_path / "rl_table.md").read_text()
-    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL + HER goal relabelling",
-                   "VINS+RL, V frozen (M learns)", "VINS+RL, the paper's Algorithm 3", "SAC + HER",
-                   "SAC + HER + demos + BC", "RLPD-style SAC (LeRobot)", "VINS+RL, self-imitation of BC's own successes",
-                   "VINS+RL, self-imitation w/o exploration noise", "VINS+RL, BC trained on the demonstrations alone",
-                   "VINS+RL from the default, V frozen (M learns)"):
+    for method in ("VINS+RL", "VINS+RL + BC self-imitation", "VINS+RL, V frozen (M learns)",
+                   "VINS+RL, the paper's Algorithm 3", "RLPD-style SAC (LeRobot)",
+                   "VINS+RL, self-imitation of BC's own successes"):
         assert has_row(table, method, "1")
+    assert not any(r[0] == "SAC + HER" for r in rows(table))  # a method not asked for gets no row
     assert (tmp_path / "rl_curves.png").is_file()
     import json
 
@@ -97,7 +100,7 @@ def test_reproduce_rl_runs_every_method_and_writes_the_table_and_curves(tmp_path
     start = json.loads((tmp_path / "rl/runs/push/offline_vins/seed0.finished.json").read_text())
     assert start["steps"] == 20 and start["checkpoint"] == "last"
     again = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert again.returncode == 0 and "24 RL jobs, 24 already done" in again.stdout
+    assert again.returncode == 0 and "6 RL jobs, 6 already done" in again.stdout
     # A VINS+RL result of another variant is refused, not mixed into the table, and nothing is touched.
     path = tmp_path / "rl/raw/push/vins_rl/seed0.json"
     r = json.loads(path.read_text())
