@@ -328,7 +328,7 @@ def test_a_run_with_her_stores_the_relabelled_copies(trained_checkpoints, tmp_pa
                                   "partial_last_stage", "bootstrap_without_discount", "negative_ns_mu", "gamma_above_1",
                                   "unknown_ns_anchor", "clip_without_discount", "self_imitation_around_zero",
                                   "negative_her_k", "frozen_value_with_td_options"])
-def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
+def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path, capsys):
     out = tmp_path / "out"
     path, extra, message = {
         "bc_checkpoint": (trained_checkpoints["bc"], [], "starts from a vins checkpoint"),
@@ -348,10 +348,27 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path):
                                                                        "--bootstrap_time_limit", "--clip_targets"],
                                          "so --gamma, --bootstrap_time_limit, --clip_targets (which only train V)"),
     }[case]
-    result = train_rl(path, out, *extra)
-    assert result.returncode == 2, result.stderr[-2000:]
-    assert message in result.stderr.strip().splitlines()[-1]
+    if case in ("bc_checkpoint", "not_a_checkpoint"):  # a whole process: its exit status and last line
+        result = train_rl(path, out, *extra)
+        returncode, stderr = result.returncode, result.stderr
+    else:  # the CLI's own main, in this process: the same parsing and checks without a new interpreter's imports
+        returncode, stderr = train_rl_in_process(path, out, *extra, capsys=capsys)
+    assert returncode == 2, stderr[-2000:]
+    assert message in stderr.strip().splitlines()[-1]
     assert not out.exists()
+
+
+def train_rl_in_process(policy_path, out, *extra, capsys) -> tuple[int, str]:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("train_rl_cli", ROOT / "pipelines/train_rl.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    try:
+        returncode = cli.main(["--policy.path", str(policy_path), "--output_dir", str(out), *SMALL, *extra])
+    except SystemExit as e:  # argparse's refusals
+        returncode = e.code
+    return returncode, capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("options", "message"), [

@@ -491,18 +491,15 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         policy, pre, post = load_policy(cfg.policy_path, start_overrides(cfg))
         torch.manual_seed(cfg.seed)
     optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes or cfg.bc_on_demos, train_value=not cfg.freeze_value)
+    demos = demo_transitions(policy, pre, root)  # the buffer's first frames, V's anchors and the action range
     if resuming:
         step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps * (1 + cfg.her_k), log,
                                                       done=lambda step: step * (1 + cfg.her_k))
     else:
         step, curve = 0, []
-        demos = demo_transitions(policy, pre, root)
         buffer = ReplayBuffer(len(demos["s"]) + cfg.env_steps * (1 + cfg.her_k), demos["s"].shape[1], demos["g"].shape[1],
                               demos["a"].shape[1])
         buffer.add(**demos)
-    needs_demos = cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 or cfg.explore_std > 0
-    if needs_demos and resuming:
-        demos = demo_transitions(policy, pre, root)
     demo_returns = demos["mc_return"] if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 else None
     action_range = action_range_of(demos) if cfg.explore_std > 0 else None
     by_bc = cfg.collect_with == "bc"
