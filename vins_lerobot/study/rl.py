@@ -222,35 +222,29 @@ def run_rl_job(job: RLJob) -> dict:
     from vins_lerobot.seeds import evaluation_seeds
 
     tic = time.perf_counter()
-    data = start_data(job)
+    data, run_dir = start_data(job), job_dir(job, job.method)
     if job.method in VINS_RL_VARIANTS:
-        run_dir = job_dir(job, job.method)
         if not (run_dir / "checkpoints" / "last").is_dir():
             shutil.rmtree(run_dir, ignore_errors=True)  # killed before its first checkpoint: start over
         cfg = RLConfig(**VINS_RL_VARIANTS[job.method], policy_path=vins_checkpoint(job), task=job.task, env_steps=job.env_steps,
                        eval_freq=job.eval_freq, eval_episodes=job.eval_episodes, seed=job.seed, dataset_root=data,
                        output_dir=run_dir, **stages(job))
         result = train_rl(cfg, progress=False, log=lambda *_: None)  # resumes a killed job from its checkpoint
-        curve = result["curve"]
     elif job.method == "rlpd":
         from vins_lerobot.rl.rlpd import RLPDConfig, train_rlpd
 
-        run_dir = job_dir(job, job.method)
         cfg = RLPDConfig(data, run_dir, task=job.task, env_steps=job.env_steps, eval_freq=job.eval_freq,
                          eval_episodes=job.eval_episodes, seed=job.seed,
                          **{k: v for k, v in job.extra.items() if k in RLPD_EXTRA})
         result = train_rlpd(cfg, log=lambda *_: None)  # resumes a killed job from its checkpoint
-        curve = result["curve"]
     else:
         seeds = evaluation_seeds(job.eval_episodes, dataset_seeds(data))  # the same seeds as train_rl's
         cfg = BaselineConfig(job.method, env_steps=job.env_steps, eval_freq=job.eval_freq,
                              eval_episodes=job.eval_episodes, seed=job.seed,
                              **{k: v for k, v in job.extra.items() if k in ("bc_steps", "learning_starts")})
-        run_dir = job_dir(job, job.method)
         result = run_baseline(cfg, get_task(job.task), data, seeds, run_dir)  # resumes a killed job
-        curve = result["curve"]
     # This run's wall time, evaluations included (a resumed job's: since it resumed)
-    out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": curve,
+    out = {"job": {k: v for k, v in asdict(job).items() if k != "root"}, "curve": result["curve"],
            "seconds": time.perf_counter() - tic}
     if job.method in VINS_RL_VARIANTS:
         out["options"], out["start"] = VINS_RL_VARIANTS[job.method], start_fields(job)
