@@ -211,21 +211,16 @@ def policy_config(path: str | Path, overrides: dict | None = None):
     """The checkpoint's policy config with eval-time `overrides`, checked by the config's own rules (a ValueError
     naming the option) without loading any weights."""
     import dataclasses
-    import tempfile
 
+    import draccus
     from lerobot.configs.policies import PreTrainedConfig
 
     import vins_lerobot.policies  # noqa: F401
     from vins_lerobot.policies.common import upgraded_config
 
-    saved = read_json(Path(path) / "config.json")
-    upgraded = upgraded_config(saved)
-    if upgraded == saved:
-        config = PreTrainedConfig.from_pretrained(path)
-    else:  # an older checkpoint's fields: decoded from today's spelling of them, the checkpoint left as it is
-        with tempfile.TemporaryDirectory() as tmp:
-            (Path(tmp) / "config.json").write_text(json.dumps(upgraded))
-            config = PreTrainedConfig.from_pretrained(tmp)
+    # Decoded as PreTrainedConfig.from_pretrained decodes it, without its two draccus parses (each builds an argparse
+    # help from every field's source: about 3 s a load); an older checkpoint's fields from today's spelling of them.
+    config = draccus.decode(PreTrainedConfig, upgraded_config(read_json(Path(path) / "config.json")))
     for key in overrides or {}:
         if not any(f.name == key for f in dataclasses.fields(config)):
             raise ValueError(f"a {config.type} policy has no option '{key}'")
