@@ -330,8 +330,9 @@ PARTS = {  # subcommand -> (what it runs, the flags it reads besides the shared 
                   ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps", "eval_freq",
                    "eval_episodes")),
     "foreign": ("BC and VINS with no policy flags and no env on the Meta-World demonstrations saved as a user would"
-                " write them (generic names, stopping at success; --seeds 3, --trials 50; results/foreign.md)",
-                ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials")),
+                " write them (generic names, stopping at success; --seeds 3, --trials 50, --steps 5000;"
+                " results/foreign.md)",
+                ("metaworld_tasks", "regimes", "tables_only", "seeds", "trials", "steps")),
     "all": ("every part above in turn, each with its defaults", ()),
 }
 LEGACY_FLAGS = {"--rl": "rl", "--curves": "curves", "--peers": "peers", "--metaworld": "metaworld"}
@@ -425,21 +426,32 @@ def part_of(a, sub, part: str) -> Part:
 
 
 def foreign_part(a, p) -> Part:
-    from vins_lerobot.study.foreign import make_foreign_datasets, plan_foreign, run_foreign_job, write_foreign
+    from vins_lerobot.study.foreign import (
+        FOREIGN_STEPS,
+        make_foreign_datasets,
+        plan_foreign,
+        run_foreign_job,
+        stale_foreign_results,
+        write_foreign,
+    )
     from vins_lerobot.study.jobs import git_commit
     from vins_lerobot.study.settings import REGIMES
 
     tasks = metaworld_tasks(a, p)
     seeds = 3 if a.seeds is None else a.seeds
     trials = 50 if a.trials is None else a.trials
+    steps = FOREIGN_STEPS if a.steps is None else a.steps
     if seeds < 2 or trials < 1:
         p.error(f"--seeds {seeds} --trials {trials}: a 95% interval over training seeds needs --seeds >= 2 and"
                 " --trials >= 1")
+    if steps < 1:
+        p.error(f"--steps must be positive, got {steps}")
     work, out = (a.work_dir or a.out), a.out
-    jobs = plan_foreign(work / "foreign", work / "metaworld", tasks, a.regimes, seeds, trials)
+    jobs = plan_foreign(work / "foreign", work / "metaworld", tasks, a.regimes, seeds, trials, steps)
     # The table covers every task and regime with results, whichever this run ran.
     shown_tasks, shown_regimes = study_tasks_and(tasks), tuple(REGIMES)
-    whole_plan = plan_foreign(work / "foreign", work / "metaworld", shown_tasks, list(shown_regimes), seeds, trials)
+    whole_plan = plan_foreign(work / "foreign", work / "metaworld", shown_tasks, list(shown_regimes), seeds, trials,
+                              steps)
 
     def write(start: float) -> list[Path]:
         finished = [json.loads(j.result_path.read_text()) for j in whole_plan if j.result_path.exists()]
@@ -458,6 +470,7 @@ def foreign_part(a, p) -> Part:
 
     return Part("foreign-dataset ", jobs, run_foreign_job, lambda j: not j.result_path.exists(),
                 lambda: make_foreign_datasets(jobs), write, (work / "foreign" / "raw", out / "foreign" / "raw"),
+                stale=lambda: stale_line(stale_foreign_results(whole_plan), "results of other --trials or --steps"),
                 tables_only=a.tables_only,
                 report=lambda r: ", ".join(f"{m} {s['success_rate']:.0%}" for m, s in r["methods"].items())
                 + (" (the search)" if r.get("search", {}).get("search_chosen") else ""))

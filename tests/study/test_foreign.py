@@ -50,7 +50,8 @@ def test_the_foreign_copy_has_generic_names_no_provenance_and_stops_at_success(r
 @pytest.mark.slow
 def test_cli_trains_bc_and_vins_with_no_flags_and_writes_the_table(tmp_path):
     args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "foreign", "--metaworld_tasks", "reach-v3",
-            "--regimes", "noisy", "--seeds", "2", "--trials", "2", "--workers", "2", "--out", str(tmp_path / "out")]
+            "--regimes", "noisy", "--seeds", "2", "--trials", "2", "--steps", "20", "--workers", "2", "--out",
+            str(tmp_path / "out")]
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-3000:]
     table = (tmp_path / "out/foreign.md").read_text()
@@ -60,6 +61,7 @@ def test_cli_trains_bc_and_vins_with_no_flags_and_writes_the_table(tmp_path):
     assert config["search"] == "auto" and config["search_reason"] == vins["search"]["search_reason"]
     assert config["search_reason"].startswith("held-out demonstrations (2 episodes")  # no env: held-out episodes
     assert config["state_names"][0] == "observation.state[0]"
+    assert vins["job"]["steps"] == 20 and "for 20 steps" in table
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "4 foreign-dataset jobs, 4 already done" in again.stdout
     other_regime = [*args[:args.index("--regimes") + 1], "clean", *args[args.index("--seeds"):], "--tables_only"]
@@ -67,3 +69,10 @@ def test_cli_trains_bc_and_vins_with_no_flags_and_writes_the_table(tmp_path):
     assert rewritten.returncode == 0, rewritten.stderr[-3000:]
     kept = (tmp_path / "out/foreign.md").read_text()  # a run of one regime keeps the other's table
     assert has_row(kept, "reach-v3", "2 x 2") and "No finished clean jobs yet." in kept
+    # Results of other training steps are refused before any work, never mixed into one table.
+    stamp = (tmp_path / "out/foreign/raw/foreign_reach-v3_noisy/bc/seed0.json").stat().st_mtime_ns
+    other_steps = [*args[:args.index("--steps") + 1], "30", *args[args.index("--steps") + 2:]]
+    refused = subprocess.run(other_steps, capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert "holds results of other --trials or --steps" in refused.stderr.strip().splitlines()[-1]
+    assert (tmp_path / "out/foreign/raw/foreign_reach-v3_noisy/bc/seed0.json").stat().st_mtime_ns == stamp

@@ -123,10 +123,20 @@ class ForeignJob:
 
 
 def plan_foreign(root: Path, source_root: Path, tasks: list[str], regimes: list[str], seeds: int,
-                 trials: int = 50) -> list[ForeignJob]:
+                 trials: int = 50, steps: int = FOREIGN_STEPS) -> list[ForeignJob]:
     """BC and VINS, seed by seed, every task, clean first."""
-    return [ForeignJob(f"{FAMILY}/{task}", regime, variant, seed, str(root), str(source_root), trials)
+    return [ForeignJob(f"{FAMILY}/{task}", regime, variant, seed, str(root), str(source_root), trials, steps)
             for regime in regimes for seed in range(seeds) for task in tasks for variant in FOREIGN_TYPES]
+
+
+def stale_foreign_results(jobs: list[ForeignJob]) -> list[Path]:
+    """Finished results made with other evaluation episodes or training steps than their job's (a table would mix
+    the two)."""
+    def made_otherwise(job: ForeignJob) -> bool:
+        recorded = json.loads(job.result_path.read_text())["job"]
+        return (recorded.get("trials"), recorded.get("steps")) != (job.trials, job.steps)
+
+    return [job.result_path for job in jobs if job.result_path.exists() and made_otherwise(job)]
 
 
 def make_foreign_datasets(jobs: list[ForeignJob]) -> None:
