@@ -50,7 +50,7 @@ def test_the_foreign_copy_has_generic_names_no_provenance_and_stops_at_success(r
 @pytest.mark.slow
 def test_cli_trains_bc_and_vins_with_no_flags_and_writes_the_table(tmp_path):
     args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "foreign", "--metaworld_tasks", "reach-v3",
-            "--regimes", "noisy", "--seeds", "2", "--trials", "2", "--steps", "20", "--workers", "2", "--out",
+            "--regimes", "noisy", "--seeds", "2", "--trials", "2", "--steps", "20", "--workers", "1", "--out",
             str(tmp_path / "out")]
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-3000:]

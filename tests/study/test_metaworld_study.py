@@ -92,7 +92,7 @@ def test_mean_over_tasks_is_the_mean_of_their_differences_and_its_interval_cover
 def test_cli_trains_evaluates_resumes_and_writes_the_table(tmp_path):
     args = [sys.executable, str(ROOT / "pipelines/reproduce.py"), "metaworld", "--metaworld_tasks", "reach-v3",
             "--regimes", "clean", "--seeds", "2", "--trials", "2", "--steps", "10", "--eval_freq", "10",
-            "--eval_episodes", "1", "--workers", "2", "--out", str(tmp_path / "out")]
+            "--eval_episodes", "1", "--workers", "1", "--out", str(tmp_path / "out")]
     first = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-3000:]
     table = (tmp_path / "out/metaworld.md").read_text()
