@@ -284,8 +284,9 @@ def flag_specs() -> dict[str, tuple[tuple, dict]]:
         "rl_eval_freq": (("--rl_eval_freq",), dict(type=int, default=10_000)),
         "rl_eval_episodes": (("--rl_eval_episodes",), dict(type=int, default=200)),
         "rl_methods": (("--rl_methods",), dict(nargs="+", default=None, metavar="METHOD",
-                                               help="a subset of vins_rl vins_rl_self_imitation vins_rl_her"
-                                                    " vins_rl_model_only vins_rl_paper sac_her sac_her_demos rlpd (default: all eight)")),
+                                               help="a subset of RL_METHODS' names (vins_lerobot/study/rl.py:"
+                                                    " vins_rl, vins_rl_own_successes, ..., sac_her, rlpd; default:"
+                                                    " all; an unknown one is refused with the list)")),
         "rl_baseline_env_steps": (("--rl_baseline_env_steps",), dict(
             type=int, default=None, help="env steps of the SAC rows (default: 300,000 with the default --rl_env_steps,"
                                          " else --rl_env_steps)")),

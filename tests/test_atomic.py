@@ -2,6 +2,7 @@
 
 import pytest
 
+from tests.pipeline_modules import pipeline
 from vins_lerobot.atomic import write_text, writing, writing_folder
 
 
@@ -78,7 +79,6 @@ def test_a_waiting_lock_takes_over_when_the_holder_ends(tmp_path):
 
 
 def test_no_run_writes_into_the_filesystem_root_or_replaces_the_folder_it_runs_in(tmp_path, monkeypatch):
-    import importlib.util
     from pathlib import Path
 
     from vins_lerobot.eval.evaluate import EvalError
@@ -87,10 +87,7 @@ def test_no_run_writes_into_the_filesystem_root_or_replaces_the_folder_it_runs_i
     with pytest.raises(Busy, match="^--output_dir=/ is the filesystem root, which no run writes into"):
         with exclusive(Path("/"), "--output_dir"):
             pass
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location("evaluate_cli", root / "pipelines" / "evaluate.py")
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = pipeline("evaluate")
     (tmp_path / "sub").mkdir()
     monkeypatch.chdir(tmp_path / "sub")
     for out in (Path("."), tmp_path):  # the folder it runs in, or one holding it

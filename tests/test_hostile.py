@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.pipeline_modules import pipeline
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -272,21 +274,13 @@ CASES = [
 ]
 
 
-_PIPELINES: dict = {}
-
-
 def run_in_process(name: str, args: list[str], monkeypatch, capsys) -> tuple[int, str]:
     """The CLI's main() with `args`, in this process (no interpreter and torch start per case): its exit code
     and stderr. An exception it does not turn into an exit code propagates, failing the test as a traceback would."""
-    import importlib.util
     import logging
     import signal
 
-    if name not in _PIPELINES:
-        spec = importlib.util.spec_from_file_location(f"pipeline_{name}", ROOT / "pipelines" / f"{name}.py")
-        _PIPELINES[name] = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(_PIPELINES[name])
-    main = _PIPELINES[name].main
+    main = pipeline(name).main
     monkeypatch.setattr(sys, "argv", [f"{name}.py", *args])
     handlers, signals = list(logging.root.handlers), {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.pipeline_modules import pipeline
 from vins_lerobot.data.demos import dataset_seeds
 from vins_lerobot.envs.fetch import make_env
 from vins_lerobot.envs.tasks import get_task
@@ -168,11 +169,8 @@ def test_stock_lerobot_eval_runs_our_env(trained_checkpoints, tmp_path):
 
 
 def test_policy_field_flags_read_json_values_and_lists_of_bare_words_and_set_is_their_old_spelling(capsys):
-    import importlib.util
 
-    spec = importlib.util.spec_from_file_location("evaluate_cli", ROOT / "pipelines/evaluate.py")
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = pipeline("evaluate")
     overrides = {}
     take = cli.policy_override(overrides)
     assert take("policy.alpha", "1") and take("policy.search_action_names", '["dx","dy"]')

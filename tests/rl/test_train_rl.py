@@ -13,6 +13,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from tests.pipeline_modules import pipeline
 from vins_lerobot.rl.buffer import ReplayBuffer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -359,11 +360,8 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path, 
 
 
 def train_rl_in_process(policy_path, out, *extra, capsys) -> tuple[int, str]:
-    import importlib.util
 
-    spec = importlib.util.spec_from_file_location("train_rl_cli", ROOT / "pipelines/train_rl.py")
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = pipeline("train_rl")
     try:
         returncode = cli.main(["--policy.path", str(policy_path), "--output_dir", str(out), *SMALL, *extra])
     except SystemExit as e:  # argparse's refusals

@@ -10,6 +10,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from tests.pipeline_modules import pipeline
 from vins_lerobot.training.in_memory import episode_offsets, train
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -101,15 +102,12 @@ def test_the_last_good_checkpoint_is_named_and_linked(push_demos, train_config, 
 
 
 def test_a_resume_refuses_another_dataset_naming_both_and_takes_a_copy_of_its_own(push_demos, train_config, tmp_path):
-    import importlib.util
     import shutil
 
     from vins_lerobot.checkpoints import CheckpointError
     from vins_lerobot.data.demos import DemoConfig, make_demos
 
-    spec = importlib.util.spec_from_file_location("train_cli", ROOT / "pipelines" / "train.py")
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = pipeline("train")
     train(train_config("bc", push_demos.out, tmp_path / "run", steps=2), progress=False)
     other = make_demos(DemoConfig(task="push", n=2, seed=11, out=tmp_path / "other"), progress=False).out
     copy = shutil.copytree(push_demos.out, tmp_path / "copy")
@@ -127,13 +125,10 @@ def test_a_resume_refuses_another_dataset_naming_both_and_takes_a_copy_of_its_ow
 
 
 def test_a_resume_names_a_missing_output_dir_and_another_policy_type(push_demos, train_config, tmp_path):
-    import importlib.util
 
     from vins_lerobot.checkpoints import CheckpointError
 
-    spec = importlib.util.spec_from_file_location("train_cli", ROOT / "pipelines" / "train.py")
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = pipeline("train")
     with pytest.raises(CheckpointError, match="^--resume=true continues the run in --output_dir: pass --output_dir="):
         cli.with_defaults(["--resume=true", f"--dataset.root={push_demos.out}"])
     train(train_config("vins", push_demos.out, tmp_path / "run", steps=2), progress=False)
