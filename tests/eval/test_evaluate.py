@@ -169,7 +169,6 @@ def test_stock_lerobot_eval_runs_our_env(trained_checkpoints, tmp_path):
 
 
 def test_policy_field_flags_read_json_values_and_lists_of_bare_words_and_set_is_their_old_spelling(capsys):
-
     cli = pipeline("evaluate")
     overrides = {}
     take = cli.policy_override(overrides)

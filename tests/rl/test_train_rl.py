@@ -360,7 +360,6 @@ def test_bad_input_exits_2_before_any_work(case, trained_checkpoints, tmp_path, 
 
 
 def train_rl_in_process(policy_path, out, *extra, capsys) -> tuple[int, str]:
-
     cli = pipeline("train_rl")
     try:
         returncode = cli.main(["--policy.path", str(policy_path), "--output_dir", str(out), *SMALL, *extra])
