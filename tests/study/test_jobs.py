@@ -291,7 +291,7 @@ def test_a_search_kept_without_confirmation_makes_a_vins_result_retrain(tmp_path
     assert result(True, f"{reason}: the search", [kept]) is None  # kept by one set of episodes alone
     assert result(False, f"{reason}: BC's action", [refused, {**refused, "step": 10}])  # refused at every step
     assert result(False, f"{reason}: BC's action", [kept, {**refused, "step": 10}]) is None  # kept at another step
-    assert result(False, f"{reason}: BC's action", None) is None  # which steps kept it is unknown
+    assert result(False, f"{reason}: BC's action", None)  # its run folder gone (a clone): kept as its study kept it
     assert result(False, "held-out demonstrations (2 episodes ...): BC's action", None)  # no env, no validation
     job.result_path.write_text(json.dumps({"methods": {}, "search": {"search": "auto", "search_chosen": False,
                                                                       "search_reason": f"{reason}: BC's action",
@@ -347,6 +347,8 @@ def test_a_result_trained_on_another_dataset_than_the_one_on_disk_reruns_and_lea
     make_study_datasets(tmp_path / "again", [("push", 2)], ["clean"])
     assert dataset_fingerprint(dataset_path(tmp_path / "again", "push", 2, "clean")) == ours  # a fresh clone's too
     stats = json.loads((copy / "meta" / "stats.json").read_text())
+    (copy / "meta" / "stats.json").write_text(json.dumps(dict(reversed(stats.items()))))
+    assert dataset_fingerprint(copy) == ours  # stats.json's key order changes from one process to the next
     stats["action"]["mean"][0] += 1e-3  # other demonstrations
     (copy / "meta" / "stats.json").write_text(json.dumps(stats))
     theirs = dataset_fingerprint(copy)
@@ -360,5 +362,6 @@ def test_a_result_trained_on_another_dataset_than_the_one_on_disk_reruns_and_lea
 
     assert finished_result(write(0, ours))
     assert finished_result(write(1, None))  # recorded none: kept
+    assert finished_result(write(1, "1d0d23e0b84e"))  # a hash of stats.json's bytes, which decides nothing: kept
     assert finished_result(write(2, theirs)) is None  # trained on other demonstrations: reruns
     assert sorted(r["job"]["seed"] for r in current_results(tmp_path)) == [0, 1]

@@ -73,8 +73,13 @@ def dataset_fingerprint(root: Path) -> str | None:
     if not info.is_file() and not stats.is_file():
         return None
     features = json.loads(info.read_text()).get("features", {}) if info.is_file() else {}
-    content = json.dumps(features, sort_keys=True).encode() + (stats.read_bytes() if stats.is_file() else b"")
-    return hashlib.sha256(content).hexdigest()
+    # Sorted: LeRobot writes stats.json's keys in an order that changes from one process to the next.
+    content = json.dumps([features, json.loads(stats.read_text()) if stats.is_file() else None], sort_keys=True)
+    return FINGERPRINT_SCHEME + hashlib.sha256(content.encode()).hexdigest()
+
+
+# Marks today's fingerprints: one without it hashed stats.json's bytes, whose key order varies, so it decides nothing.
+FINGERPRINT_SCHEME = "sorted-sha256:"
 
 
 def dataset_env_id(root: Path) -> str | None:

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from vins_lerobot.atomic import write_json
-from vins_lerobot.data.check import dataset_fingerprint
+from vins_lerobot.data.check import FINGERPRINT_SCHEME, dataset_fingerprint
 from vins_lerobot.data.demos import DemoConfig, make_demos
 from vins_lerobot.study.records import evaluate_methods, method_overrides
 from vins_lerobot.study.settings import (
@@ -290,7 +290,7 @@ def is_current(job: Job, result: dict) -> bool:
 def trained_on_another_dataset(job: Job, result: dict) -> bool:
     """The result records the fingerprint of a dataset other than the job's on disk (none there: no verdict)."""
     recorded = result.get("dataset_fingerprint")
-    if recorded is None or job.variant == "expert":
+    if recorded is None or not recorded.startswith(FINGERPRINT_SCHEME) or job.variant == "expert":
         return False
     today = dataset_fingerprint(dataset_path(Path(job.root), job.task, job.n_demos, job.regime))
     return today is not None and today != recorded
@@ -322,8 +322,8 @@ def kept_an_unconfirmed_search(job: Job, result: dict) -> bool:
     from vins_lerobot.eval.learning_curve import CURVE_CSV, read_curve
 
     curve = job.run_dir / CURVE_CSV
-    if not curve.is_file():
-        return True  # the curve that says which steps kept the search is gone: train again
+    if not curve.is_file():  # run folders stay out of git: a clone keeps the results its study kept with their curves
+        return False
     return any(r.get("search_chosen") == 1.0 and "confirm_gain" not in r for r in read_curve(curve))
 
 
