@@ -65,6 +65,28 @@ def test_a_signal_inside_an_import_under_redirect_stderr_that_runs_a_helper_ends
     assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr
 
 
+@pytest.mark.parametrize("ends", ["refused", "returns 1"])
+def test_an_error_a_library_makes_of_a_signal_ends_as_interrupted_not_as_bad_input(ends):
+    # What torch does with a Ctrl-C inside a tensor's construction: a bare except, then an error of its own.
+    script = ("import os, signal, sys\n"
+              "from vins_lerobot.cli import refused, run_cli\n"
+              "def load():\n"
+              "    try:\n"
+              "        os.kill(os.getpid(), signal.SIGINT)\n"
+              "    except BaseException:\n"
+              "        raise ValueError('could not determine the shape of object type') from None\n"
+              "def main():\n"
+              "    try:\n"
+              "        load()\n"
+              "    except ValueError as e:\n"
+              f"        return {'refused(str(e))' if ends == 'refused' else '1'}\n"
+              "    return 0\n"
+              "sys.exit(run_cli(main, 'nothing was written'))\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 130, done.stderr
+    assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr
+
+
 @pytest.mark.parametrize("how", ["kernel", "safetensors"])
 def test_a_disk_that_fills_up_while_a_stage_writes_ends_in_one_line_naming_the_path(tmp_path, monkeypatch, capsys, how):
     # the kernel's ENOSPC and safetensors' wording of it are both a full disk

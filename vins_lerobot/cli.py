@@ -110,7 +110,7 @@ def run_cli(main: Callable[[], int], kept: str | Callable[[], str]) -> int:
     signal.signal(signal.SIGTERM, raise_interrupted)
     signal.signal(signal.SIGINT, raise_keyboard_interrupt)
     try:
-        return main()
+        code = main()
     except BaseException as e:
         if isinstance(e, Exception) and not _received and is_disk_full(e):
             line = disk_full_line(e, _output[-1] if _output else None)
@@ -120,6 +120,9 @@ def run_cli(main: Callable[[], int], kept: str | Callable[[], str]) -> int:
         if not isinstance(e, KeyboardInterrupt | Interrupted) and not _received:
             raise
         _exit_interrupted(e.code if isinstance(e, Interrupted) else 128 + _received[-1] if _received else 130)
+    if code and _received:  # a failure after a signal is the signal's doing, however main worded it
+        _exit_interrupted(128 + _received[-1])
+    return code
 
 
 def committed_or(nothing: str, marker: list, depth: int = 1) -> Callable[[], str]:
@@ -204,7 +207,11 @@ def parse_config(cls: type, argv: list[str] | None, description: str, flags: dic
 
 
 def refused(message: str) -> int:
-    """Bad input's one line, as argparse words it (`make_demos.py: error: ...`); the exit status 2."""
+    """Bad input's one line, as argparse words it (`make_demos.py: error: ...`); the exit status 2. After a signal
+    the error is the signal's doing (a library caught the KeyboardInterrupt and raised its own error), so the stage
+    ends as interrupted."""
+    if _received and _kept:
+        _exit_interrupted(128 + _received[-1])
     print(f"{Path(sys.argv[0]).name}: error: {message}", file=sys.stderr)
     return 2
 
