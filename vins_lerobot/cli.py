@@ -14,7 +14,8 @@ from pathlib import Path
 
 
 class Interrupted(BaseException):
-    """SIGTERM, raised where the program is, so `finally` blocks and context managers clean up."""
+    """SIGTERM (or a signal a library turned into an error), raised where the program is, so `finally` blocks and
+    context managers clean up."""
 
     def __init__(self, code: int):
         super().__init__(code)
@@ -209,9 +210,9 @@ def parse_config(cls: type, argv: list[str] | None, description: str, flags: dic
 def refused(message: str) -> int:
     """Bad input's one line, as argparse words it (`make_demos.py: error: ...`); the exit status 2. After a signal
     the error is the signal's doing (a library caught the KeyboardInterrupt and raised its own error), so the stage
-    ends as interrupted."""
+    ends as interrupted (raised, so that `finally` blocks on the way out still clean up)."""
     if _received and _kept:
-        _exit_interrupted(128 + _received[-1])
+        raise Interrupted(128 + _received[-1])
     print(f"{Path(sys.argv[0]).name}: error: {message}", file=sys.stderr)
     return 2
 
