@@ -5,7 +5,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from vins_lerobot.cli import parse_config, refused
+from vins_lerobot.cli import failed, parse_config, refused
 from vins_lerobot.data.demos import (
     PROVENANCE_KEY,
     DemoConfig,
@@ -74,8 +74,7 @@ def main(argv=None) -> int:
     except DemoError as e:
         return refused(str(e))
     except (ExpertFailedError, FileExistsError) as e:  # FileExistsError: another run wrote --out meanwhile
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        return failed(str(e), 1)
     return 0
 
 

@@ -22,7 +22,7 @@ import os
 import sys
 from pathlib import Path
 
-from vins_lerobot.cli import help_text_only_for_help, innermost_message
+from vins_lerobot.cli import failed, help_text_only_for_help, innermost_message
 
 DEFAULTS = {
     "batch_size": "256",
@@ -156,8 +156,7 @@ def main() -> int:
         with exclusive(Path(out), "--output_dir") if out else contextlib.nullcontext():
             return _main()
     except Busy as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return failed(str(e), 2)
 
 
 def _main() -> int:
@@ -174,8 +173,7 @@ def _main() -> int:
     try:
         sys.argv = [sys.argv[0], *with_defaults(sys.argv[1:])]
     except CheckpointError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return failed(str(e), 2)
 
     @parser.wrap()
     def run(cfg: TrainPipelineConfig):
@@ -190,13 +188,11 @@ def _main() -> int:
         with help_text_only_for_help(sys.argv[1:]):
             result = run()
     except (TrainingError, FileExistsError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1
+        return failed(str(e), 2 if not isinstance(e, TrainingError) or "non-finite" not in str(e) else 1)
     except Exception as e:  # draccus (LeRobot's CLI parser) wraps a bad flag's error in its own
         if not type(e).__module__.startswith("draccus"):
             raise
-        print(f"error: {innermost_message(e)}", file=sys.stderr)
-        return 2
+        return failed(innermost_message(e), 2)
     print(f"checkpoints: {result.output_dir.resolve() / 'checkpoints'}")
     if result.best_step is not None:
         print(f"best on validation (the stopping rule): {result.output_dir.resolve() / 'checkpoints' / 'best'}"

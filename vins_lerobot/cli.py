@@ -207,14 +207,19 @@ def parse_config(cls: type, argv: list[str] | None, description: str, flags: dic
         raise SystemExit(refused(str(e))) from None
 
 
-def refused(message: str) -> int:
-    """Bad input's one line, as argparse words it (`make_demos.py: error: ...`); the exit status 2. After a signal
-    the error is the signal's doing (a library caught the KeyboardInterrupt and raised its own error), so the stage
-    ends as interrupted (raised, so that `finally` blocks on the way out still clean up)."""
+def failed(message: str, code: int, prefix: str = "") -> int:
+    """A stage's one error line, `<prefix>error: <message>`, and its exit status. After a signal the error is the
+    signal's doing (a library caught the KeyboardInterrupt and raised its own error), so the stage ends as
+    interrupted (raised, so that `finally` blocks on the way out still clean up)."""
     if _received and _kept:
         raise Interrupted(128 + _received[-1])
-    print(f"{Path(sys.argv[0]).name}: error: {message}", file=sys.stderr)
-    return 2
+    print(f"{prefix}error: {message}", file=sys.stderr)
+    return code
+
+
+def refused(message: str) -> int:
+    """Bad input's one line, as argparse words it (`make_demos.py: error: ...`); the exit status 2."""
+    return failed(message, 2, prefix=f"{Path(sys.argv[0]).name}: ")
 
 
 def _parse_config(cls, argv, description, flags, extra):
