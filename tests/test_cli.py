@@ -44,6 +44,13 @@ def test_the_parser_reads_field_help_only_for_help_and_restores_it():
     assert docstring.get_attribute_docstring is original
 
 
+def assert_ends_interrupted(script: str, code: int) -> None:
+    """`script`, a stage run by run_cli, ends with exit `code` and the one interrupted line."""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == code, done.stderr
+    assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr
+
+
 def test_a_signal_inside_an_import_under_redirect_stderr_that_runs_a_helper_ends_in_one_line(tmp_path):
     # What `import gymnasium_robotics` does at start-up: stderr redirected, and pyGLFW's probe waiting on its pipes.
     (tmp_path / "slow_import.py").write_text(
@@ -60,9 +67,7 @@ def test_a_signal_inside_an_import_under_redirect_stderr_that_runs_a_helper_ends
               "        import slow_import\n"
               "    return 0\n"
               "sys.exit(run_cli(main, 'nothing was written'))\n")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 143, done.stderr
-    assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr
+    assert_ends_interrupted(script, 143)
 
 
 @pytest.mark.parametrize("ends", ["refused", "returns 1"])
@@ -82,9 +87,7 @@ def test_an_error_a_library_makes_of_a_signal_ends_as_interrupted_not_as_bad_inp
               f"        return {'refused(str(e))' if ends == 'refused' else '1'}\n"
               "    return 0\n"
               "sys.exit(run_cli(main, 'nothing was written'))\n")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 130, done.stderr
-    assert done.stderr.strip().splitlines() == ["interrupted: nothing was written"], done.stderr
+    assert_ends_interrupted(script, 130)
 
 
 @pytest.mark.parametrize("how", ["kernel", "safetensors"])
