@@ -129,6 +129,34 @@ def test_an_update_with_ns_adds_l_ns_on_demonstration_states(trained_checkpoints
     assert not all(torch.equal(a, b) for a, b in zip(bc_before, policy.bc.parameters(), strict=True))  # pi_BC stepped
 
 
+def test_m_can_learn_on_the_dims_v_reads_and_by_v_s_score_of_its_prediction_while_v_stays(trained_checkpoints):
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.rl.vins_rl import make_optimizer, rl_update
+
+    policy, _, _ = load_policy(trained_checkpoints["vins"])
+    d = policy.config.state_dim
+    torch.manual_seed(0)
+    batch = {"s": torch.randn(8, d), "s_next": torch.randn(8, d), "g": torch.randn(8, policy.config.goal_dim),
+             "a": torch.rand(8, policy.config.action_dim), "r": -torch.ones(8), "terminal": torch.zeros(8, dtype=torch.bool)}
+    read = policy.value.state_indices
+    unread = torch.tensor([i for i in range(d) if i not in set(read.tolist())])
+    with torch.no_grad():
+        m_sa = policy.model(batch["s"], batch["a"])
+        on_read = torch.linalg.vector_norm(m_sa[:, read] - batch["s_next"][:, read], dim=-1).mean().item()
+        expected_vm = torch.mean((policy.value(m_sa, batch["g"]) - policy.value(batch["s_next"], batch["g"])) ** 2).item()
+    value_before = [p.detach().clone() for p in policy.value.parameters()]
+    frozen = make_optimizer(policy, train_value=False)
+    logs = rl_update(policy, frozen, batch, train_value=False, model_value_mu=0.5, model_dims=read)
+    assert logs["model_loss"] == pytest.approx(on_read) and logs["value_model_loss"] == pytest.approx(expected_vm)
+    assert all(torch.equal(a, b) for a, b in zip(value_before, policy.value.parameters(), strict=True))
+    # On the dims V reads only: a next state changed where V does not read leaves L_model as it is.
+    elsewhere = {**batch, "s_next": batch["s_next"].index_add(-1, unread, torch.full((8, len(unread)), 5.0))}
+    still = torch.optim.SGD(policy.model.parameters(), lr=0.0)  # M as it is: two losses of the same M
+    same = rl_update(policy, still, batch, train_value=False, model_dims=read)["model_loss"]
+    moved = rl_update(policy, still, elsewhere, train_value=False, model_dims=read)["model_loss"]
+    assert moved == pytest.approx(same)
+
+
 def test_self_imitation_learns_the_demos_expert_labels_and_m_their_executed_actions(trained_checkpoints, tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -376,6 +404,9 @@ def train_rl_in_process(policy_path, out, *extra, capsys) -> tuple[int, str]:
     ({"collect_with": "bc"}, "--collect_with bc collects with pi_BC's action; it needs --around_bc"),
     ({"around_bc": True, "bc_on_successes": True, "bc_on_demos": True}, "two choices of what pi_BC fits; pass one"),
     ({"bc_on_demos": True}, "--bc_on_demos trains the BC prior the search starts from; it needs --around_bc"),
+    ({"model_value_mu": 1.0}, "--model_value_mu trains M through V's score of its prediction; it needs --freeze_value"),
+    ({"model_value_mu": float("nan"), "freeze_value": True}, "--model_value_mu must be a number >= 0, got nan"),
+    ({"model_loss_dims": "some"}, "--model_loss_dims must be one of ('all', 'value'), got 'some'"),
 ])
 def test_the_options_from_the_default_refuse_what_cannot_work_before_any_work(options, message, tmp_path):
     from vins_lerobot.rl.vins_rl import RLConfig, RLError, validate

@@ -122,7 +122,8 @@ def test_the_plan_goes_seed_by_seed_slow_baselines_first_with_their_own_seed_cou
     jobs = plan_rl(tmp_path, seeds=3, env_steps=100, eval_freq=100, eval_episodes=2, baseline_seeds=2)
     seed_method = [(j.seed, j.method) for j in jobs]
     variants = ("vins_rl", "vins_rl_self_imitation", "vins_rl_her", "vins_rl_model_only", "vins_rl_paper",
-                "vins_rl_own_successes", "vins_rl_own_successes_no_noise", "vins_rl_bc_on_demos", "vins_rl_default_frozen")
+                "vins_rl_own_successes", "vins_rl_own_successes_no_noise", "vins_rl_bc_on_demos", "vins_rl_default_frozen",
+                "vins_rl_value_aware_model")
     vins = tuple(m for m in variants for _ in range(2))
     each_seed = [("sac_her",) * 2 + ("sac_her_demos",) * 2 + ("rlpd",) * 2 + vins] * 2 + [vins]
     assert seed_method == [(s, m) for s, methods in enumerate(each_seed) for m in methods]

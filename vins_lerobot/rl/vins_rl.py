@@ -41,9 +41,10 @@ def flag(field: str) -> str:
 RESUME_OPTIONS = ("task", "around_bc", "alpha", "n_collect", "n_inner", "batch_size", "eval_freq", "eval_episodes",
                   "n_envs", "seed", "gamma", "bootstrap_time_limit", "ns_mu", "ns_anchor", "clip_targets",
                   "bc_on_successes", "her_k", "mc_mu", "freeze_value", "search", "explore_std", "collect_with",
-                  "bc_on_demos")
+                  "bc_on_demos", "model_value_mu", "model_loss_dims")
 SEARCH_CHOICES = ("on", "checkpoint")
 COLLECTORS = ("policy", "bc")
+MODEL_LOSS_DIMS = ("all", "value")
 
 
 class RLError(ValueError):
@@ -95,6 +96,12 @@ class RLConfig:
     # self-imitation learns from BC's own successes and not the search's corrections, which the search around the
     # new prior would apply a second time (not in the paper; evaluation acts as the agent does)
     collect_with: str = "policy"
+    # > 0 adds mu x L_vm, (V(M(s, a)) - V(s'))^2, to M's loss: M learns the agent's states as V scores them (not in
+    # the paper; needs freeze_value, so the term trains M alone)
+    model_value_mu: float = 0.0
+    # "value": L_model on the dims V reads only, where the agent's states put most of M's error on dims V never reads
+    # (the block's rotation, whose normalised scale the demonstrations make tiny); needs search_horizon 1
+    model_loss_dims: str = "all"
     seed: int = 0
     dataset_root: Path | None = None  # the demonstrations; default: the checkpoint's training dataset
 
@@ -116,7 +123,7 @@ def validate(cfg: RLConfig) -> tuple:
             raise RLError(f"{flag(name)} must be positive, got {getattr(cfg, name)}")
     if cfg.gamma is not None and not 0 <= cfg.gamma <= 1:
         raise RLError(f"--gamma must be in [0, 1], got {cfg.gamma}")
-    for name in ("ns_mu", "mc_mu", "explore_std"):
+    for name in ("ns_mu", "mc_mu", "explore_std", "model_value_mu"):
         if not math.isfinite(getattr(cfg, name)) or getattr(cfg, name) < 0:
             raise RLError(f"--{name} must be a number >= 0, got {getattr(cfg, name)}")
     if cfg.alpha is not None and (not math.isfinite(cfg.alpha) or cfg.alpha <= 0):
@@ -150,6 +157,11 @@ def validate(cfg: RLConfig) -> tuple:
             raise RLError(f"--{name} trains the BC prior the search starts from; it needs --around_bc")
     if cfg.bc_on_successes and cfg.bc_on_demos:
         raise RLError("--bc_on_successes and --bc_on_demos are two choices of what pi_BC fits; pass one")
+    if cfg.model_value_mu > 0 and not cfg.freeze_value:
+        raise RLError("--model_value_mu trains M through V's score of its prediction; it needs --freeze_value (else"
+                      " the term would train V too)")
+    if cfg.model_loss_dims not in MODEL_LOSS_DIMS:
+        raise RLError(f"--model_loss_dims must be one of {MODEL_LOSS_DIMS}, got {cfg.model_loss_dims!r}")
     if cfg.her_k < 0:
         raise RLError(f"--her_k must be >= 0 (relabelled copies of each transition), got {cfg.her_k}")
     try:
@@ -168,6 +180,9 @@ def validate(cfg: RLConfig) -> tuple:
         check_policy_matches_task(config, task, Path(cfg.policy_path))
     except (CheckpointError, IncompleteDatasetError, ValueError) as e:
         raise RLError(str(e)) from None
+    if cfg.model_loss_dims == "value" and config.get("search_horizon", 1) != 1:
+        raise RLError(f"--model_loss_dims value trains M only on the dims V reads, but {cfg.policy_path} searches"
+                      f" {config.get('search_horizon')} steps through M, which reads them all: drop --model_loss_dims")
     if cfg.her_k and (not task.relabels_goals or config.get("reward", "success") != "success"):
         raise RLError(f"--her_k relabels goals with the success reward of a goal-conditioned Fetch task; {task.env_id}"
                       f" with reward={config.get('reward', 'success')!r} has no such reward: drop --her_k")
@@ -237,16 +252,25 @@ def action_range_of(demos: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch
 def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dict[str, torch.Tensor] | None = None,
               ns_mu: float = 0.0, v_min: float | None = None,
               bc_batch: dict[str, torch.Tensor] | None = None, mc_mu: float = 0.0,
-              train_value: bool = True) -> dict[str, float]:
+              train_value: bool = True, model_value_mu: float = 0.0,
+              model_dims: torch.Tensor | None = None) -> dict[str, float]:
     """One minibatch of Algorithm 3: V by TD alone (RL collects its own bad states), then V_target, then M.
     With ns_mu > 0, V also keeps mu x L_ns on a minibatch of demonstration states (anchored to their return where
     demo_batch has "ns_anchor"); with mc_mu > 0, mu x L_mc on their return ("mc_return"); with v_min, the TD
     targets and L_ns anchors are clipped to [v_min, 0]; with bc_batch, pi_BC takes an L_bc step on it. Without
-    train_value (--freeze_value), V takes no step at all."""
+    train_value (--freeze_value), V takes no step at all. With model_value_mu > 0, M also takes mu x L_vm; with
+    model_dims, L_model is on those dims only."""
     from vins_lerobot.policies.vins import losses
 
-    l_model = policy.model_loss(batch["s"], batch["a"], batch["s_next"])
-    loss, l_td, l_ns, l_mc = l_model, None, None, None
+    m_sa = policy.model(batch["s"], batch["a"])
+    dims = policy.model.predicted_indices if model_dims is None else model_dims
+    l_model = losses.model_loss(m_sa[:, dims], batch["s_next"][:, dims])
+    loss, l_td, l_ns, l_mc, l_vm = l_model, None, None, None, None
+    if model_value_mu > 0:
+        with torch.no_grad():
+            v_next = policy.value(batch["s_next"], batch["g"])
+        l_vm = losses.value_aware_model_loss(policy.value(m_sa, batch["g"]), v_next)
+        loss = loss + model_value_mu * l_vm
     if train_value:
         _, l_td = policy.value_and_td_loss(batch["s"], batch["g"], batch["r"], batch["s_next"], batch["terminal"],
                                            v_min)
@@ -268,7 +292,8 @@ def rl_update(policy, optimizer, batch: dict[str, torch.Tensor], demo_batch: dic
     if train_value:
         policy.update()
     logs = {"model_loss": l_model.item()}
-    for name, value in (("td_loss", l_td), ("ns_loss", l_ns), ("mc_loss", l_mc), ("bc_loss", l_bc)):
+    for name, value in (("td_loss", l_td), ("ns_loss", l_ns), ("mc_loss", l_mc), ("bc_loss", l_bc),
+                        ("value_model_loss", l_vm)):
         if value is not None:
             logs[name] = value.item()
     return logs
@@ -503,6 +528,7 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
     demo_returns = demos["mc_return"] if cfg.ns_anchor == "mc_return" or cfg.mc_mu > 0 else None
     action_range = action_range_of(demos) if cfg.explore_std > 0 else None
     by_bc = cfg.collect_with == "bc"
+    model_dims = policy.value.state_indices if cfg.model_loss_dims == "value" else None
     v_min = -1.0 / (1.0 - policy.config.gamma) if cfg.clip_targets else None  # returns of r in [-1, 0]
     policy.train()
     n_demo_frames = load_info(root)["total_frames"]  # the buffer starts with them
@@ -539,7 +565,8 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
                         demo_batch["ns_anchor"] = demo_batch["mc_return"]
                 bc_batch = buffer.sample(cfg.batch_size, among=imitate) if imitate is not None else None
                 logs = rl_update(policy, optimizer, buffer.sample(cfg.batch_size), demo_batch, cfg.ns_mu, v_min,
-                                 bc_batch, cfg.mc_mu, train_value=not cfg.freeze_value)
+                                 bc_batch, cfg.mc_mu, train_value=not cfg.freeze_value,
+                                 model_value_mu=cfg.model_value_mu, model_dims=model_dims)
             update_s += time.perf_counter() - start
             updates += cfg.n_inner
             run_updates += cfg.n_inner

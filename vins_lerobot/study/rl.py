@@ -27,6 +27,7 @@ RL_METHODS = {"VINS+RL": "vins_rl", "VINS+RL + BC self-imitation": "vins_rl_self
               "VINS+RL, self-imitation w/o exploration noise": "vins_rl_own_successes_no_noise",
               "VINS+RL, BC trained on the demonstrations alone": "vins_rl_bc_on_demos",
               "VINS+RL from the default, V frozen (M learns)": "vins_rl_default_frozen",
+              "VINS+RL from the default, M learns as V scores it": "vins_rl_value_aware_model",
               "SAC + HER": "sac_her",
               "SAC + HER + demos + BC": "sac_her_demos", "RLPD-style SAC (LeRobot)": "rlpd"}
 RLPD_EXTRA = ("learning_starts", "batch_size", "num_critics", "utd_ratio", "update_every")  # --rl_set keys it reads
@@ -60,12 +61,19 @@ VINS_RL_VARIANTS |= {
     "vins_rl_bc_on_demos": {**{k: v for k, v in OWN_SUCCESSES.items() if k != "bc_on_successes"}, "bc_on_demos": True},
     "vins_rl_default_frozen": {"around_bc": True, "search": "checkpoint", "freeze_value": True},
 }
+# From the default, V and pi_BC frozen, M learns the agent's states as the search uses them: on the dims V reads
+# (on the agent's Push states most of M's error sits on the block's rotation, which V never reads) and by V's score
+# of its prediction, L_vm = (V(M(s, a)) - V(s'))^2; collected with noise around the agent's own action, so M sees
+# other actions than the search's choice. The oracle model (the simulator as M, the same V) reaches 97% / 78% on
+# Push 100 clean (Table 2), so M is what holds the search back there.
+VINS_RL_VARIANTS["vins_rl_value_aware_model"] = {"around_bc": True, "search": "checkpoint", "freeze_value": True,
+                                                 "explore_std": 0.1, "model_value_mu": 1.0, "model_loss_dims": "value"}
 # The study at this machine's budget (`reproduce.py rl --rl_budget`, docs/rl.md): VINS+RL from the default and its
 # ablations, the paper's Algorithm 3 and the RLPD-style peer on Push and a Meta-World task where BC has room
 # (reach-v3: BC reaches the goal in 63% of episodes and holds it in 17%), 3 seeds x 3e4 env steps.
 BUDGET = {"rl_tasks": ["push", "metaworld/reach-v3"], "seeds": 3, "rl_env_steps": 30_000,
           "rl_methods": ["vins_rl_own_successes", "vins_rl_own_successes_no_noise", "vins_rl_bc_on_demos",
-                         "vins_rl_default_frozen", "vins_rl_paper", "rlpd"]}
+                         "vins_rl_default_frozen", "vins_rl_value_aware_model", "vins_rl_paper", "rlpd"]}
 PAPER_CLAIM = ("The paper's claim (Luo et al. 2020, Algorithm 3): initialised from VINS, the good V and M keep the"
                " policy from being destroyed early, so VINS+RL needs far fewer env steps than RL from scratch or"
                " prior demonstration-based RL (Nair et al. 2018) on Push and PickAndPlace.")

@@ -50,6 +50,12 @@ def action_negative_sampling_loss(v_m_neg: Tensor, v_target_m: Tensor, margin: T
     return torch.mean(((v_target_m - margin).detach() - v_m_neg) ** 2)
 
 
+def value_aware_model_loss(v_m_sa: Tensor, v_s_next: Tensor) -> Tensor:
+    """Dynamics, value-aware (not in the paper; VINS+RL's option): L_vm = (V(M(s, a)) - V(s'))^2, M's prediction
+    judged by what the search scores it with, so M's capacity goes where V reads."""
+    return torch.mean((v_s_next.detach() - v_m_sa) ** 2)
+
+
 def monte_carlo_value_loss(v_s: Tensor, mc_return: Tensor) -> Tensor:
     """Monte-Carlo regression on demonstration states: L_mc = (G(s) - V(s))^2 (not in the paper; an option).
 
