@@ -2,6 +2,7 @@
 
     python pipelines/make_demos.py --env push --n 50 --seed 999 --out datasets/fetch_push_heldout
     python pipelines/diagnose.py --policy.path=<vins pretrained_model> --dataset.root=datasets/fetch_push_heldout
+    python pipelines/diagnose.py ... --transitions=<VINS+RL run>/checkpoints/<step>/training_state/replay_buffer.safetensors
 """
 
 import sys
@@ -17,6 +18,8 @@ def main(argv=None) -> int:
         policy_path: Path  # a vins pretrained_model folder
         dataset_root: Path  # held-out expert demonstrations of the policy's task
         json: Path | None = None  # also write the numbers here
+        transitions: Path | None = None  # a VINS+RL replay buffer: M's error on the agent's own last transitions too
+        transitions_last: int = 10_000  # how many of the buffer's last transitions
         overwrite: bool = False  # replace an existing --json file
 
     a = parse_config(DiagnoseCommand, argv, __doc__, flags={"policy.path": "policy_path", "dataset.root": "dataset_root"})
@@ -35,6 +38,8 @@ def main(argv=None) -> int:
             check_policy_matches_task(config, get_task(env_id), a.policy_path)
     except (CheckpointError, IncompleteDatasetError) as e:
         return refused(str(e))
+    if a.transitions_last < 1:
+        return refused(f"--transitions_last must be a whole number >= 1, got {a.transitions_last}")
     if a.json is not None and a.json.exists() and not a.overwrite:
         return refused(f"--json {a.json} exists; pass --overwrite to replace it or choose another path")
     if a.json is not None:
@@ -46,7 +51,8 @@ def main(argv=None) -> int:
     from vins_lerobot.eval.diagnose import diagnose, format_report
 
     try:
-        report = diagnose(a.policy_path, a.dataset_root)
+        report = diagnose(a.policy_path, a.dataset_root, transitions=a.transitions,
+                          transitions_last=a.transitions_last)
     except ValueError as e:
         return refused(str(e))
     print(format_report(report))

@@ -54,3 +54,43 @@ def test_the_ranking_accuracy_is_how_often_v_through_m_puts_the_given_action_abo
     assert 0 < moved and policy.expert_ranking(s, g, chosen, a0) == pytest.approx(moved)
     assert policy.expert_ranking(s, g, a0) == 0.0
     assert policy.expert_ranking(s, g, chosen) == pytest.approx(moved)  # a0 defaults to pi_BC(s)
+
+
+def test_the_agent_s_own_transitions_get_m_s_error_and_v_s_gap_and_a_bad_buffer_is_refused(trained_checkpoints,
+                                                                                           push_demos, tmp_path):
+    import torch
+
+    from vins_lerobot.checkpoints import load_policy
+    from vins_lerobot.eval.diagnose import value_gap
+    from vins_lerobot.rl.buffer import ReplayBuffer
+    from vins_lerobot.rl.vins_rl import demo_transitions
+
+    demos = push_demos.out
+    policy, pre, _ = load_policy(trained_checkpoints["vins"])
+    t = demo_transitions(policy, pre, demos)
+    buffer = ReplayBuffer(len(t["s"]), t["s"].shape[1], t["g"].shape[1], t["a"].shape[1])
+    buffer.add(**t)
+    buffer.save(tmp_path / "replay_buffer.safetensors")
+    report = diagnose(trained_checkpoints["vins"], demos, transitions=tmp_path / "replay_buffer.safetensors",
+                      transitions_last=30)
+    agent = report["agent_transitions"]
+    with torch.no_grad():
+        expected = value_gap(policy, t["s"][-30:], t["a"][-30:], t["s_next"][-30:], t["g"][-30:])
+    assert agent["frames"] == 30 and agent["value_gap"] == pytest.approx(expected)
+    assert set(agent["model_one_step_error"]) == set(report["model_one_step_error"])
+    assert diagnose(trained_checkpoints["vins"], demos)["agent_transitions"] is None
+    other = ReplayBuffer(4, 3, 0, 1)
+    other.add(s=torch.zeros(4, 3), s_next=torch.zeros(4, 3), g=torch.zeros(4, 0), a=torch.zeros(4, 1), r=torch.zeros(4),
+              terminal=torch.zeros(4, dtype=torch.bool))
+    other.save(tmp_path / "other.safetensors")
+    (tmp_path / "pickle.safetensors").write_bytes(b"\x80\x04\x95 not a safetensors file")
+    for path, message in ((tmp_path / "other.safetensors", "is not a replay buffer of this policy's states"),
+                          (tmp_path / "pickle.safetensors", "cannot be read as a replay buffer"),
+                          (tmp_path / "nope.safetensors", "is not a file")):
+        with pytest.raises(ValueError, match=message):
+            diagnose(trained_checkpoints["vins"], demos, transitions=path)
+    cli = subprocess.run([sys.executable, str(ROOT / "pipelines/diagnose.py"), f"--policy.path={trained_checkpoints['vins']}",
+                          f"--dataset.root={demos}", f"--transitions={tmp_path / 'other.safetensors'}"],
+                         capture_output=True, text=True, timeout=300)
+    assert cli.returncode == 2 and len(cli.stderr.strip().splitlines()) == 1, cli.stderr
+    assert "is not a replay buffer of this policy's states" in cli.stderr

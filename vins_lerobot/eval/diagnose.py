@@ -43,8 +43,47 @@ def ranking_on_dataset(policy_path: Path, dataset_root: Path) -> tuple[float, in
     return policy.expert_ranking(demos.state, demos.goal, demos.action), len(demos.state)
 
 
+def group_rmse(err: torch.Tensor, state_names: list[str], stds: torch.Tensor | None = None) -> dict[str, dict]:
+    """RMSE of M's one-step error per dim group, normalised (and in raw units where `stds` are given)."""
+    out = {}
+    for name, idx in dim_groups(state_names).items():
+        out[name] = {"rmse_normalised": float(err[:, idx].pow(2).mean().sqrt())}
+        if stds is not None:
+            out[name]["rmse_raw"] = float((err[:, idx] * stds[idx]).pow(2).mean().sqrt())
+    return out
+
+
+def value_gap(policy, s: torch.Tensor, a: torch.Tensor, s_next: torch.Tensor, g: torch.Tensor) -> float:
+    """Mean |V(M(s, a)) - V(s')|: how far the score the search gives M's prediction is from the real next state's."""
+    return float((policy.value(policy.model(s, a), g) - policy.value(s_next, g)).abs().mean())
+
+
+def load_transitions(path: Path, policy, last: int) -> dict[str, torch.Tensor]:
+    """The last `last` transitions of a VINS+RL replay buffer (safetensors: tensors only, no code), checked against
+    the policy's dims."""
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"--transitions {path} is not a file; pass a VINS+RL run's"
+                         " checkpoints/<step>/training_state/replay_buffer.safetensors")
+    try:
+        buffer = load_file(str(path))
+    except Exception as e:  # noqa: BLE001  any unreadable file is bad input
+        raise ValueError(f"--transitions {path} cannot be read as a replay buffer ({type(e).__name__}: {e})") from None
+    c = policy.config
+    dims = {"s": c.state_dim, "s_next": c.state_dim, "a": c.action_dim, "g": c.goal_dim}
+    if any(k not in buffer or buffer[k].ndim != 2 or buffer[k].shape[1] != d for k, d in dims.items()):
+        raise ValueError(f"--transitions {path} is not a replay buffer of this policy's states (s, a, s_next, g of"
+                         f" {c.state_dim}, {c.action_dim}, {c.state_dim}, {c.goal_dim} values)")
+    return {k: buffer[k][-last:].float() for k in dims}
+
+
 @torch.no_grad()
-def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
+def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0, transitions: Path | None = None,
+             transitions_last: int = 10_000) -> dict:
+    """The report; with `transitions` (a VINS+RL replay buffer), M's error and V's gap on its last frames too: the
+    agent's own states, where the search acts."""
     policy, demos = load_vins_and_demos(policy_path, dataset_root)
     c = policy.config
     root = Path(dataset_root)
@@ -65,12 +104,13 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
     pred = policy.model(s, a_exec)
     err = (pred - s_next)[real_next]
     stds = torch.cat([torch.as_tensor(meta.stats[k]["std"], dtype=torch.float32).reshape(-1) for k in c.state_keys])
-    stds = stds.clamp(min=c.min_std)
-    groups = {
-        name: {"rmse_normalised": float(err[:, idx].pow(2).mean().sqrt()),
-               "rmse_raw": float((err[:, idx] * stds[idx]).pow(2).mean().sqrt())}
-        for name, idx in dim_groups(c.state_names).items()
-    }
+    groups = group_rmse(err, c.state_names, stds.clamp(min=c.min_std))
+    agent = None
+    if transitions is not None:
+        t = load_transitions(transitions, policy, transitions_last)
+        agent = {"path": str(transitions), "frames": len(t["s"]),
+                 "model_one_step_error": group_rmse(policy.model(t["s"], t["a"]) - t["s_next"], c.state_names),
+                 "value_gap": value_gap(policy, t["s"], t["a"], t["s_next"], t["g"])}
 
     a_bc = policy.bc(s, g)
     policy.reset()
@@ -88,6 +128,8 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0) -> dict:
                                             "mean_drop": float((v - v_tilde).mean()),
                                             "mean_lambda_distance": float((c.ns_lambda * dist).mean())},
         "model_one_step_error": groups,
+        "value_gap": value_gap(policy, s[real_next], a_exec[real_next], s_next[real_next], g[real_next]),
+        "agent_transitions": agent,
         "ranking_accuracy": policy.expert_ranking(s, g, a_expert, a_bc),
         "action_distance_to_expert": {"vins": float((chosen - a_expert).norm(dim=-1).mean()),
                                       "bc": float((a_bc - a_expert).norm(dim=-1).mean())},
@@ -110,8 +152,19 @@ def format_report(r: dict) -> str:
         f" V drops {ns['mean_drop']:.2f} for lambda*distance {ns['mean_lambda_distance']:.2f}",
         "model one-step RMSE per dim group (normalised / raw units):",
         *[f"  {k:16s} {e['rmse_normalised']:.3f} / {e['rmse_raw']:.5f}" for k, e in r["model_one_step_error"].items()],
+        f"|V(M(s, a)) - V(s')|, the search's score of M's prediction against the real next state's: {r['value_gap']:.3f}",
+        *agent_lines(r.get("agent_transitions")),
         f"ranking accuracy P[V(M(s, a_expert)) > V(M(s, a_BC))]: {r['ranking_accuracy']:.3f}",
         f"mean distance to the expert's action: the search {act['vins']:.4f}, BC {act['bc']:.4f}",
         f"the checkpoint acts by {acts_by} (search={r['search']['mode']}): {r['search']['reason'] or 'no choice recorded'}",
     ]
     return "\n".join(lines)
+
+
+def agent_lines(agent: dict | None) -> list[str]:
+    if agent is None:
+        return []
+    return [f"on the agent's own transitions, the last {agent['frames']} of {agent['path']}:",
+            "  model one-step RMSE per dim group (normalised): " + ", ".join(
+                f"{k} {e['rmse_normalised']:.3f}" for k, e in agent["model_one_step_error"].items()),
+            f"  |V(M(s, a)) - V(s')|: {agent['value_gap']:.3f}"]
