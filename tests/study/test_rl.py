@@ -207,7 +207,7 @@ def test_the_budget_study_plans_its_rows_and_rewrites_its_table_from_what_finish
     result = subprocess.run([sys.executable, str(root / "pipelines/reproduce.py"), "rl", "--rl_budget", "--tables_only",
                              "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert "36 RL jobs, 1 already done; writing the tables only" in result.stdout  # 6 rows x 3 seeds x 2 tasks
+    assert "42 RL jobs, 1 already done; writing the tables only" in result.stdout  # 7 rows x 3 seeds x 2 tasks
     table = (tmp_path / "rl_table.md").read_text()
     assert has_row(table, "VINS+RL, self-imitation of BC's own successes", "1", "50.0", "70.0")
     assert ("- VINS+RL, self-imitation of BC's own successes: --around_bc --search checkpoint --freeze_value"
