@@ -21,6 +21,15 @@ def test_model_loss_is_the_l2_norm_not_its_square():
     assert losses.model_loss(pred, target, mask=torch.tensor([True, False])).item() == 5.0
 
 
+def test_the_value_aware_model_loss_is_the_squared_gap_in_v_and_moves_only_the_prediction():
+    v_pred = torch.tensor([-2.0, -1.0], requires_grad=True)
+    v_real = torch.tensor([-1.0, -1.0], requires_grad=True)
+    loss = losses.value_aware_model_loss(v_pred, v_real)
+    assert loss.item() == (1.0 + 0.0) / 2
+    loss.backward()
+    assert v_pred.grad.tolist() == [-1.0, 0.0] and v_real.grad is None  # V(s') is the target, not trained
+
+
 def test_td_loss_bootstraps_except_at_terminal_states():
     v_s = torch.tensor([-3.0, -1.0])
     r = torch.tensor([-1.0, 0.0])
