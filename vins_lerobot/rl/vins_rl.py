@@ -516,6 +516,8 @@ def train_rl(cfg: RLConfig, progress: bool = True, log=print) -> dict:
         policy, pre, post = load_policy(cfg.policy_path, start_overrides(cfg))
         torch.manual_seed(cfg.seed)
     optimizer = make_optimizer(policy, train_bc=cfg.bc_on_successes or cfg.bc_on_demos, train_value=not cfg.freeze_value)
+    if cfg.freeze_value:
+        policy.value.requires_grad_(False)  # L_vm's gradient reaches M through V, and V's own weights need none
     demos = demo_transitions(policy, pre, root)  # the buffer's first frames, V's anchors and the action range
     if resuming:
         step, optimizer, buffer, curve = resume_state(last, optimizer, cfg.env_steps * (1 + cfg.her_k), log,
