@@ -75,7 +75,7 @@ def test_the_agent_s_own_transitions_get_m_s_error_and_v_s_gap_and_a_bad_buffer_
                       transitions_last=30)
     agent = report["agent_transitions"]
     with torch.no_grad():
-        expected = value_gap(policy, t["s"][-30:], t["a"][-30:], t["s_next"][-30:], t["g"][-30:])
+        expected = value_gap(policy, policy.model(t["s"][-30:], t["a"][-30:]), t["s_next"][-30:], t["g"][-30:])
     assert agent["frames"] == 30 and agent["value_gap"] == pytest.approx(expected)
     assert set(agent["model_one_step_error"]) == set(report["model_one_step_error"])
     assert diagnose(trained_checkpoints["vins"], demos)["agent_transitions"] is None

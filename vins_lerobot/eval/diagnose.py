@@ -53,9 +53,10 @@ def group_rmse(err: torch.Tensor, state_names: list[str], stds: torch.Tensor | N
     return out
 
 
-def value_gap(policy, s: torch.Tensor, a: torch.Tensor, s_next: torch.Tensor, g: torch.Tensor) -> float:
-    """Mean |V(M(s, a)) - V(s')|: how far the score the search gives M's prediction is from the real next state's."""
-    return float((policy.value(policy.model(s, a), g) - policy.value(s_next, g)).abs().mean())
+def value_gap(policy, m_sa: torch.Tensor, s_next: torch.Tensor, g: torch.Tensor) -> float:
+    """Mean |V(M(s, a)) - V(s')| of M's predictions `m_sa`: how far the score the search gives them is from the real
+    next state's."""
+    return float((policy.value(m_sa, g) - policy.value(s_next, g)).abs().mean())
 
 
 def load_transitions(path: Path, policy, last: int) -> dict[str, torch.Tensor]:
@@ -108,9 +109,10 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0, transitions: 
     agent = None
     if transitions is not None:
         t = load_transitions(transitions, policy, transitions_last)
+        m_sa = policy.model(t["s"], t["a"])
         agent = {"path": str(transitions), "frames": len(t["s"]),
-                 "model_one_step_error": group_rmse(policy.model(t["s"], t["a"]) - t["s_next"], c.state_names),
-                 "value_gap": value_gap(policy, t["s"], t["a"], t["s_next"], t["g"])}
+                 "model_one_step_error": group_rmse(m_sa - t["s_next"], c.state_names),
+                 "value_gap": value_gap(policy, m_sa, t["s_next"], t["g"])}
 
     a_bc = policy.bc(s, g)
     policy.reset()
@@ -128,7 +130,7 @@ def diagnose(policy_path: Path, dataset_root: Path, seed: int = 0, transitions: 
                                             "mean_drop": float((v - v_tilde).mean()),
                                             "mean_lambda_distance": float((c.ns_lambda * dist).mean())},
         "model_one_step_error": groups,
-        "value_gap": value_gap(policy, s[real_next], a_exec[real_next], s_next[real_next], g[real_next]),
+        "value_gap": value_gap(policy, pred[real_next], s_next[real_next], g[real_next]),
         "agent_transitions": agent,
         "ranking_accuracy": policy.expert_ranking(s, g, a_expert, a_bc),
         "action_distance_to_expert": {"vins": float((chosen - a_expert).norm(dim=-1).mean()),
